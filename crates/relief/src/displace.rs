@@ -1,0 +1,59 @@
+//! Moving every position once along its direction (DESIGN.md's formula).
+//!
+//! Input: a [`Refined`] mesh and the height map. Output: displaced
+//! positions, `p' = p + strength * (h - midlevel) * d`.
+//!
+//! A position with several UVs (a seam) takes the mean of their heights; a
+//! position with several normals (a crease or corner) takes the normalised
+//! sum of them as `d` (`Crease::Average`) or stays where it is
+//! (`Crease::None`). So every position moves exactly once and a watertight
+//! mesh stays watertight.
+
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::height_map::HeightMap;
+use crate::subdivide::Refined;
+
+/// How positions with several normals (creases, corners) move.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Crease {
+    /// Along the normalised sum of their normals. Default.
+    #[default]
+    Average,
+    /// Not at all.
+    None,
+}
+
+/// The displacement's parameters, in Blender's words.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Displacement {
+    pub strength: f32,
+    pub midlevel: f32,
+    pub crease: Crease,
+}
+
+/// Displaced positions of `refined` (in parallel; deterministic).
+pub fn displace(refined: &Refined, map: &HeightMap, params: &Displacement) -> Vec<Vec3> {
+    (0..refined.positions.len())
+        .into_par_iter()
+        .map(|p| refined.positions[p] + offset(refined, map, params, p))
+        .collect()
+}
+
+/// The displacement vector of position `p`.
+fn offset(refined: &Refined, map: &HeightMap, params: &Displacement, p: usize) -> Vec3 {
+    let uvs = &refined.uvs[refined.uv_first[p] as usize..refined.uv_first[p + 1] as usize];
+    let normals =
+        &refined.normals[refined.normal_first[p] as usize..refined.normal_first[p + 1] as usize];
+    if uvs.is_empty() || normals.is_empty() || (normals.len() > 1 && params.crease == Crease::None)
+    {
+        return Vec3::ZERO;
+    }
+    let h = uvs.iter().map(|&uv| map.sample(uv)).sum::<f32>() / uvs.len() as f32;
+    let d = match normals {
+        [n] => *n,
+        many => many.iter().copied().sum::<Vec3>().normalize_or_zero(),
+    };
+    d * (params.strength * (h - params.midlevel))
+}

@@ -1,0 +1,220 @@
+//! Height maps: decoding to `f32`, wrap modes and bilinear sampling.
+//!
+//! Input: PNG (8/16-bit), JPEG, TIFF (8/16-bit) through `image`; OpenEXR
+//! through `exr` (which, unlike `image`, reads single-channel files).
+//! Output: a [`HeightMap`] of heights in the units DESIGN.md fixes — 8-bit
+//! value/255, 16-bit value/65535, float as stored — from the first channel.
+//!
+//! Invariants: rows are stored bottom-up, so texel `(i, j)` has its centre at
+//! `((i + 0.5) / W, (j + 0.5) / H)` in UV space (UV origin bottom-left); every
+//! texel is finite.
+
+use std::path::Path;
+
+use glam::Vec2;
+
+use crate::error::{Error, Result};
+
+/// How UVs outside [0, 1] and the texels beyond the border are found.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Wrap {
+    /// Tiled: texel indices are taken modulo the size. Default.
+    #[default]
+    Repeat,
+    /// Texel indices are clamped to the border.
+    Clamp,
+}
+
+impl Wrap {
+    /// Maps a texel index onto `0..n`.
+    #[inline]
+    pub fn index(self, i: i64, n: usize) -> usize {
+        match self {
+            Wrap::Repeat => i.rem_euclid(n as i64) as usize,
+            Wrap::Clamp => i.clamp(0, n as i64 - 1) as usize,
+        }
+    }
+}
+
+/// A single-channel height field, bottom row first.
+#[derive(Clone, Debug, PartialEq)]
+pub struct HeightMap {
+    pub width: usize,
+    pub height: usize,
+    /// `width * height` heights, row `j` (from the bottom) at `j * width`.
+    pub texels: Vec<f32>,
+    pub wrap: Wrap,
+}
+
+impl HeightMap {
+    /// A map from bottom-up rows; `None` when the sizes disagree or are 0.
+    pub fn new(width: usize, height: usize, texels: Vec<f32>, wrap: Wrap) -> Option<Self> {
+        (width > 0 && height > 0 && texels.len() == width * height).then_some(HeightMap {
+            width,
+            height,
+            texels,
+            wrap,
+        })
+    }
+
+    /// Reads an image file; the kind is told by its content, EXR by name.
+    pub fn load(path: &Path, wrap: Wrap) -> Result<Self> {
+        let (width, height, top_down) = if crate::io::extension(path) == "exr" {
+            decode_exr(path)?
+        } else {
+            decode_image(path)?
+        };
+        let map = from_top_down(width, height, top_down, wrap).ok_or_else(|| Error::Image {
+            path: path.to_path_buf(),
+            message: "the image is empty".into(),
+        })?;
+        map.check_finite().map_err(|message| Error::Image {
+            path: path.to_path_buf(),
+            message,
+        })?;
+        Ok(map)
+    }
+
+    /// Height of texel `(i, j)`, wrapped.
+    #[inline]
+    pub fn texel(&self, i: i64, j: i64) -> f32 {
+        let i = self.wrap.index(i, self.width);
+        let j = self.wrap.index(j, self.height);
+        self.texels[j * self.width + i]
+    }
+
+    /// Bilinear height at `uv`, between texel centres.
+    pub fn sample(&self, uv: Vec2) -> f32 {
+        // f64: UVs far outside [0, 1] (tiling) keep their sub-texel position.
+        let x = uv.x as f64 * self.width as f64 - 0.5;
+        let y = uv.y as f64 * self.height as f64 - 0.5;
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
+        let (i, j) = (x0 as i64, y0 as i64);
+        let bottom = self.texel(i, j) * (1.0 - fx) + self.texel(i + 1, j) * fx;
+        let top = self.texel(i, j + 1) * (1.0 - fx) + self.texel(i + 1, j + 1) * fx;
+        bottom * (1.0 - fy) + top * fy
+    }
+
+    fn check_finite(&self) -> std::result::Result<(), String> {
+        match self.texels.iter().position(|h| !h.is_finite()) {
+            None => Ok(()),
+            Some(k) => {
+                let (i, j) = (k % self.width, k / self.width);
+                Err(format!(
+                    "texel at column {i}, row {} (from the top) is {} (heights must be finite)",
+                    self.height - 1 - j,
+                    self.texels[k]
+                ))
+            }
+        }
+    }
+}
+
+fn from_top_down(width: usize, height: usize, top_down: Vec<f32>, wrap: Wrap) -> Option<HeightMap> {
+    if width == 0 || top_down.len() != width * height {
+        return None;
+    }
+    let texels = top_down
+        .chunks_exact(width)
+        .rev()
+        .flatten()
+        .copied()
+        .collect();
+    HeightMap::new(width, height, texels, wrap)
+}
+
+/// Decodes with `image`, keeping the first channel at its native depth.
+fn decode_image(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
+    let fail = |message: String| Error::Image {
+        path: path.to_path_buf(),
+        message,
+    };
+    let reader = image::ImageReader::open(path).map_err(|e| Error::io(path, e))?;
+    let reader = reader
+        .with_guessed_format()
+        .map_err(|e| Error::io(path, e))?;
+    if reader.format().is_none() {
+        return Err(fail(
+            "not an image in a format Relief reads (PNG, JPEG, TIFF, EXR)".into(),
+        ));
+    }
+    let image = reader
+        .decode()
+        .map_err(|e| fail(format!("cannot decode the image: {e}")))?;
+    let (w, h) = (image.width() as usize, image.height() as usize);
+    Ok((w, h, first_channel(&image)))
+}
+
+/// The first channel of any `image` pixel type, as DESIGN.md normalises it.
+/// `to_luma32f` would mix RGB with luma weights, which the contract forbids.
+fn first_channel(image: &image::DynamicImage) -> Vec<f32> {
+    use image::DynamicImage as D;
+    fn take<T: Copy>(raw: &[T], channels: usize, f: impl Fn(T) -> f32) -> Vec<f32> {
+        raw.chunks_exact(channels).map(|px| f(px[0])).collect()
+    }
+    let n = image.color().channel_count() as usize;
+    match image {
+        D::ImageLuma8(b) => take(b.as_raw(), n, |v| v as f32 / 255.0),
+        D::ImageLumaA8(b) => take(b.as_raw(), n, |v| v as f32 / 255.0),
+        D::ImageRgb8(b) => take(b.as_raw(), n, |v| v as f32 / 255.0),
+        D::ImageRgba8(b) => take(b.as_raw(), n, |v| v as f32 / 255.0),
+        D::ImageLuma16(b) => take(b.as_raw(), n, |v| v as f32 / 65535.0),
+        D::ImageLumaA16(b) => take(b.as_raw(), n, |v| v as f32 / 65535.0),
+        D::ImageRgb16(b) => take(b.as_raw(), n, |v| v as f32 / 65535.0),
+        D::ImageRgba16(b) => take(b.as_raw(), n, |v| v as f32 / 65535.0),
+        D::ImageRgb32F(b) => take(b.as_raw(), n, |v| v),
+        D::ImageRgba32F(b) => take(b.as_raw(), n, |v| v),
+        other => take(other.to_rgb32f().as_raw(), 3, |v| v),
+    }
+}
+
+/// Decodes the first flat layer of an EXR: channel `R` if present, else `Y`,
+/// else the first channel.
+fn decode_exr(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
+    let image = exr::prelude::read_first_flat_layer_from_file(path).map_err(|e| Error::Image {
+        path: path.to_path_buf(),
+        message: format!("cannot decode the EXR image: {e}"),
+    })?;
+    let layer = &image.layer_data;
+    let channels = &layer.channel_data.list;
+    let pick = ["R", "Y"]
+        .iter()
+        .find_map(|name| channels.iter().find(|c| c.name.eq(name)))
+        .or(channels.first())
+        .ok_or_else(|| Error::Image {
+            path: path.to_path_buf(),
+            message: "the EXR image has no channels".into(),
+        })?;
+    let values = pick.sample_data.values_as_f32().collect();
+    Ok((layer.size.width(), layer.size.height(), values))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn map(width: usize, height: usize, texels: &[f32], wrap: Wrap) -> HeightMap {
+        HeightMap::new(width, height, texels.to_vec(), wrap).unwrap()
+    }
+
+    #[test]
+    fn samples_texel_centres_exactly_with_bottom_left_origin() {
+        let m = map(2, 2, &[0.0, 1.0, 2.0, 3.0], Wrap::Clamp);
+        assert_eq!(m.sample(Vec2::new(0.25, 0.25)), 0.0);
+        assert_eq!(m.sample(Vec2::new(0.75, 0.25)), 1.0);
+        assert_eq!(m.sample(Vec2::new(0.25, 0.75)), 2.0);
+        assert_eq!(m.sample(Vec2::new(0.5, 0.5)), 1.5);
+    }
+
+    #[test]
+    fn wrap_modes_differ_at_the_border() {
+        let texels = [0.0, 1.0, 0.0, 1.0];
+        let repeat = map(2, 2, &texels, Wrap::Repeat);
+        let clamp = map(2, 2, &texels, Wrap::Clamp);
+        // u = 0: halfway between the last column (wrapped) and the first.
+        assert_eq!(repeat.sample(Vec2::new(0.0, 0.25)), 0.5);
+        assert_eq!(clamp.sample(Vec2::new(0.0, 0.25)), 0.0);
+        assert_eq!(repeat.sample(Vec2::new(3.25, -0.75)), 0.0);
+    }
+}

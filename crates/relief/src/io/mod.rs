@@ -1,0 +1,50 @@
+//! Readers and writers of mesh files, and the safe way to write any output.
+//!
+//! Every output goes to a temporary file beside the target and is renamed
+//! over it only once complete, so a failed run never leaves a partial file.
+
+pub mod obj;
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use crate::error::{Error, Result};
+
+/// Writes `path` through `body`, atomically: on any error the target is left
+/// untouched and the temporary file is removed.
+pub fn write_atomically(
+    path: &Path,
+    body: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
+) -> Result<()> {
+    let tmp = temporary_name(path);
+    let result = File::create(&tmp).and_then(|file| {
+        let mut writer = BufWriter::with_capacity(1 << 20, file);
+        body(&mut writer)?;
+        writer.flush()?;
+        writer.into_inner().map_err(|e| e.into_error())?.sync_all()
+    });
+    let result = result.and_then(|()| std::fs::rename(&tmp, path));
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(Error::io(path, e));
+    }
+    Ok(())
+}
+
+/// `dir/.name.relief-tmp.PID`: hidden, in the same folder so that the rename
+/// stays on one file system.
+fn temporary_name(path: &Path) -> PathBuf {
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    path.with_file_name(format!(".{name}.relief-tmp.{}", std::process::id()))
+}
+
+/// The lower-cased extension of `path`, or "".
+pub fn extension(path: &Path) -> String {
+    path.extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default()
+}

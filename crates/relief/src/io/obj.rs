@@ -1,0 +1,310 @@
+//! Wavefront OBJ: reading and writing.
+//!
+//! Reads `v` (an optional `w` is ignored), `vt`, `vn`, `f` with the corner
+//! forms `v`, `v/vt`, `v//vn`, `v/vt/vn`, negative (relative) indices, and
+//! smoothing groups (`s N`, `s off`, `s 0`); polygons are fan-triangulated
+//! from their first corner. Other statements (`o`, `g`, `usemtl`, `l`, `p`,
+//! ...) are skipped.
+//!
+//! Written by hand rather than with `obj-rs` or `tobj`: errors must name the
+//! line, and none of those crates reports line numbers (CRATES.md).
+//!
+//! Output: `v`, `vt`, `vn` and `f p/t/n`, numbers in the shortest form that
+//! reads back to the same `f32` (ryu).
+
+use std::io::Write;
+use std::path::Path;
+
+use glam::{Vec2, Vec3};
+
+use crate::error::{Error, Result};
+use crate::mesh::{Corner, Mesh, NONE};
+
+/// Reads an OBJ file.
+pub fn read(path: &Path) -> Result<Mesh> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let text = String::from_utf8_lossy(&bytes);
+    parse(&text).map_err(|(line, message)| Error::Parse {
+        path: path.to_path_buf(),
+        line,
+        message,
+    })
+}
+
+/// A parse failure: the 1-based line and what was wrong.
+type ParseError = (usize, String);
+
+/// Parses OBJ text.
+pub fn parse(text: &str) -> Result<Mesh, ParseError> {
+    let mut parser = Parser::default();
+    for (i, line) in text.lines().enumerate() {
+        parser.line(line).map_err(|message| (i + 1, message))?;
+    }
+    if parser.mesh.triangles.is_empty() {
+        return Err((
+            text.lines().count().max(1),
+            "the file has no faces".to_string(),
+        ));
+    }
+    let mut mesh = parser.mesh;
+    if parser.saw_smoothing {
+        mesh.smoothing = Some(parser.groups);
+    }
+    Ok(mesh)
+}
+
+#[derive(Default)]
+struct Parser {
+    mesh: Mesh,
+    groups: Vec<u32>,
+    group: u32,
+    saw_smoothing: bool,
+    polygon: Vec<Corner>,
+}
+
+impl Parser {
+    fn line(&mut self, line: &str) -> Result<(), String> {
+        let line = strip_comment(line);
+        let mut tokens = line.split_ascii_whitespace();
+        match tokens.next() {
+            Some("v") => {
+                let [x, y, z] = numbers::<3>(&mut tokens, 3, "vertex")?;
+                self.mesh.positions.push(Vec3::new(x, y, z));
+            }
+            Some("vt") => {
+                let [u, v] = numbers::<2>(&mut tokens, 1, "texture coordinate")?;
+                self.mesh.uvs.push(Vec2::new(u, v));
+            }
+            Some("vn") => {
+                let [x, y, z] = numbers::<3>(&mut tokens, 3, "normal")?;
+                self.mesh.normals.push(Vec3::new(x, y, z));
+            }
+            Some("f") => self.face(tokens)?,
+            Some("s") => {
+                self.saw_smoothing = true;
+                self.group = match tokens.next() {
+                    None | Some("off") => 0,
+                    Some(g) => g
+                        .parse()
+                        .map_err(|_| format!("bad smoothing group '{g}'"))?,
+                };
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    fn face<'a>(&mut self, tokens: impl Iterator<Item = &'a str>) -> Result<(), String> {
+        self.polygon.clear();
+        for token in tokens {
+            let corner = self.corner(token)?;
+            self.polygon.push(corner);
+        }
+        if self.polygon.len() < 3 {
+            return Err(format!(
+                "a face needs at least 3 corners, this one has {}",
+                self.polygon.len()
+            ));
+        }
+        for k in 1..self.polygon.len() - 1 {
+            self.mesh
+                .triangles
+                .push([self.polygon[0], self.polygon[k], self.polygon[k + 1]]);
+            self.groups.push(self.group);
+        }
+        Ok(())
+    }
+
+    fn corner(&self, token: &str) -> Result<Corner, String> {
+        let mut parts = token.split('/');
+        let position = index(parts.next(), self.mesh.positions.len(), "vertex", token)?;
+        let uv = index(
+            parts.next(),
+            self.mesh.uvs.len(),
+            "texture coordinate",
+            token,
+        )?;
+        let normal = index(parts.next(), self.mesh.normals.len(), "normal", token)?;
+        if position == NONE || parts.next().is_some() {
+            return Err(format!("bad face corner '{token}'"));
+        }
+        Ok(Corner::new(position, uv, normal))
+    }
+}
+
+/// The line before a `#` that starts a word: MSVC writes NaN as `1.#IND`,
+/// which must read as a bad number, not as `1.` and a comment.
+fn strip_comment(line: &str) -> &str {
+    let bytes = line.as_bytes();
+    let start = (0..bytes.len())
+        .find(|&i| bytes[i] == b'#' && (i == 0 || bytes[i - 1].is_ascii_whitespace()));
+    start.map_or(line, |i| &line[..i])
+}
+
+/// Reads up to `N` numbers, at least `required`; missing ones are 0.
+fn numbers<'a, const N: usize>(
+    tokens: &mut impl Iterator<Item = &'a str>,
+    required: usize,
+    what: &str,
+) -> Result<[f32; N], String> {
+    let mut out = [0.0f32; N];
+    for (k, slot) in out.iter_mut().enumerate() {
+        match tokens.next() {
+            Some(t) => {
+                let x: f32 = t
+                    .parse()
+                    .map_err(|_| format!("bad number '{t}' in {what}"))?;
+                if !x.is_finite() {
+                    return Err(format!(
+                        "{what} has a coordinate that is not a finite number ('{t}')"
+                    ));
+                }
+                *slot = x;
+            }
+            None if k < required => return Err(format!("{what} needs {required} numbers")),
+            None => break,
+        }
+    }
+    Ok(out)
+}
+
+/// Resolves one OBJ index (1-based, or negative: relative to the end) into
+/// a 0-based index, `NONE` when the field is absent or empty.
+fn index(field: Option<&str>, count: usize, what: &str, token: &str) -> Result<u32, String> {
+    let Some(field) = field.filter(|f| !f.is_empty()) else {
+        return Ok(NONE);
+    };
+    let i: i64 = field
+        .parse()
+        .map_err(|_| format!("bad {what} index in '{token}'"))?;
+    let resolved = match i {
+        0 => {
+            return Err(format!(
+                "{what} index 0 in '{token}' (OBJ indices start at 1)"
+            ))
+        }
+        i if i > 0 => i - 1,
+        i => count as i64 + i,
+    };
+    if resolved < 0 || resolved >= count as i64 {
+        return Err(format!(
+            "{what} index {i} in '{token}' is out of range (there are {count})"
+        ));
+    }
+    Ok(resolved as u32)
+}
+
+/// Writes `mesh` as OBJ to `path` (atomically). Every corner must have a UV
+/// and a normal.
+pub fn write(path: &Path, mesh: &Mesh) -> Result<()> {
+    super::write_atomically(path, |w| write_to(w, mesh))
+}
+
+/// Writes `mesh` as OBJ text to `w`.
+pub fn write_to(w: &mut impl Write, mesh: &Mesh) -> std::io::Result<()> {
+    let mut f = ryu::Buffer::new();
+    let mut i = itoa::Buffer::new();
+    writeln!(w, "# written by relief {}", env!("CARGO_PKG_VERSION"))?;
+    for p in &mesh.positions {
+        write_numbers(w, &mut f, "v", &p.to_array())?;
+    }
+    for t in &mesh.uvs {
+        write_numbers(w, &mut f, "vt", &t.to_array())?;
+    }
+    for n in &mesh.normals {
+        write_numbers(w, &mut f, "vn", &n.to_array())?;
+    }
+    for tri in &mesh.triangles {
+        w.write_all(b"f")?;
+        for c in tri {
+            w.write_all(b" ")?;
+            w.write_all(i.format(c.position + 1).as_bytes())?;
+            w.write_all(b"/")?;
+            if c.uv != NONE {
+                w.write_all(i.format(c.uv + 1).as_bytes())?;
+            }
+            if c.normal != NONE {
+                w.write_all(b"/")?;
+                w.write_all(i.format(c.normal + 1).as_bytes())?;
+            }
+        }
+        w.write_all(b"\n")?;
+    }
+    Ok(())
+}
+
+fn write_numbers(
+    w: &mut impl Write,
+    f: &mut ryu::Buffer,
+    tag: &str,
+    xs: &[f32],
+) -> std::io::Result<()> {
+    w.write_all(tag.as_bytes())?;
+    for &x in xs {
+        w.write_all(b" ")?;
+        // "-0" reads back the same but looks odd in a text file.
+        let x = if x == 0.0 { 0.0 } else { x };
+        w.write_all(f.format_finite(x).as_bytes())?;
+    }
+    w.write_all(b"\n")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_every_corner_form_and_negative_indices() {
+        let text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 1 1\nvn 0 0 1\n\
+                    f 1/1/1 2/2/1 3/3/1\nf -4/-3 -2/-1 -1/-1\nf 1//1 3//1 4//1\nf 1 2 3\n";
+        let mesh = parse(text).unwrap();
+        assert_eq!(mesh.triangles.len(), 4);
+        assert_eq!(mesh.triangles[1][0], Corner::new(0, 0, NONE));
+        assert_eq!(mesh.triangles[1][2], Corner::new(3, 2, NONE));
+        assert_eq!(mesh.triangles[2][1], Corner::new(2, NONE, 0));
+        assert_eq!(mesh.triangles[3][2], Corner::new(2, NONE, NONE));
+        assert!(mesh.smoothing.is_none());
+    }
+
+    #[test]
+    fn fan_triangulates_polygons_and_keeps_smoothing_groups() {
+        let text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv -1 1 0\nvt 0 0\n\
+                    s 2\nf 1/1 2/1 3/1 4/1 5/1\ns off\nf 1/1 2/1 3/1\ns 0\nf 1/1 3/1 4/1\ns 7\nf 1/1 4/1 5/1\n";
+        let mesh = parse(text).unwrap();
+        let fan: Vec<[u32; 3]> = mesh.triangles[..3]
+            .iter()
+            .map(|t| t.map(|c| c.position))
+            .collect();
+        assert_eq!(fan, vec![[0, 1, 2], [0, 2, 3], [0, 3, 4]]);
+        assert_eq!(mesh.smoothing, Some(vec![2, 2, 2, 0, 0, 7]));
+    }
+
+    #[test]
+    fn errors_name_the_line() {
+        let cases = [
+            ("v 0 0 0\nv 1 0 0\nf 1 2 3\n", 3, "out of range"),
+            ("v 0 0 0\nv 1 0 nan\n", 2, "not a finite number"),
+            ("v 0 0 0\nv 1 0 1.#IND\n", 2, "bad number"),
+            ("v 0 0 0\nv 1 0 0\nv 1 1 0\nf 0 1 2\n", 4, "index 0"),
+            ("v 0 0 0\nv 1 0 0\nf 1 2\n", 3, "at least 3"),
+            ("v 0 0 0\n", 1, "no faces"),
+        ];
+        for (text, line, needle) in cases {
+            let (l, message) = parse(text).unwrap_err();
+            assert_eq!(l, line, "{text}");
+            assert!(message.contains(needle), "{message}");
+        }
+    }
+
+    #[test]
+    fn write_then_read_is_exact() {
+        let text = "v 0.1 -2.5e-8 3\nv 1 0 0\nv 0 1 0\nvt 0.3 0.7\nvn 0 0 1\nf 1/1/1 2/1/1 3/1/1\n";
+        let mesh = parse(text).unwrap();
+        let mut out = Vec::new();
+        write_to(&mut out, &mesh).unwrap();
+        let again = parse(std::str::from_utf8(&out).unwrap()).unwrap();
+        assert_eq!(again.positions, mesh.positions);
+        assert_eq!(again.uvs, mesh.uvs);
+        assert_eq!(again.triangles, mesh.triangles);
+    }
+}

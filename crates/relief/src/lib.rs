@@ -1,0 +1,264 @@
+//! Relief: adaptive displacement mapping of triangle meshes.
+//!
+//! Give it a mesh with UVs and a height map; it subdivides the triangles
+//! only where the map has detail, moves the vertices along their normals and
+//! returns a crack-free mesh. The method is the one of the seed article
+//! ("Displacement Mapping", Rhythm & Hues); the conventions are DESIGN.md's.
+//!
+//! ```text
+//!  mesh ──► prepare ──► edges ──────────────┐
+//!  map ───► derivative ──► refine ──► subdivide ──► displace ──► normals ──► mesh
+//! ```
+//!
+//! [`displace`] runs every stage; each stage is also public
+//! ([`normals::complete`], [`derivative::DerivativeMap`],
+//! [`edges::EdgeTable`], [`refine::refine`], [`subdivide::subdivide`],
+//! [`displace::displace`], [`normals::angle_weighted`]) for people who want
+//! them one by one.
+//!
+//! ```
+//! use relief::{HeightMap, Mesh, Options, Wrap};
+//! use relief::mesh::Corner;
+//! use glam::{Vec2, Vec3};
+//!
+//! // One triangle, UVs over the unit square, and a 16x16 map with a bump.
+//! let mesh = Mesh {
+//!     positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y],
+//!     uvs: vec![Vec2::ZERO, Vec2::X, Vec2::Y],
+//!     normals: vec![Vec3::Z],
+//!     triangles: vec![[Corner::new(0, 0, 0), Corner::new(1, 1, 0), Corner::new(2, 2, 0)]],
+//!     smoothing: None,
+//! };
+//! let texels = (0..256).map(|i| if i == 3 * 16 + 3 { 1.0 } else { 0.5 }).collect();
+//! let map = HeightMap::new(16, 16, texels, Wrap::Clamp).unwrap();
+//! let out = relief::displace(&mesh, &map, &Options { strength: 0.1, ..Options::default() })?;
+//! assert!(out.mesh.triangles.len() > 1);
+//! # Ok::<(), relief::Error>(())
+//! ```
+
+pub mod check;
+pub mod derivative;
+pub mod displace;
+pub mod edges;
+pub mod error;
+pub mod height_map;
+pub mod io;
+pub mod lattice;
+pub mod mesh;
+pub mod midpoint;
+pub mod normals;
+pub mod refine;
+pub mod repair;
+pub mod subdivide;
+
+use std::time::Instant;
+
+pub use displace::Crease;
+pub use error::{Error, Result};
+pub use height_map::{HeightMap, Wrap};
+pub use mesh::Mesh;
+pub use midpoint::MidpointRule;
+
+/// Everything [`displace`] can be told. Defaults follow Blender's Displace
+/// modifier where it has a word for the setting.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Options {
+    /// World distance of one unit of height. Default value: 1.
+    pub strength: f32,
+    /// Height that does not move. Default value: 0.5 (use 0 for maps whose
+    /// zero is black).
+    pub midlevel: f32,
+    /// The seed's split tolerance: a triangle splits while its area in
+    /// texels times the largest derivative (radians) under it exceeds this.
+    /// Default value: 1.
+    pub tolerance: f32,
+    /// Deepest 1-to-4 split below a base triangle, at most 15. Default
+    /// value: 10.
+    pub max_level: u32,
+    /// The run fails rather than make more output triangles than this.
+    /// Default value: 20 000 000.
+    pub max_triangles: u64,
+    /// How crease and corner positions move. Default value: average.
+    pub crease: Crease,
+    /// Where new vertices on smooth edges go. Default value: hermite.
+    pub midpoint: MidpointRule,
+    /// For meshes without normals or smoothing groups: faces meeting at a
+    /// smaller angle than this (degrees) are smooth. Default value: 30.
+    pub crease_angle: f32,
+    /// Texels per unit of height for the derivative map; `None` uses
+    /// DESIGN.md's `strength / texel_size`. Default value: `None`.
+    pub height_scale: Option<f32>,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            strength: 1.0,
+            midlevel: 0.5,
+            tolerance: 1.0,
+            max_level: 10,
+            max_triangles: 20_000_000,
+            crease: Crease::Average,
+            midpoint: MidpointRule::Hermite,
+            crease_angle: 30.0,
+            height_scale: None,
+        }
+    }
+}
+
+impl Options {
+    /// Checks every field's range.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name, message: &str| {
+            Err(Error::Option {
+                name,
+                message: message.into(),
+            })
+        };
+        if !self.strength.is_finite() {
+            return bad("strength", "must be a finite number");
+        }
+        if !self.midlevel.is_finite() {
+            return bad("midlevel", "must be a finite number");
+        }
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return bad("tolerance", "must be a number greater than 0");
+        }
+        if self.max_level > lattice::MAX_LEVEL {
+            return bad("max-level", "must be at most 15");
+        }
+        if self.max_triangles == 0 {
+            return bad("max-triangles", "must be at least 1");
+        }
+        if !(0.0..=180.0).contains(&self.crease_angle) {
+            return bad("crease-angle", "must be between 0 and 180 degrees");
+        }
+        if self.height_scale.is_some_and(|s| !s.is_finite()) {
+            return bad("height-scale", "must be a finite number");
+        }
+        Ok(())
+    }
+}
+
+/// How long one stage took.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stage {
+    pub name: &'static str,
+    pub seconds: f64,
+}
+
+/// The result of [`displace`]: the output mesh and what it took.
+#[derive(Clone, Debug)]
+pub struct Displaced {
+    /// The displaced mesh: shared positions, per-corner UVs and normals.
+    pub mesh: Mesh,
+    pub input_triangles: usize,
+    /// Base triangles dropped because they repeat a position.
+    pub degenerate_removed: usize,
+    /// World length of one texel (DESIGN.md).
+    pub texel_size: f64,
+    /// Texels per unit of height used by the derivative map.
+    pub height_scale: f32,
+    /// The largest value of the derivative map, radians.
+    pub max_derivative: f32,
+    pub stages: Vec<Stage>,
+}
+
+/// Runs the whole pipeline: subdivides `mesh` where `map` has detail and
+/// displaces it. The map's own [`Wrap`] mode applies.
+pub fn displace(mesh: &Mesh, map: &HeightMap, options: &Options) -> Result<Displaced> {
+    options.validate()?;
+    let mut clock = Clock::default();
+    let (base, degenerate_removed) = prepare(mesh, options)?;
+    clock.lap("prepare");
+    let texel_size = derivative::texel_size(&base, map)
+        .ok_or_else(|| Error::mesh("mesh", "the UVs cover no area, so the map cannot be placed"))?;
+    let height_scale = options
+        .height_scale
+        .unwrap_or_else(|| derivative::height_scale(options.strength, texel_size));
+    let der = derivative::DerivativeMap::new(map, height_scale);
+    clock.lap("derivative");
+    let edges = edges::EdgeTable::new(&base);
+    clock.lap("edges");
+    let test = refine::SplitTest::new(
+        &der,
+        options.tolerance as f64,
+        texel_size,
+        options.max_level,
+    );
+    let trees = refine::refine(&base, &test, options.max_triangles)?;
+    clock.lap("refine");
+    let refined = subdivide::subdivide(
+        &base,
+        &edges,
+        &trees,
+        options.midpoint,
+        options.max_triangles,
+    )?;
+    drop(trees);
+    clock.lap("subdivide");
+    let params = displace::Displacement {
+        strength: options.strength,
+        midlevel: options.midlevel,
+        crease: options.crease,
+    };
+    let positions = displace::displace(&refined, map, &params);
+    clock.lap("displace");
+    let normals = normals::angle_weighted(&positions, &refined.triangles, refined.normals.len());
+    clock.lap("normals");
+    let mesh_out = Mesh {
+        positions,
+        uvs: refined.uvs,
+        normals,
+        triangles: refined.triangles,
+        smoothing: None,
+    };
+    Ok(Displaced {
+        mesh: mesh_out,
+        input_triangles: mesh.triangles.len(),
+        degenerate_removed,
+        texel_size,
+        height_scale,
+        max_derivative: der.max(),
+        stages: clock.stages,
+    })
+}
+
+/// The base mesh as the stages need it: no degenerate triangles, valid,
+/// every corner with a unit normal.
+pub fn prepare(mesh: &Mesh, options: &Options) -> Result<(Mesh, usize)> {
+    let mut base = mesh.clone();
+    let removed = base.remove_degenerate();
+    base.validate("mesh")?;
+    for n in &mut base.normals {
+        *n = n.normalize_or_zero();
+    }
+    normals::complete(&mut base, options.crease_angle.to_radians());
+    Ok((base, removed))
+}
+
+/// Times consecutive stages.
+struct Clock {
+    last: Instant,
+    stages: Vec<Stage>,
+}
+
+impl Default for Clock {
+    fn default() -> Self {
+        Clock {
+            last: Instant::now(),
+            stages: Vec::new(),
+        }
+    }
+}
+
+impl Clock {
+    fn lap(&mut self, name: &'static str) {
+        let now = Instant::now();
+        self.stages.push(Stage {
+            name,
+            seconds: (now - self.last).as_secs_f64(),
+        });
+        self.last = now;
+    }
+}

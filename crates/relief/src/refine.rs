@@ -1,0 +1,296 @@
+//! Deciding where to split (the seed's "Determining Triangle Subdivision").
+//!
+//! Input: the base mesh, its derivative map and the split options.
+//! Output: per base triangle a [`Tree`]: the leaves of its 1-to-4 quadtree,
+//! the interior vertices the splits make (each with the edge it splits) and
+//! the split points on each of its three sides. No mesh is built here.
+//!
+//! The test (DESIGN.md's reading of the seed): a triangle splits while
+//! `area * max_der > tolerance`, `area` its 3D area in texels and `max_der`
+//! the largest derivative over the texels it covers, found by scan-converting
+//! it in texture space. The scan is conservative: every texel the triangle
+//! touches counts, so a triangle smaller than a texel still tests the texels
+//! under its corners; wrapping follows the map. The scan stops at the first
+//! texel above `tolerance / area`, which is the seed's "pre-computed
+//! threshold".
+//!
+//! Invariants: the work per base triangle is independent (run in parallel,
+//! results in triangle order); the total number of leaves never exceeds the
+//! cap without the run ending in [`Error::TooManyTriangles`].
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+use glam::Vec2;
+use rayon::prelude::*;
+use rustc_hash::FxHashSet;
+
+use crate::derivative::DerivativeMap;
+use crate::error::{Error, Result};
+use crate::lattice::{self, Key};
+use crate::mesh::Mesh;
+
+/// The refinement of one base triangle.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Tree {
+    /// Leaf triangles, corners in the base triangle's winding.
+    pub leaves: Vec<[Key; 3]>,
+    /// Vertices made inside the triangle: `[vertex, end, end]` of the edge
+    /// each one splits, in creation order (parents before children).
+    pub interior: Vec<[Key; 3]>,
+    /// Per side, the split points' distances from the side's first corner.
+    pub side_points: [Vec<u32>; 3],
+}
+
+/// The seed's split test over a derivative map.
+pub struct SplitTest<'a> {
+    map: &'a DerivativeMap,
+    row_max: Vec<f32>,
+    max: f32,
+    tolerance: f64,
+    /// World area of one texel.
+    texel_area: f64,
+    max_level: u32,
+}
+
+impl<'a> SplitTest<'a> {
+    /// A test with the given `tolerance` (> 0) and deepest level.
+    pub fn new(map: &'a DerivativeMap, tolerance: f64, texel_size: f64, max_level: u32) -> Self {
+        let row_max: Vec<f32> = map
+            .values
+            .chunks_exact(map.width)
+            .map(|r| r.iter().fold(0.0f32, |a, &b| a.max(b)))
+            .collect();
+        let max = row_max.iter().fold(0.0f32, |a, &b| a.max(b));
+        SplitTest {
+            map,
+            row_max,
+            max,
+            tolerance,
+            texel_area: texel_size * texel_size,
+            max_level: max_level.min(lattice::MAX_LEVEL),
+        }
+    }
+
+    /// Whether a triangle with texel-space corners `p` and `area` (in
+    /// texels) splits.
+    pub fn splits(&self, p: [Vec2; 3], area: f64) -> bool {
+        if area * self.max as f64 <= self.tolerance {
+            return false;
+        }
+        self.any_above(p, (self.tolerance / area) as f32)
+    }
+
+    /// True when a texel the triangle touches exceeds `threshold`.
+    fn any_above(&self, p: [Vec2; 3], threshold: f32) -> bool {
+        let (w, h) = (self.map.width as i64, self.map.height as i64);
+        let ymin = p.iter().fold(f32::INFINITY, |a, q| a.min(q.y));
+        let ymax = p.iter().fold(f32::NEG_INFINITY, |a, q| a.max(q.y));
+        let xspan = p.iter().fold(f32::NEG_INFINITY, |a, q| a.max(q.x))
+            - p.iter().fold(f32::INFINITY, |a, q| a.min(q.x));
+        let (j0, j1) = (ymin.floor() as i64, ymax.floor() as i64);
+        if j1 - j0 >= 2 * h || xspan as i64 >= 2 * w {
+            // Covers the map several times over: every texel counts.
+            return self.max > threshold;
+        }
+        for j in j0..=j1 {
+            let Some((x0, x1)) = slab_extent(p, j as f32, (j + 1) as f32) else {
+                continue;
+            };
+            let (i0, i1) = (x0.floor() as i64, x1.floor() as i64);
+            if i1 - i0 + 1 >= w {
+                if self.row_max[self.map.wrap.index(j, self.map.height)] > threshold {
+                    return true;
+                }
+                continue;
+            }
+            if (i0..=i1).any(|i| self.map.get(i, j) > threshold) {
+                return true;
+            }
+        }
+        false
+    }
+}
+
+/// The x extent of triangle `p` within the slab `y0 <= y <= y1`.
+fn slab_extent(p: [Vec2; 3], y0: f32, y1: f32) -> Option<(f32, f32)> {
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    let mut extend = |x: f32| {
+        lo = lo.min(x);
+        hi = hi.max(x);
+    };
+    for k in 0..3 {
+        let (a, b) = (p[k], p[(k + 1) % 3]);
+        if (y0..=y1).contains(&a.y) {
+            extend(a.x);
+        }
+        for yc in [y0, y1] {
+            if (a.y - yc) * (b.y - yc) < 0.0 {
+                extend(a.x + (yc - a.y) / (b.y - a.y) * (b.x - a.x));
+            }
+        }
+    }
+    (lo <= hi).then_some((lo, hi))
+}
+
+/// Counts leaves across threads and stops the run at the cap.
+struct Budget {
+    used: AtomicU64,
+    cap: u64,
+}
+
+impl Budget {
+    fn take(&self, n: u64) -> Result<()> {
+        let before = self.used.fetch_add(n, Ordering::Relaxed);
+        if before + n > self.cap {
+            return Err(Error::TooManyTriangles { limit: self.cap });
+        }
+        Ok(())
+    }
+}
+
+/// Refines every base triangle of `mesh` (in parallel; deterministic).
+pub fn refine(mesh: &Mesh, test: &SplitTest, max_triangles: u64) -> Result<Vec<Tree>> {
+    let budget = Budget {
+        used: AtomicU64::new(0),
+        cap: max_triangles,
+    };
+    let scale = Vec2::new(test.map.width as f32, test.map.height as f32);
+    mesh.triangles
+        .par_iter()
+        .map(|tri| {
+            let [a, b, c] = tri.map(|k| mesh.positions[k.position as usize]);
+            let area = 0.5 * (b - a).cross(c - a).length() as f64 / test.texel_area;
+            let uv = tri.map(|k| mesh.uvs[k.uv as usize] * scale);
+            refine_triangle(test, uv, area, &budget)
+        })
+        .collect()
+}
+
+/// Refines one base triangle with texel-space corners `uv` and `area` in
+/// texels, depth first, children in the order corner 0, 1, 2, centre.
+fn refine_triangle(test: &SplitTest, uv: [Vec2; 3], area: f64, budget: &Budget) -> Result<Tree> {
+    let mut tree = Tree::default();
+    let mut seen: FxHashSet<Key> = FxHashSet::default();
+    let mut stack = vec![(lattice::CORNERS, uv, 0u32)];
+    let mut pending = 0u64;
+    while let Some((k, p, level)) = stack.pop() {
+        let sub_area = area / 4f64.powi(level as i32);
+        if level >= test.max_level || !test.splits(p, sub_area) {
+            tree.leaves.push(k);
+            pending += 1;
+            if pending == 4096 {
+                budget.take(std::mem::take(&mut pending))?;
+            }
+            continue;
+        }
+        let m: [Key; 3] = std::array::from_fn(|i| {
+            let (a, b) = (k[i], k[(i + 1) % 3]);
+            let m = lattice::midpoint(a, b).expect("levels stay above the lattice's resolution");
+            tree.register(&mut seen, m, a, b);
+            m
+        });
+        let q: [Vec2; 3] = std::array::from_fn(|i| (p[i] + p[(i + 1) % 3]) * 0.5);
+        let children = [
+            ([k[0], m[0], m[2]], [p[0], q[0], q[2]]),
+            ([m[0], k[1], m[1]], [q[0], p[1], q[1]]),
+            ([m[2], m[1], k[2]], [q[2], q[1], p[2]]),
+            ([m[0], m[1], m[2]], [q[0], q[1], q[2]]),
+        ];
+        for (ck, cp) in children.into_iter().rev() {
+            stack.push((ck, cp, level + 1));
+        }
+    }
+    budget.take(pending)?;
+    Ok(tree)
+}
+
+impl Tree {
+    /// Records the new vertex `m` splitting edge `a`-`b`.
+    fn register(&mut self, seen: &mut FxHashSet<Key>, m: Key, a: Key, b: Key) {
+        match lattice::side_of(m) {
+            Some((side, t)) => self.side_points[side].push(t),
+            None if seen.insert(m) => self.interior.push([m, a, b]),
+            None => {}
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::height_map::{HeightMap, Wrap};
+
+    /// A 4x4 derivative map, zero but for texel (2, 1).
+    fn spike() -> DerivativeMap {
+        let mut values = vec![0.0; 16];
+        values[4 + 2] = 1.0;
+        let map = HeightMap::new(4, 4, vec![0.0; 16], Wrap::Repeat).unwrap();
+        DerivativeMap {
+            values,
+            ..DerivativeMap::new(&map, 1.0)
+        }
+    }
+
+    #[test]
+    fn splits_only_triangles_that_cover_a_high_texel() {
+        let der = spike();
+        let test = SplitTest::new(&der, 0.5, 1.0, 8);
+        let covers = [
+            Vec2::new(2.2, 1.2),
+            Vec2::new(2.8, 1.3),
+            Vec2::new(2.5, 1.8),
+        ];
+        let misses = [
+            Vec2::new(0.2, 3.2),
+            Vec2::new(0.8, 3.3),
+            Vec2::new(0.5, 3.8),
+        ];
+        assert!(test.splits(covers, 1.0));
+        assert!(
+            !test.splits(covers, 0.4),
+            "area * der = 0.4 is below the tolerance"
+        );
+        assert!(!test.splits(misses, 1.0));
+        // Smaller than a texel, but its corner lies on the high texel.
+        let tiny = [
+            Vec2::new(2.99, 1.99),
+            Vec2::new(3.01, 1.99),
+            Vec2::new(3.0, 2.01),
+        ];
+        assert!(test.splits(tiny, 1.0));
+        // Wrapped: u outside [0, 1] reaches the same texel.
+        let wrapped = covers.map(|p| p + Vec2::new(-4.0, 8.0));
+        assert!(test.splits(wrapped, 1.0));
+    }
+
+    #[test]
+    fn a_uniform_split_makes_a_full_quadtree() {
+        let der = DerivativeMap {
+            values: vec![1.0; 16],
+            ..spike()
+        };
+        let test = SplitTest::new(&der, 1e-9, 1.0, 2);
+        let budget = Budget {
+            used: AtomicU64::new(0),
+            cap: 100,
+        };
+        let uv = [Vec2::ZERO, Vec2::new(4.0, 0.0), Vec2::new(0.0, 4.0)];
+        let tree = refine_triangle(&test, uv, 8.0, &budget).unwrap();
+        assert_eq!(tree.leaves.len(), 16);
+        // 15 vertices in all at level 2: 3 corners, 3 * 3 on the sides, 3 inside.
+        assert_eq!(tree.interior.len(), 3);
+        for side in &tree.side_points {
+            let mut s = side.clone();
+            s.sort();
+            assert_eq!(s, vec![lattice::N / 4, lattice::N / 2, 3 * lattice::N / 4]);
+        }
+        let capped = Budget {
+            used: AtomicU64::new(0),
+            cap: 15,
+        };
+        assert!(matches!(
+            refine_triangle(&test, uv, 8.0, &capped),
+            Err(Error::TooManyTriangles { limit: 15 })
+        ));
+    }
+}

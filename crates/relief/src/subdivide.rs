@@ -1,0 +1,523 @@
+//! Building the refined mesh from the split decisions (the seed's
+//! "Subdividing A Triangle" and "Repairing the Mesh After Subdivision").
+//!
+//! Input: the base mesh (every corner with a UV and a unit normal), its
+//! [`EdgeTable`], one [`Tree`] per base triangle, and the midpoint rule.
+//! Output: a [`Refined`] mesh, not yet displaced.
+//!
+//! Steps, each over flat arrays:
+//! 1. base slots — each base position's distinct UVs and normals;
+//! 2. edge points — each base edge merges the split points its faces put on
+//!    it, so a shared edge is split once, by the edge;
+//! 3. edge vertices — positions (Hermite on smooth edges), and one UV per UV
+//!    class and one normal per normal class (per side of a seam or crease);
+//! 4. per base triangle, in parallel: interior vertices in creation order,
+//!    then every leaf triangulated over the vertices on its sides (repair);
+//! 5. concatenation in base-triangle order, ids given by prefix sums.
+//!
+//! Invariants of the output: positions are shared wherever the base mesh
+//! shares them (so a watertight base stays watertight); each position's UV
+//! and normal slots are contiguous (`uv_first`, `normal_first`); triangles
+//! keep the base winding; nothing depends on the thread count.
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+use rustc_hash::FxHashMap;
+
+use crate::edges::{EdgeKind, EdgeTable};
+use crate::error::{Error, Result};
+use crate::lattice::{self, Key};
+use crate::mesh::{Corner, Mesh};
+use crate::midpoint::{self, Frame, MidpointRule};
+use crate::refine::Tree;
+use crate::repair;
+
+/// A refined, undisplaced mesh whose attribute slots are grouped by
+/// position: position `p` owns UV slots `uv_first[p]..uv_first[p + 1]` and
+/// normal slots `normal_first[p]..normal_first[p + 1]`.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Refined {
+    pub positions: Vec<Vec3>,
+    pub uvs: Vec<Vec2>,
+    pub uv_first: Vec<u32>,
+    /// The base normals, interpolated by the midpoint rule: the directions
+    /// of displacement.
+    pub normals: Vec<Vec3>,
+    pub normal_first: Vec<u32>,
+    pub triangles: Vec<[Corner; 3]>,
+}
+
+/// Builds the refined mesh; fails if it would exceed `max_triangles`.
+pub fn subdivide(
+    mesh: &Mesh,
+    edges: &EdgeTable,
+    trees: &[Tree],
+    rule: MidpointRule,
+    max_triangles: u64,
+) -> Result<Refined> {
+    let base = BaseSlots::new(mesh);
+    let points = edge_points(edges, trees);
+    let edge_verts: Vec<EdgeVertices> = (0..edges.len())
+        .into_par_iter()
+        .map(|e| EdgeVertices::new(mesh, edges, e, &points[e], rule))
+        .collect();
+    let layout = Layout::new(mesh, &base, &edge_verts, trees);
+    let parts: Vec<TrianglePart> = (0..trees.len())
+        .into_par_iter()
+        .map(|t| {
+            TrianglePart::new(
+                mesh,
+                edges,
+                &base,
+                &points,
+                &edge_verts,
+                &layout,
+                t,
+                &trees[t],
+                rule,
+            )
+        })
+        .collect();
+    let total: u64 = parts.iter().map(|p| p.triangles.len() as u64).sum();
+    if total > max_triangles {
+        return Err(Error::TooManyTriangles {
+            limit: max_triangles,
+        });
+    }
+    Ok(assemble(mesh, base, edge_verts, parts))
+}
+
+/// Each base position's distinct UVs and normals (by value), and each base
+/// corner's slot among them.
+struct BaseSlots {
+    uv_first: Vec<u32>,
+    uvs: Vec<Vec2>,
+    normal_first: Vec<u32>,
+    normals: Vec<Vec3>,
+    corner_uv: Vec<[u32; 3]>,
+    corner_normal: Vec<[u32; 3]>,
+}
+
+impl BaseSlots {
+    fn new(mesh: &Mesh) -> Self {
+        let (uv_first, uvs, corner_uv) = distinct_per_position(mesh, |c| mesh.uvs[c.uv as usize]);
+        let (normal_first, normals, corner_normal) =
+            distinct_per_position(mesh, |c| mesh.normals[c.normal as usize]);
+        BaseSlots {
+            uv_first,
+            uvs,
+            normal_first,
+            normals,
+            corner_uv,
+            corner_normal,
+        }
+    }
+}
+
+/// Groups an attribute's distinct values by position: `(first, values,
+/// slot of each corner)`, values in order of first use.
+fn distinct_per_position<T: Copy + PartialEq>(
+    mesh: &Mesh,
+    value: impl Fn(&Corner) -> T,
+) -> (Vec<u32>, Vec<T>, Vec<[u32; 3]>) {
+    let mut lists: Vec<Vec<T>> = vec![Vec::new(); mesh.positions.len()];
+    let local: Vec<[u32; 3]> = mesh
+        .triangles
+        .iter()
+        .map(|tri| {
+            tri.map(|c| {
+                let list = &mut lists[c.position as usize];
+                let v = value(&c);
+                // Exact comparison: equal values mean the same attribute.
+                match list.iter().position(|x| *x == v) {
+                    Some(i) => i as u32,
+                    None => {
+                        list.push(v);
+                        list.len() as u32 - 1
+                    }
+                }
+            })
+        })
+        .collect();
+    let first = prefix_sums(lists.iter().map(|l| l.len() as u32));
+    let corner = mesh
+        .triangles
+        .iter()
+        .zip(&local)
+        .map(|(tri, l)| std::array::from_fn(|k| first[tri[k].position as usize] + l[k]))
+        .collect();
+    (first, lists.into_iter().flatten().collect(), corner)
+}
+
+/// `[0, a, a + b, ...]`: the running sums of `counts`, one more than them.
+fn prefix_sums(counts: impl Iterator<Item = u32>) -> Vec<u32> {
+    let mut out = vec![0u32];
+    let mut sum = 0u32;
+    for c in counts {
+        sum += c;
+        out.push(sum);
+    }
+    out
+}
+
+/// Per base edge, the sorted split points in lattice units from its `lo`
+/// end, merged from all its faces.
+fn edge_points(edges: &EdgeTable, trees: &[Tree]) -> Vec<Vec<u32>> {
+    let mut points: Vec<Vec<u32>> = vec![Vec::new(); edges.len()];
+    for (sides, tree) in edges.sides.iter().zip(trees) {
+        for (side, ts) in sides.iter().zip(&tree.side_points) {
+            let canonical = |t: u32| if side.forward() { t } else { lattice::N - t };
+            points[side.id()].extend(ts.iter().map(|&t| canonical(t)));
+        }
+    }
+    points.par_iter_mut().for_each(|p| {
+        p.sort_unstable();
+        p.dedup();
+    });
+    points
+}
+
+/// The vertices on one base edge: a position each, and `uv_classes` UVs and
+/// `normal_classes` normals each (vertex-major).
+struct EdgeVertices {
+    positions: Vec<Vec3>,
+    uvs: Vec<Vec2>,
+    normals: Vec<Vec3>,
+    uv_classes: usize,
+    normal_classes: usize,
+}
+
+impl EdgeVertices {
+    fn new(mesh: &Mesh, edges: &EdgeTable, e: usize, ts: &[u32], rule: MidpointRule) -> Self {
+        let uv_classes = edges.uv_classes[e] as usize;
+        let normal_classes = edges.normal_classes[e] as usize;
+        let ends = |(t, k): (u32, u8)| {
+            let tri = &mesh.triangles[t as usize];
+            let (a, b) = (tri[k as usize], tri[(k as usize + 1) % 3]);
+            if edges.sides[t as usize][k as usize].forward() {
+                (a, b)
+            } else {
+                (b, a)
+            }
+        };
+        let uv_side = |c: usize| ends(edges.uv_class_sides[edges.uv_class_first[e] as usize + c]);
+        let n_side =
+            |c: usize| ends(edges.normal_class_sides[edges.normal_class_first[e] as usize + c]);
+        let [lo, hi] = edges.ends[e].map(|p| mesh.positions[p as usize]);
+        let positions = if edges.kinds[e] == EdgeKind::Smooth {
+            let (a, b) = n_side(0);
+            let frame = |c: Corner, p| Frame {
+                position: p,
+                normal: mesh.normals[c.normal as usize],
+            };
+            let mid = |x: Frame, y: Frame| midpoint::split(rule, true, x, y);
+            fill_dyadic(ts, frame(a, lo), frame(b, hi), mid)
+                .iter()
+                .map(|f| f.position)
+                .collect()
+        } else {
+            fill_dyadic(ts, lo, hi, |x, y| (x + y) * 0.5)
+        };
+        let mut uvs = vec![Vec2::ZERO; ts.len() * uv_classes];
+        for c in 0..uv_classes {
+            let (a, b) = uv_side(c);
+            let values = fill_dyadic(
+                ts,
+                mesh.uvs[a.uv as usize],
+                mesh.uvs[b.uv as usize],
+                |x, y| (x + y) * 0.5,
+            );
+            values
+                .iter()
+                .enumerate()
+                .for_each(|(i, v)| uvs[i * uv_classes + c] = *v);
+        }
+        let mut normals = vec![Vec3::ZERO; ts.len() * normal_classes];
+        for c in 0..normal_classes {
+            let (a, b) = n_side(c);
+            let (na, nb) = (
+                mesh.normals[a.normal as usize],
+                mesh.normals[b.normal as usize],
+            );
+            let values = fill_dyadic(ts, na, nb, midpoint::mean_normal);
+            values
+                .iter()
+                .enumerate()
+                .for_each(|(i, v)| normals[i * normal_classes + c] = *v);
+        }
+        EdgeVertices {
+            positions,
+            uvs,
+            normals,
+            uv_classes,
+            normal_classes,
+        }
+    }
+}
+
+/// Values at the sorted dyadic points `ts` of `[0, N]`, each the `mid` of
+/// the values at the ends of the interval it halves.
+fn fill_dyadic<T: Copy + Default>(ts: &[u32], lo: T, hi: T, mid: impl Fn(T, T) -> T) -> Vec<T> {
+    fn go<T: Copy>(
+        ts: &[u32],
+        out: &mut [T],
+        a: u32,
+        b: u32,
+        va: T,
+        vb: T,
+        mid: &impl Fn(T, T) -> T,
+    ) {
+        if b - a < 2 {
+            return;
+        }
+        let m = (a + b) / 2;
+        if let Ok(i) = ts.binary_search(&m) {
+            let v = mid(va, vb);
+            out[i] = v;
+            go(ts, out, a, m, va, v, mid);
+            go(ts, out, m, b, v, vb, mid);
+        }
+    }
+    let mut out = vec![T::default(); ts.len()];
+    go(ts, &mut out, 0, lattice::N, lo, hi, &mid);
+    out
+}
+
+/// Where each kind of vertex and slot starts in the output arrays.
+struct Layout {
+    /// Per edge, its first vertex's position id, UV slot and normal slot.
+    edge_position: Vec<u32>,
+    edge_uv: Vec<u32>,
+    edge_normal: Vec<u32>,
+    /// Per base triangle, its first interior vertex's position, UV slot and
+    /// normal slot (interior vertices have one of each).
+    tri_position: Vec<u32>,
+    tri_uv: Vec<u32>,
+    tri_normal: Vec<u32>,
+}
+
+impl Layout {
+    fn new(mesh: &Mesh, base: &BaseSlots, edges: &[EdgeVertices], trees: &[Tree]) -> Self {
+        let offset = |start: usize, v: Vec<u32>| {
+            v.into_iter()
+                .map(|x| x + start as u32)
+                .collect::<Vec<u32>>()
+        };
+        let edge_position = offset(
+            mesh.positions.len(),
+            prefix_sums(edges.iter().map(|e| e.positions.len() as u32)),
+        );
+        let edge_uv = offset(
+            base.uvs.len(),
+            prefix_sums(edges.iter().map(|e| e.uvs.len() as u32)),
+        );
+        let edge_normal = offset(
+            base.normals.len(),
+            prefix_sums(edges.iter().map(|e| e.normals.len() as u32)),
+        );
+        let interior = prefix_sums(trees.iter().map(|t| t.interior.len() as u32));
+        Layout {
+            tri_position: offset(*edge_position.last().unwrap() as usize, interior.clone()),
+            tri_uv: offset(*edge_uv.last().unwrap() as usize, interior.clone()),
+            tri_normal: offset(*edge_normal.last().unwrap() as usize, interior),
+            edge_position,
+            edge_uv,
+            edge_normal,
+        }
+    }
+}
+
+/// A vertex as one base triangle sees it: its output ids and attributes.
+#[derive(Clone, Copy)]
+struct Vertex {
+    corner: Corner,
+    frame: Frame,
+    uv: Vec2,
+}
+
+/// What one base triangle contributes: its interior vertices (in creation
+/// order) and its output triangles.
+struct TrianglePart {
+    interior: Vec<Vertex>,
+    triangles: Vec<[Corner; 3]>,
+}
+
+impl TrianglePart {
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        mesh: &Mesh,
+        edges: &EdgeTable,
+        base: &BaseSlots,
+        points: &[Vec<u32>],
+        edge_verts: &[EdgeVertices],
+        layout: &Layout,
+        t: usize,
+        tree: &Tree,
+        rule: MidpointRule,
+    ) -> Self {
+        let mut local = Local::default();
+        for (k, &key) in lattice::CORNERS.iter().enumerate() {
+            let c = mesh.triangles[t][k];
+            let corner = Corner::new(c.position, base.corner_uv[t][k], base.corner_normal[t][k]);
+            let frame = Frame {
+                position: mesh.positions[c.position as usize],
+                normal: mesh.normals[c.normal as usize],
+            };
+            local.add(
+                key,
+                Vertex {
+                    corner,
+                    frame,
+                    uv: mesh.uvs[c.uv as usize],
+                },
+            );
+        }
+        for k in 0..3 {
+            let side = edges.sides[t][k];
+            let e = side.id();
+            let ev = &edge_verts[e];
+            let (uc, nc) = (
+                edges.uv_class[t][k] as usize,
+                edges.normal_class[t][k] as usize,
+            );
+            for (i, &c) in points[e].iter().enumerate() {
+                let s = if side.forward() { c } else { lattice::N - c };
+                let corner = Corner::new(
+                    layout.edge_position[e] + i as u32,
+                    layout.edge_uv[e] + (i * ev.uv_classes + uc) as u32,
+                    layout.edge_normal[e] + (i * ev.normal_classes + nc) as u32,
+                );
+                let frame = Frame {
+                    position: ev.positions[i],
+                    normal: ev.normals[i * ev.normal_classes + nc],
+                };
+                let uv = ev.uvs[i * ev.uv_classes + uc];
+                local.add(lattice::on_side(k, s), Vertex { corner, frame, uv });
+            }
+        }
+        let first_interior = local.verts.len();
+        for (l, &[m, a, b]) in tree.interior.iter().enumerate() {
+            let (va, vb) = (local.get(a), local.get(b));
+            let l = l as u32;
+            let corner = Corner::new(
+                layout.tri_position[t] + l,
+                layout.tri_uv[t] + l,
+                layout.tri_normal[t] + l,
+            );
+            let frame = midpoint::split(rule, true, va.frame, vb.frame);
+            local.add(
+                m,
+                Vertex {
+                    corner,
+                    frame,
+                    uv: (va.uv + vb.uv) * 0.5,
+                },
+            );
+        }
+        let triangles = triangulate_leaves(&tree.leaves, &local);
+        TrianglePart {
+            interior: local.verts.split_off(first_interior),
+            triangles,
+        }
+    }
+}
+
+/// The vertices one base triangle knows, found by lattice key.
+#[derive(Default)]
+struct Local {
+    index: FxHashMap<Key, u32>,
+    verts: Vec<Vertex>,
+}
+
+impl Local {
+    fn add(&mut self, key: Key, v: Vertex) {
+        self.index.insert(key, self.verts.len() as u32);
+        self.verts.push(v);
+    }
+
+    fn get(&self, key: Key) -> Vertex {
+        self.verts[self.index[&key] as usize]
+    }
+}
+
+/// Every leaf triangulated over the vertices on its sides.
+fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local) -> Vec<[Corner; 3]> {
+    let mut out = Vec::with_capacity(leaves.len());
+    let mut keys: Vec<[Key; 3]> = Vec::new();
+    let mut chains: [Vec<Key>; 3] = Default::default();
+    for leaf in leaves {
+        for (k, chain) in chains.iter_mut().enumerate() {
+            chain.clear();
+            side_chain(leaf[k], leaf[(k + 1) % 3], &local.index, chain);
+        }
+        keys.clear();
+        repair::triangulate([&chains[0], &chains[1], &chains[2]], &mut keys);
+        out.extend(keys.iter().map(|t| t.map(|k| local.get(k).corner)));
+    }
+    out
+}
+
+/// The vertices on the segment `a`-`b`, ends included, in order. Vertices
+/// on a lattice segment are found by halving, since all splits are dyadic.
+fn side_chain(a: Key, b: Key, index: &FxHashMap<Key, u32>, out: &mut Vec<Key>) {
+    fn inner(a: Key, b: Key, index: &FxHashMap<Key, u32>, out: &mut Vec<Key>) {
+        if let Some(m) = lattice::midpoint(a, b).filter(|m| index.contains_key(m)) {
+            inner(a, m, index, out);
+            out.push(m);
+            inner(m, b, index, out);
+        }
+    }
+    out.push(a);
+    inner(a, b, index, out);
+    out.push(b);
+}
+
+/// Concatenates base, edge and interior vertices and all triangles.
+fn assemble(
+    mesh: &Mesh,
+    base: BaseSlots,
+    edge_verts: Vec<EdgeVertices>,
+    parts: Vec<TrianglePart>,
+) -> Refined {
+    let mut positions = mesh.positions.clone();
+    let mut uvs = base.uvs;
+    let mut normals = base.normals;
+    let mut uv_counts: Vec<u32> = base.uv_first.windows(2).map(|w| w[1] - w[0]).collect();
+    let mut normal_counts: Vec<u32> = base.normal_first.windows(2).map(|w| w[1] - w[0]).collect();
+    for ev in &edge_verts {
+        positions.extend_from_slice(&ev.positions);
+        uvs.extend_from_slice(&ev.uvs);
+        normals.extend_from_slice(&ev.normals);
+        uv_counts.extend(std::iter::repeat_n(
+            ev.uv_classes as u32,
+            ev.positions.len(),
+        ));
+        normal_counts.extend(std::iter::repeat_n(
+            ev.normal_classes as u32,
+            ev.positions.len(),
+        ));
+    }
+    let interior: usize = parts.iter().map(|p| p.interior.len()).sum();
+    positions.extend(
+        parts
+            .iter()
+            .flat_map(|p| p.interior.iter().map(|v| v.frame.position)),
+    );
+    uvs.extend(parts.iter().flat_map(|p| p.interior.iter().map(|v| v.uv)));
+    normals.extend(
+        parts
+            .iter()
+            .flat_map(|p| p.interior.iter().map(|v| v.frame.normal)),
+    );
+    uv_counts.extend(std::iter::repeat_n(1, interior));
+    normal_counts.extend(std::iter::repeat_n(1, interior));
+    let triangles = parts.into_iter().flat_map(|p| p.triangles).collect();
+    Refined {
+        positions,
+        uvs,
+        uv_first: prefix_sums(uv_counts.into_iter()),
+        normals,
+        normal_first: prefix_sums(normal_counts.into_iter()),
+        triangles,
+    }
+}
