@@ -88,7 +88,7 @@ fn is_degenerate(positions: &[Vec3], t: &[u32; 3]) -> bool {
         .length_squared()
         .max((c - a).length_squared())
         .max((c - b).length_squared());
-    !(cross > scale * 1e-7)
+    cross.is_nan() || cross <= scale * 1e-7
 }
 
 /// Vertices of boundary edges lying strictly inside another boundary edge

@@ -143,25 +143,18 @@ pub fn texel_derivative(map: &HeightMap, i: i64, j: i64, scale: f32) -> f32 {
     largest_angle(&normals)
 }
 
-/// The largest angle between any two of `normals` (unit vectors). The pair
-/// is chosen by the smallest dot product; the angle is then taken with
-/// `atan2(|a x b|, a . b)`, which, unlike `acos`, stays exact for small
-/// angles.
+/// The largest angle between any two of `normals` (unit vectors). Pairs
+/// are compared by chord length `|a - b|`, which grows with the angle over
+/// all of [0, pi] and, unlike a dot product near 1, keeps its precision for
+/// the tiny angles of gentle maps; the angle is `2 asin(|a - b| / 2)`.
 fn largest_angle(normals: &[Vec3; 8]) -> f32 {
-    let mut best = (1.0f32, 0, 0);
+    let mut chord2 = 0.0f32;
     for a in 0..8 {
         for b in a + 1..8 {
-            let d = normals[a].dot(normals[b]);
-            if d < best.0 {
-                best = (d, a, b);
-            }
+            chord2 = chord2.max((normals[a] - normals[b]).length_squared());
         }
     }
-    let (d, a, b) = best;
-    if a == b {
-        return 0.0;
-    }
-    normals[a].cross(normals[b]).length().atan2(d)
+    2.0 * (chord2.sqrt() * 0.5).min(1.0).asin()
 }
 
 /// The mesh's mean world length of one texel: sqrt(3D area / UV area),

@@ -130,15 +130,12 @@ fn decode_image(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
         path: path.to_path_buf(),
         message,
     };
-    let reader = image::ImageReader::open(path).map_err(|e| Error::io(path, e))?;
-    let reader = reader
-        .with_guessed_format()
-        .map_err(|e| Error::io(path, e))?;
-    if reader.format().is_none() {
-        return Err(fail(
-            "not an image in a format Relief reads (PNG, JPEG, TIFF, EXR)".into(),
-        ));
-    }
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    // Told by content, not by name: a misnamed file still reads, and a
+    // file that is no image says so.
+    let format = image::guess_format(&bytes)
+        .map_err(|_| fail("not an image in a format Relief reads (PNG, JPEG, TIFF, EXR)".into()))?;
+    let reader = image::ImageReader::with_format(std::io::Cursor::new(bytes), format);
     let image = reader
         .decode()
         .map_err(|e| fail(format!("cannot decode the image: {e}")))?;

@@ -1,0 +1,386 @@
+//! Flags, commands and the end-of-run summary.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use relief::{Crease, HeightMap, MidpointRule, Options, Wrap};
+
+/// Adaptive displacement mapping: subdivide a mesh only where its height map
+/// has detail, displace it along its normals, write a crack-free mesh.
+///
+/// With no command, runs the bundled example (examples/ in the repository).
+#[derive(Parser, Debug)]
+#[command(name = "relief", version, about, long_about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    /// Worker threads (default: one per core). The output does not depend on it.
+    #[arg(long, global = true, value_name = "N")]
+    threads: Option<usize>,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Subdivide and displace MESH by a height map.
+    Displace(DisplaceArgs),
+    /// Write the seed's derivative map of a height map as an image.
+    Derivative(DerivativeArgs),
+}
+
+#[derive(Args, Debug)]
+struct DisplaceArgs {
+    /// Input mesh (.obj) with UVs.
+    mesh: PathBuf,
+    /// Height map: PNG (8/16-bit), JPEG, TIFF (8/16-bit) or OpenEXR.
+    #[arg(long, value_name = "MAP")]
+    map: PathBuf,
+    /// Output mesh (.obj).
+    #[arg(short, long, value_name = "OUT")]
+    output: PathBuf,
+    #[command(flatten)]
+    settings: Settings,
+    /// Write a JSON report of the run (counts, seconds per stage, settings).
+    #[arg(long, value_name = "REPORT.json")]
+    report: Option<PathBuf>,
+    /// Print nothing but errors.
+    #[arg(short, long)]
+    quiet: bool,
+}
+
+/// The settings shared by `displace` and the bundled example.
+#[derive(Args, Debug, Clone)]
+struct Settings {
+    /// World distance of one unit of height (Blender's Strength).
+    #[arg(
+        long,
+        default_value_t = 1.0,
+        value_name = "S",
+        allow_negative_numbers = true
+    )]
+    strength: f32,
+    /// Height that stays put (Blender's Midlevel); 0 for maps whose zero is black.
+    #[arg(
+        long,
+        default_value_t = 0.5,
+        value_name = "M",
+        allow_negative_numbers = true
+    )]
+    midlevel: f32,
+    /// Split while area (in texels) * largest derivative (radians) exceeds this.
+    #[arg(
+        long,
+        default_value_t = 1.0,
+        value_name = "T",
+        allow_negative_numbers = true
+    )]
+    tolerance: f32,
+    /// Deepest 1-to-4 split below a base triangle (0..=15).
+    #[arg(long, default_value_t = 10, value_name = "N")]
+    max_level: u32,
+    /// Fail rather than make more output triangles than this.
+    #[arg(long, default_value_t = 20_000_000, value_name = "N")]
+    max_triangles: u64,
+    /// How UVs outside [0,1] sample the map.
+    #[arg(long, value_enum, default_value_t = WrapArg::Repeat, value_name = "W")]
+    wrap: WrapArg,
+    /// How positions with several normals (creases, corners) move.
+    #[arg(long, value_enum, default_value_t = CreaseArg::Average, value_name = "C")]
+    crease: CreaseArg,
+    /// Where new vertices on smooth edges go.
+    #[arg(long, value_enum, default_value_t = MidpointArg::Hermite, value_name = "R")]
+    midpoint: MidpointArg,
+    /// For meshes without normals or smoothing groups: faces meeting at less
+    /// than this many degrees are smooth.
+    #[arg(long, default_value_t = 30.0, value_name = "DEG")]
+    crease_angle: f32,
+}
+
+#[derive(Args, Debug)]
+struct DerivativeArgs {
+    /// Height map to differentiate.
+    map: PathBuf,
+    /// Output image: .png/.tif (16-bit, white = the largest value) or .exr (radians).
+    #[arg(short, long, value_name = "DER")]
+    output: PathBuf,
+    /// Mesh whose texel size sets the height scale (default: the map spans a unit square).
+    #[arg(long, value_name = "MESH")]
+    mesh: Option<PathBuf>,
+    /// World distance of one unit of height.
+    #[arg(
+        long,
+        default_value_t = 1.0,
+        value_name = "S",
+        allow_negative_numbers = true
+    )]
+    strength: f32,
+    /// How the border's neighbours are found.
+    #[arg(long, value_enum, default_value_t = WrapArg::Repeat, value_name = "W")]
+    wrap: WrapArg,
+    /// Print nothing but errors.
+    #[arg(short, long)]
+    quiet: bool,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum WrapArg {
+    Repeat,
+    Clamp,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum CreaseArg {
+    /// Along the normalised sum of their normals.
+    Average,
+    /// Not at all.
+    None,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum MidpointArg {
+    /// The seed's Hermite curve from endpoint positions and normals.
+    Hermite,
+    /// The straight midpoint.
+    Linear,
+}
+
+impl WrapArg {
+    fn wrap(self) -> Wrap {
+        match self {
+            WrapArg::Repeat => Wrap::Repeat,
+            WrapArg::Clamp => Wrap::Clamp,
+        }
+    }
+    fn name(self) -> &'static str {
+        match self {
+            WrapArg::Repeat => "repeat",
+            WrapArg::Clamp => "clamp",
+        }
+    }
+}
+
+impl Settings {
+    fn options(&self) -> Options {
+        Options {
+            strength: self.strength,
+            midlevel: self.midlevel,
+            tolerance: self.tolerance,
+            max_level: self.max_level,
+            max_triangles: self.max_triangles,
+            crease: match self.crease {
+                CreaseArg::Average => Crease::Average,
+                CreaseArg::None => Crease::None,
+            },
+            midpoint: match self.midpoint {
+                MidpointArg::Hermite => MidpointRule::Hermite,
+                MidpointArg::Linear => MidpointRule::Linear,
+            },
+            crease_angle: self.crease_angle,
+            height_scale: None,
+        }
+    }
+
+    fn json(&self) -> serde_json::Value {
+        serde_json::json!({
+            "strength": self.strength,
+            "midlevel": self.midlevel,
+            "tolerance": self.tolerance,
+            "max_level": self.max_level,
+            "max_triangles": self.max_triangles,
+            "wrap": self.wrap.name(),
+            "crease": format!("{:?}", self.crease).to_lowercase(),
+            "midpoint": format!("{:?}", self.midpoint).to_lowercase(),
+            "crease_angle": self.crease_angle,
+        })
+    }
+}
+
+/// Parses the command line and runs it.
+pub fn run() -> Result<()> {
+    let cli = Cli::parse();
+    if let Some(n) = cli.threads {
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .context("cannot start the worker threads")?;
+    }
+    match cli.command {
+        Some(Command::Displace(args)) => displace(&args),
+        Some(Command::Derivative(args)) => derivative(&args),
+        None => example(),
+    }
+}
+
+/// The bundled example: the public-domain Spot cow and a CC0 brick map.
+fn example() -> Result<()> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
+    let output = root.join("../out/spot_bricks.obj");
+    std::fs::create_dir_all(output.parent().unwrap()).context("cannot create the out/ folder")?;
+    let args = DisplaceArgs {
+        mesh: root.join("spot_quadrangulated.obj"),
+        map: root.join("bricks.png"),
+        output: output.clone(),
+        settings: Settings::parse_example(),
+        report: None,
+        quiet: false,
+    };
+    displace(&args)?;
+    println!(
+        "wrote the bundled example to {}",
+        output.canonicalize().unwrap_or(output).display()
+    );
+    Ok(())
+}
+
+impl Settings {
+    /// The example's settings: the defaults, with a strength that suits the
+    /// cow's size.
+    fn parse_example() -> Settings {
+        #[derive(Parser)]
+        struct Only {
+            #[command(flatten)]
+            settings: Settings,
+        }
+        let mut s = Only::parse_from(["relief"]).settings;
+        s.strength = 0.02;
+        s
+    }
+}
+
+fn displace(args: &DisplaceArgs) -> Result<()> {
+    refuse_overwriting_inputs(&args.output, &[&args.mesh, &args.map])?;
+    let options = args.settings.options();
+    options.validate()?;
+    let started = Instant::now();
+    let mesh = read_mesh(&args.mesh)?;
+    let load_mesh = started.elapsed().as_secs_f64();
+    let map = HeightMap::load(&args.map, args.settings.wrap.wrap())?;
+    let load_map = started.elapsed().as_secs_f64() - load_mesh;
+    let done =
+        relief::displace(&mesh, &map, &options).map_err(|e| with_mesh_name(e, &args.mesh))?;
+    let write_started = Instant::now();
+    write_mesh(&args.output, &done.mesh)?;
+    let write = write_started.elapsed().as_secs_f64();
+    let mut stages = vec![("read mesh", load_mesh), ("read map", load_map)];
+    stages.extend(done.stages.iter().map(|s| (s.name, s.seconds)));
+    stages.push(("write", write));
+    let total = started.elapsed().as_secs_f64();
+    let report = serde_json::json!({
+        "input": args.mesh.display().to_string(),
+        "map": args.map.display().to_string(),
+        "output": args.output.display().to_string(),
+        "input_triangles": done.input_triangles,
+        "degenerate_triangles_removed": done.degenerate_removed,
+        "output_triangles": done.mesh.triangles.len(),
+        "output_vertices": done.mesh.positions.len(),
+        "map_size": [map.width, map.height],
+        "texel_size": done.texel_size,
+        "height_scale": done.height_scale,
+        "max_derivative": done.max_derivative,
+        "seconds": total,
+        "stages": stages.iter().map(|(n, s)| (n.to_string(), serde_json::json!(s))).collect::<serde_json::Map<_, _>>(),
+        "settings": args.settings.json(),
+    });
+    if let Some(path) = &args.report {
+        let text = serde_json::to_string_pretty(&report)? + "\n";
+        relief::io::write_atomically(path, |w| std::io::Write::write_all(w, text.as_bytes()))?;
+    }
+    if !args.quiet {
+        print_summary(&done, &stages, total);
+    }
+    Ok(())
+}
+
+fn print_summary(done: &relief::Displaced, stages: &[(&str, f64)], total: f64) {
+    println!(
+        "{} triangles in, {} triangles and {} vertices out ({:.1}x) in {:.3} s",
+        done.input_triangles,
+        done.mesh.triangles.len(),
+        done.mesh.positions.len(),
+        done.mesh.triangles.len() as f64 / done.input_triangles.max(1) as f64,
+        total
+    );
+    let line: Vec<String> = stages.iter().map(|(n, s)| format!("{n} {s:.3}")).collect();
+    println!("stages (s): {}", line.join(", "));
+}
+
+fn derivative(args: &DerivativeArgs) -> Result<()> {
+    if !args.strength.is_finite() {
+        bail!("invalid strength: must be a finite number");
+    }
+    refuse_overwriting_inputs(&args.output, &[&args.map])?;
+    let map = HeightMap::load(&args.map, args.wrap.wrap())?;
+    let texel_size = match &args.mesh {
+        Some(path) => {
+            let mesh = read_mesh(path)?;
+            mesh.validate(&path.display().to_string())?;
+            relief::derivative::texel_size(&mesh, &map)
+                .with_context(|| format!("{}: the UVs cover no area", path.display()))?
+        }
+        None => 1.0 / ((map.width * map.height) as f64).sqrt(),
+    };
+    let scale = relief::derivative::height_scale(args.strength, texel_size);
+    let der = relief::derivative::DerivativeMap::new(&map, scale);
+    der.save(&args.output)?;
+    if !args.quiet {
+        println!(
+            "wrote {} ({}x{}, largest derivative {:.4} rad, height scale {:.4} texels per unit)",
+            args.output.display(),
+            der.width,
+            der.height,
+            der.max(),
+            scale
+        );
+    }
+    Ok(())
+}
+
+/// Reads a mesh, its format told by the extension.
+fn read_mesh(path: &Path) -> Result<relief::Mesh> {
+    match relief::io::extension(path).as_str() {
+        "obj" => Ok(relief::io::obj::read(path)?),
+        other => bail!(
+            "{}: unsupported mesh format '.{other}' (Relief reads .obj)",
+            path.display()
+        ),
+    }
+}
+
+/// Writes a mesh, its format told by the extension.
+fn write_mesh(path: &Path, mesh: &relief::Mesh) -> Result<()> {
+    match relief::io::extension(path).as_str() {
+        "obj" => Ok(relief::io::obj::write(path, mesh)?),
+        other => bail!(
+            "{}: unsupported output format '.{other}' (Relief writes .obj)",
+            path.display()
+        ),
+    }
+}
+
+/// Library errors about "mesh" name the input file instead.
+fn with_mesh_name(e: relief::Error, path: &Path) -> anyhow::Error {
+    match e {
+        relief::Error::Mesh { what, message } if what == "mesh" => {
+            anyhow::anyhow!("{}: {message}", path.display())
+        }
+        other => other.into(),
+    }
+}
+
+/// An output that names an input would destroy it: refuse.
+fn refuse_overwriting_inputs(output: &Path, inputs: &[&Path]) -> Result<()> {
+    for input in inputs {
+        let same = match (output.canonicalize(), input.canonicalize()) {
+            (Ok(a), Ok(b)) => a == b,
+            _ => false,
+        };
+        if same {
+            bail!(
+                "{}: the output would overwrite an input file",
+                output.display()
+            );
+        }
+    }
+    Ok(())
+}

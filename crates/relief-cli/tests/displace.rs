@@ -1,0 +1,282 @@
+//! The `relief` binary on generated analytic cases (made by
+//! `../shared/eval/gen_cases.py --res 128`, committed under tests/data) and
+//! on real meshes: the invariants hold, the displacement follows DESIGN.md's
+//! formula, and the output does not depend on the thread count.
+
+mod common;
+
+use common::*;
+use glam::Vec2;
+use relief::{HeightMap, Wrap};
+
+#[test]
+fn plane_refines_where_the_map_has_detail_and_displaces_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("plane.obj");
+    let mesh = displace_case("plane_bumps", &out, &[]);
+    assert_sound(&mesh, false);
+    assert!(
+        mesh.triangles.len() > 4 * 128,
+        "refined: {}",
+        mesh.triangles.len()
+    );
+    // Every vertex sits at z = S (h(uv) - M) over its (x, y) = uv.
+    let map = HeightMap::load(&data("cases/plane_bumps/map.png"), Wrap::Repeat).unwrap();
+    for tri in &mesh.triangles {
+        for c in tri {
+            let p = mesh.positions[c.position as usize];
+            let h = map.sample(Vec2::new(p.x, p.y));
+            assert!((p.z - 0.1 * (h - 0.5)).abs() < 1e-6, "{p} vs {h}");
+            assert!((mesh.uvs[c.uv as usize] - Vec2::new(p.x, p.y)).length() < 1e-6);
+        }
+    }
+}
+
+#[test]
+fn a_smaller_tolerance_refines_more() {
+    let dir = tempfile::tempdir().unwrap();
+    let coarse = displace_case(
+        "plane_bumps",
+        &dir.path().join("a.obj"),
+        &["--tolerance", "4"],
+    );
+    let fine = displace_case(
+        "plane_bumps",
+        &dir.path().join("b.obj"),
+        &["--tolerance", "0.25"],
+    );
+    assert!(fine.triangles.len() > 2 * coarse.triangles.len());
+    let capped = displace_case(
+        "plane_bumps",
+        &dir.path().join("c.obj"),
+        &["--tolerance", "0.25", "--max-level", "1"],
+    );
+    assert!(capped.triangles.len() <= 128 * 4);
+}
+
+#[test]
+fn closed_cases_stay_watertight_across_seams_and_poles() {
+    let dir = tempfile::tempdir().unwrap();
+    for case in ["sphere_bumps", "torus_noise"] {
+        for midpoint in ["hermite", "linear"] {
+            let mesh = displace_case(case, &dir.path().join("o.obj"), &["--midpoint", midpoint]);
+            assert!(
+                mesh.triangles.len() > 1300,
+                "{case}: {}",
+                mesh.triangles.len()
+            );
+            assert_sound(&mesh, true);
+        }
+    }
+}
+
+#[test]
+fn cube_creases_stay_closed_whether_averaged_or_fixed() {
+    let dir = tempfile::tempdir().unwrap();
+    for crease in ["average", "none"] {
+        let mesh = displace_case(
+            "cube_bricks",
+            &dir.path().join("o.obj"),
+            &["--crease", crease, "--tolerance", "0.5"],
+        );
+        assert!(mesh.triangles.len() > 48 * 4);
+        assert_sound(&mesh, true);
+        // Output normals split at the creases: the 8 corners have 3 each.
+        assert!(mesh.normals.len() > mesh.positions.len());
+    }
+}
+
+#[test]
+fn hermite_midpoints_bulge_the_sphere_outwards() {
+    // Barely displaced (strength 1e-6), the fully refined sphere's vertices lie on the unit
+    // sphere far better with Hermite midpoints than with linear ones.
+    let dir = tempfile::tempdir().unwrap();
+    let worst = |midpoint: &str| {
+        let case = data("cases/sphere_bumps");
+        let out = dir.path().join(format!("{midpoint}.obj"));
+        let map = case.join("map.png").display().to_string();
+        let base = case.join("base.obj").display().to_string();
+        let args = [
+            "displace",
+            &base,
+            "--map",
+            &map,
+            "-o",
+            out.to_str().unwrap(),
+            "-q",
+            "--strength",
+            "1e-6",
+        ];
+        relief_ok(args.iter().chain(&[
+            "--midpoint",
+            midpoint,
+            "--max-level",
+            "3",
+            "--tolerance",
+            "1e-20",
+        ]));
+        let mesh = relief::io::obj::read(&out).unwrap();
+        mesh.positions
+            .iter()
+            .map(|p| (1.0 - p.length()).abs())
+            .fold(0.0f32, f32::max)
+    };
+    let (hermite, linear) = (worst("hermite"), worst("linear"));
+    assert!(hermite < linear / 10.0, "hermite {hermite} linear {linear}");
+}
+
+#[test]
+fn output_bytes_do_not_depend_on_the_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |threads: &str| {
+        let out = dir.path().join(format!("t{threads}.obj"));
+        let mesh = example("spot_quadrangulated.obj").display().to_string();
+        let map = example("bricks.png").display().to_string();
+        let args = [
+            "--threads",
+            threads,
+            "displace",
+            &mesh,
+            "--map",
+            &map,
+            "-o",
+            out.to_str().unwrap(),
+            "--strength",
+            "0.02",
+            "-q",
+        ];
+        relief_ok(args);
+        std::fs::read(out).unwrap()
+    };
+    let one = run("1");
+    assert!(one.len() > 100_000);
+    assert!(one == run("2"), "outputs differ between 1 and 2 threads");
+}
+
+#[test]
+fn real_meshes_come_out_sound() {
+    let dir = tempfile::tempdir().unwrap();
+    // Spot (quads, no normals: crease angle) and Bob (triangles, normals, groups).
+    let cases = [
+        (
+            example("spot_quadrangulated.obj"),
+            example("bricks.png"),
+            true,
+        ),
+        (data("bob/bob_tri.obj"), data("gravel.png"), true),
+    ];
+    for (mesh, map, closed) in cases {
+        let out = dir.path().join("real.obj");
+        let args = [
+            "displace",
+            mesh.to_str().unwrap(),
+            "--map",
+            map.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ];
+        relief_ok(args.iter().chain(&["--strength", "0.01", "-q"]));
+        let result = relief::io::obj::read(&out).unwrap();
+        assert_sound(&result, closed);
+    }
+}
+
+#[test]
+fn report_json_has_the_counts_stages_and_settings() {
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("r.json");
+    let mesh = displace_case(
+        "plane_bumps",
+        &dir.path().join("o.obj"),
+        &["--report", report.to_str().unwrap()],
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    assert_eq!(json["input_triangles"], 128);
+    assert_eq!(json["output_triangles"], mesh.triangles.len());
+    assert_eq!(json["output_vertices"], mesh.positions.len());
+    assert!(json["seconds"].as_f64().unwrap() > 0.0);
+    for stage in [
+        "derivative",
+        "refine",
+        "subdivide",
+        "displace",
+        "normals",
+        "write",
+    ] {
+        assert!(json["stages"][stage].is_number(), "{stage}");
+    }
+    assert_eq!(json["settings"]["tolerance"], 1.0);
+    assert_eq!(json["settings"]["midpoint"], "hermite");
+}
+
+#[test]
+fn the_summary_gives_counts_and_stage_times() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = data("cases/plane_bumps");
+    let out = dir.path().join("o.obj");
+    let (base, map) = (case.join("base.obj"), case.join("map.png"));
+    let args = [
+        "displace",
+        base.to_str().unwrap(),
+        "--map",
+        map.to_str().unwrap(),
+    ];
+    let run = relief_ok(args.iter().chain(&["-o", out.to_str().unwrap()]));
+    let text = String::from_utf8_lossy(&run.stdout);
+    assert!(text.contains("128 triangles in"), "{text}");
+    assert!(text.contains("stages (s): read mesh"), "{text}");
+    let quiet = relief_ok(args.iter().chain(&["-o", out.to_str().unwrap(), "-q"]));
+    assert!(quiet.stdout.is_empty());
+}
+
+#[test]
+fn derivative_command_writes_an_image_of_the_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("der.png");
+    let map = data("cases/plane_bumps/map.png");
+    let mesh = data("cases/plane_bumps/base.obj");
+    let run = relief_ok([
+        "derivative",
+        map.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--mesh",
+        mesh.to_str().unwrap(),
+        "--strength",
+        "0.1",
+    ]);
+    assert!(String::from_utf8_lossy(&run.stdout).contains("largest derivative"));
+    let der = HeightMap::load(&out, Wrap::Repeat).unwrap();
+    assert_eq!((der.width, der.height), (128, 128));
+    // Bumps on a flat field: the flat texels are 0, the largest is white.
+    assert!(der.texels.contains(&0.0));
+    assert!(der.texels.contains(&1.0));
+    let exr = dir.path().join("der.exr");
+    relief_ok([
+        "derivative",
+        map.to_str().unwrap(),
+        "-o",
+        exr.to_str().unwrap(),
+    ]);
+    let raw = HeightMap::load(&exr, Wrap::Repeat).unwrap();
+    assert!(raw
+        .texels
+        .iter()
+        .all(|&v| (0.0..=std::f32::consts::PI).contains(&v)));
+}
+
+#[test]
+fn with_no_arguments_it_runs_the_bundled_example() {
+    let run = relief_ok(std::iter::empty::<&str>());
+    let text = String::from_utf8_lossy(&run.stdout);
+    assert!(text.contains("wrote the bundled example to"), "{text}");
+    let path = text
+        .lines()
+        .last()
+        .unwrap()
+        .trim_start_matches("wrote the bundled example to ")
+        .trim();
+    let mesh = relief::io::obj::read(std::path::Path::new(path)).unwrap();
+    assert_sound(&mesh, true);
+}
