@@ -1,1 +1,82 @@
-fn main() {}
+//! The whole pipeline and each stage on the bundled example refined to
+//! about a million triangles: Spot (5 856 triangles) with the brick map,
+//! strength 0.02, tolerance 0.04. Throughput is in output triangles.
+//!
+//! Run: `cargo bench -p relief --bench pipeline`
+
+use std::path::Path;
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use relief::{derivative, edges, normals, refine, subdivide, HeightMap, Options, Wrap};
+
+fn setup() -> (relief::Mesh, HeightMap, Options) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
+    let mesh = relief::io::obj::read(&root.join("spot_quadrangulated.obj")).unwrap();
+    let map = HeightMap::load(&root.join("bricks.png"), Wrap::Repeat).unwrap();
+    let options = Options {
+        strength: 0.02,
+        tolerance: 0.04,
+        ..Options::default()
+    };
+    (mesh, map, options)
+}
+
+fn bench(c: &mut Criterion) {
+    let (mesh, map, options) = setup();
+    let out = relief::displace(&mesh, &map, &options).unwrap();
+    let triangles = out.mesh.triangles.len() as u64;
+    println!(
+        "output: {triangles} triangles, {} vertices",
+        out.mesh.positions.len()
+    );
+
+    let mut group = c.benchmark_group("spot_bricks_1M");
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(triangles));
+    group.bench_function("pipeline", |b| {
+        b.iter(|| relief::displace(&mesh, &map, &options).unwrap())
+    });
+
+    // The stages one by one, each on the previous stage's output.
+    let (base, _) = relief::prepare(&mesh, &options).unwrap();
+    let texel = derivative::texel_size(&base, &map).unwrap();
+    let scale = derivative::height_scale(options.strength, texel);
+    group.bench_function("derivative", |b| {
+        b.iter(|| derivative::DerivativeMap::new(&map, scale))
+    });
+    let der = derivative::DerivativeMap::new(&map, scale);
+    let table = edges::EdgeTable::new(&base);
+    let test = refine::SplitTest::new(&der, options.tolerance as f64, texel, options.max_level);
+    group.bench_function("refine", |b| {
+        b.iter(|| refine::refine(&base, &test, u64::MAX).unwrap())
+    });
+    let trees = refine::refine(&base, &test, u64::MAX).unwrap();
+    let sub = |b: &mut criterion::Bencher| {
+        b.iter(|| subdivide::subdivide(&base, &table, &trees, options.midpoint, u64::MAX).unwrap())
+    };
+    group.bench_function("subdivide", sub);
+    let refined = subdivide::subdivide(&base, &table, &trees, options.midpoint, u64::MAX).unwrap();
+    let params = relief::displace::Displacement {
+        strength: options.strength,
+        midlevel: options.midlevel,
+        crease: options.crease,
+    };
+    group.bench_function("displace", |b| {
+        b.iter(|| relief::displace::displace(&refined, &map, &params))
+    });
+    let positions = relief::displace::displace(&refined, &map, &params);
+    group.bench_function("normals", |b| {
+        b.iter(|| normals::angle_weighted(&positions, &refined.triangles, refined.normals.len()))
+    });
+    group.bench_function("write_obj", |b| {
+        b.iter(|| {
+            let mut sink = Vec::with_capacity(64 << 20);
+            relief::io::obj::write_to(&mut sink, &out.mesh).unwrap();
+            sink
+        })
+    });
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

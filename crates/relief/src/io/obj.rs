@@ -16,6 +16,7 @@ use std::io::Write;
 use std::path::Path;
 
 use glam::{Vec2, Vec3};
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::mesh::{Corner, Mesh, NONE};
@@ -200,53 +201,71 @@ pub fn write(path: &Path, mesh: &Mesh) -> Result<()> {
     super::write_atomically(path, |w| write_to(w, mesh))
 }
 
-/// Writes `mesh` as OBJ text to `w`.
+/// Writes `mesh` as OBJ text to `w`. Lines are formatted in parallel, in
+/// chunks written in order, so the bytes do not depend on the thread count.
 pub fn write_to(w: &mut impl Write, mesh: &Mesh) -> std::io::Result<()> {
-    let mut f = ryu::Buffer::new();
-    let mut i = itoa::Buffer::new();
     writeln!(w, "# written by relief {}", env!("CARGO_PKG_VERSION"))?;
-    for p in &mesh.positions {
-        write_numbers(w, &mut f, "v", &p.to_array())?;
-    }
-    for t in &mesh.uvs {
-        write_numbers(w, &mut f, "vt", &t.to_array())?;
-    }
-    for n in &mesh.normals {
-        write_numbers(w, &mut f, "vn", &n.to_array())?;
-    }
-    for tri in &mesh.triangles {
-        w.write_all(b"f")?;
-        for c in tri {
-            w.write_all(b" ")?;
-            w.write_all(i.format(c.position + 1).as_bytes())?;
-            w.write_all(b"/")?;
-            if c.uv != NONE {
-                w.write_all(i.format(c.uv + 1).as_bytes())?;
-            }
-            if c.normal != NONE {
-                w.write_all(b"/")?;
-                w.write_all(i.format(c.normal + 1).as_bytes())?;
-            }
-        }
-        w.write_all(b"\n")?;
+    write_parallel(w, &mesh.positions, |out, f, _, p| {
+        put_numbers(out, f, "v", &p.to_array())
+    })?;
+    write_parallel(w, &mesh.uvs, |out, f, _, t| {
+        put_numbers(out, f, "vt", &t.to_array())
+    })?;
+    write_parallel(w, &mesh.normals, |out, f, _, n| {
+        put_numbers(out, f, "vn", &n.to_array())
+    })?;
+    write_parallel(w, &mesh.triangles, |out, _, i, tri| face(out, i, tri))
+}
+
+/// Formats `items` with `line` in parallel chunks and writes them in order.
+fn write_parallel<T: Sync>(
+    w: &mut impl Write,
+    items: &[T],
+    line: impl Fn(&mut Vec<u8>, &mut ryu::Buffer, &mut itoa::Buffer, &T) + Sync,
+) -> std::io::Result<()> {
+    const CHUNK: usize = 1 << 14;
+    // A batch bounds the memory held by formatted text (~16 chunks).
+    for batch in items.chunks(CHUNK * 16) {
+        let texts: Vec<Vec<u8>> = batch
+            .par_chunks(CHUNK)
+            .map(|chunk| {
+                let (mut f, mut i) = (ryu::Buffer::new(), itoa::Buffer::new());
+                let mut out = Vec::with_capacity(chunk.len() * 40);
+                chunk.iter().for_each(|x| line(&mut out, &mut f, &mut i, x));
+                out
+            })
+            .collect();
+        texts.iter().try_for_each(|t| w.write_all(t))?;
     }
     Ok(())
 }
 
-fn write_numbers(
-    w: &mut impl Write,
-    f: &mut ryu::Buffer,
-    tag: &str,
-    xs: &[f32],
-) -> std::io::Result<()> {
-    w.write_all(tag.as_bytes())?;
+fn put_numbers(out: &mut Vec<u8>, f: &mut ryu::Buffer, tag: &str, xs: &[f32]) {
+    out.extend_from_slice(tag.as_bytes());
     for &x in xs {
-        w.write_all(b" ")?;
+        out.push(b' ');
         // "-0" reads back the same but looks odd in a text file.
         let x = if x == 0.0 { 0.0 } else { x };
-        w.write_all(f.format_finite(x).as_bytes())?;
+        out.extend_from_slice(f.format_finite(x).as_bytes());
     }
-    w.write_all(b"\n")
+    out.push(b'\n');
+}
+
+fn face(out: &mut Vec<u8>, i: &mut itoa::Buffer, tri: &[Corner; 3]) {
+    out.push(b'f');
+    for c in tri {
+        out.push(b' ');
+        out.extend_from_slice(i.format(c.position + 1).as_bytes());
+        out.push(b'/');
+        if c.uv != NONE {
+            out.extend_from_slice(i.format(c.uv + 1).as_bytes());
+        }
+        if c.normal != NONE {
+            out.push(b'/');
+            out.extend_from_slice(i.format(c.normal + 1).as_bytes());
+        }
+    }
+    out.push(b'\n');
 }
 
 #[cfg(test)]
