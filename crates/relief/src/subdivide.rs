@@ -521,3 +521,145 @@ fn assemble(
         triangles,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use glam::{Vec2, Vec3};
+
+    use crate::check;
+    use crate::height_map::{HeightMap, Wrap};
+    use crate::mesh::{Corner, Mesh};
+    use crate::{displace, Crease, Options};
+
+    /// A 64x64 map with one sharp bump in the cell around (0.2, 0.2).
+    fn bump_map() -> HeightMap {
+        let texels = (0..64 * 64)
+            .map(|k| {
+                let (i, j) = ((k % 64) as f32, (k / 64) as f32);
+                let d2 = (i - 12.8).powi(2) + (j - 12.8).powi(2);
+                0.5 + 0.5 * (-d2 / 8.0).exp()
+            })
+            .collect();
+        HeightMap::new(64, 64, texels, Wrap::Clamp).unwrap()
+    }
+
+    /// A regular tetrahedron with flat normals (every edge a crease) and a
+    /// UV island per face (every edge a seam); face 0's island holds the bump.
+    fn tetrahedron() -> Mesh {
+        let positions = vec![
+            Vec3::new(1.0, 1.0, 1.0),
+            Vec3::new(1.0, -1.0, -1.0),
+            Vec3::new(-1.0, 1.0, -1.0),
+            Vec3::new(-1.0, -1.0, 1.0),
+        ];
+        let faces = [[0u32, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]];
+        let island = [
+            Vec2::new(0.0, 0.0),
+            Vec2::new(0.45, 0.0),
+            Vec2::new(0.0, 0.45),
+        ];
+        let offsets = [
+            Vec2::ZERO,
+            Vec2::new(0.5, 0.0),
+            Vec2::new(0.0, 0.5),
+            Vec2::new(0.5, 0.5),
+        ];
+        let mut mesh = Mesh {
+            positions,
+            ..Mesh::default()
+        };
+        for (f, face) in faces.iter().enumerate() {
+            let [a, b, c] = face.map(|p| mesh.positions[p as usize]);
+            mesh.normals.push((b - a).cross(c - a).normalize());
+            let uv0 = mesh.uvs.len() as u32;
+            mesh.uvs.extend(island.iter().map(|&t| t + offsets[f]));
+            mesh.triangles.push(std::array::from_fn(|k| {
+                Corner::new(face[k], uv0 + k as u32, f as u32)
+            }));
+        }
+        mesh
+    }
+
+    fn position_triangles(mesh: &Mesh) -> Vec<[u32; 3]> {
+        mesh.triangles
+            .iter()
+            .map(|t| t.map(|c| c.position))
+            .collect()
+    }
+
+    #[test]
+    fn seams_and_creases_stay_watertight_when_one_side_refines() {
+        for crease in [Crease::Average, Crease::None] {
+            let options = Options {
+                strength: 0.3,
+                tolerance: 0.05,
+                crease,
+                ..Options::default()
+            };
+            let out = displace(&tetrahedron(), &bump_map(), &options).unwrap();
+            let report = check::check(&out.mesh.positions, &position_triangles(&out.mesh));
+            assert!(report.watertight(), "{crease:?}: {report:?}");
+            assert_eq!(report.degenerate_triangles, 0);
+            // Face 0 refined, the others (flat map) not: 3 unsplit faces.
+            assert!(
+                out.mesh.triangles.len() > 20,
+                "{}",
+                out.mesh.triangles.len()
+            );
+        }
+    }
+
+    #[test]
+    fn a_refined_triangle_next_to_a_coarse_one_leaves_no_t_junction() {
+        // Two triangles of a unit square, smooth, sharing the diagonal; the
+        // bump lies under the first only.
+        let mesh = Mesh {
+            positions: vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
+            uvs: vec![Vec2::ZERO, Vec2::X, Vec2::ONE, Vec2::Y],
+            normals: vec![Vec3::Z],
+            triangles: vec![
+                [0, 1, 3].map(|p| Corner::new(p, p, 0)),
+                [1, 2, 3].map(|p| Corner::new(p, p, 0)),
+            ],
+            smoothing: None,
+        };
+        let options = Options {
+            strength: 0.3,
+            tolerance: 0.05,
+            ..Options::default()
+        };
+        let out = displace(&mesh, &bump_map(), &options).unwrap();
+        assert!(
+            out.mesh.triangles.len() > 20,
+            "{}",
+            out.mesh.triangles.len()
+        );
+        let report = check::check(&out.mesh.positions, &position_triangles(&out.mesh));
+        assert_eq!(report.t_junctions, 0, "{report:?}");
+        assert_eq!(report.misoriented_edges, 0);
+        assert_eq!(report.nonmanifold_edges, 0);
+        // Only the square's outline is boundary: no crack inside.
+        let outline: f32 = 4.0;
+        let boundary_length: f32 = boundary_edges(&out.mesh)
+            .iter()
+            .map(|(a, b)| (*a - *b).length())
+            .sum();
+        assert!(boundary_length < outline * 1.05, "{boundary_length}");
+    }
+
+    fn boundary_edges(mesh: &Mesh) -> Vec<(Vec3, Vec3)> {
+        let mut count = std::collections::HashMap::new();
+        for t in position_triangles(mesh) {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                *count.entry((a.min(b), a.max(b))).or_insert(0) += 1;
+            }
+        }
+        let p = |i: u32| mesh.positions[i as usize];
+        count
+            .into_iter()
+            .filter(|(_, n)| *n == 1)
+            .map(|((a, b), _)| (p(a), p(b)))
+            .collect()
+    }
+}
