@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
-use relief::{Crease, HeightMap, MidpointRule, Options, Wrap};
+use relief::{Crease, HeightMap, MidpointRule, Normals, Options, Refine, Repair, Wrap};
 
 /// Adaptive displacement mapping: subdivide a mesh only where its height map
 /// has detail, displace it along its normals, write a crack-free mesh.
@@ -53,29 +53,21 @@ struct DisplaceArgs {
 #[derive(Args, Debug, Clone)]
 struct Settings {
     /// World distance of one unit of height (Blender's Strength).
-    #[arg(
-        long,
-        default_value_t = 1.0,
-        value_name = "S",
-        allow_negative_numbers = true
-    )]
+    #[arg(long, default_value_t = 1.0, value_name = "S", allow_negative_numbers = true)]
     strength: f32,
     /// Height that stays put (Blender's Midlevel); 0 for maps whose zero is black.
-    #[arg(
-        long,
-        default_value_t = 0.5,
-        value_name = "M",
-        allow_negative_numbers = true
-    )]
+    #[arg(long, default_value_t = 0.5, value_name = "M", allow_negative_numbers = true)]
     midlevel: f32,
-    /// Split while area (in texels) * largest derivative (radians) exceeds this.
-    #[arg(
-        long,
-        default_value_t = 1.0,
-        value_name = "T",
-        allow_negative_numbers = true
-    )]
-    tolerance: f32,
+    /// How to decide where to split: by estimated world-space error, or by the seed's derivative test.
+    #[arg(long, value_enum, default_value_t = RefineArg::Error, value_name = "MODE")]
+    refine: RefineArg,
+    /// Error mode: largest deviation allowed, in world units [default: |strength|/256].
+    /// Derivative mode: area (in texels) * largest derivative (radians) [default: 1].
+    #[arg(long, value_name = "T", allow_negative_numbers = true)]
+    tolerance: Option<f32>,
+    /// Refine worst error first until the output has at most N triangles (error mode).
+    #[arg(long, value_name = "N")]
+    budget: Option<u64>,
     /// Deepest 1-to-4 split below a base triangle (0..=15).
     #[arg(long, default_value_t = 10, value_name = "N")]
     max_level: u32,
@@ -91,6 +83,12 @@ struct Settings {
     /// Where new vertices on smooth edges go.
     #[arg(long, value_enum, default_value_t = MidpointArg::Hermite, value_name = "R")]
     midpoint: MidpointArg,
+    /// How triangles next to finer neighbours are mended.
+    #[arg(long, value_enum, default_value_t = RepairArg::Balanced, value_name = "R")]
+    repair: RepairArg,
+    /// Where output normals come from.
+    #[arg(long, value_enum, default_value_t = NormalsArg::Angle, value_name = "N")]
+    normals: NormalsArg,
     /// For meshes without normals or smoothing groups: faces meeting at less
     /// than this many degrees are smooth.
     #[arg(long, default_value_t = 30.0, value_name = "DEG")]
@@ -108,12 +106,7 @@ struct DerivativeArgs {
     #[arg(long, value_name = "MESH")]
     mesh: Option<PathBuf>,
     /// World distance of one unit of height.
-    #[arg(
-        long,
-        default_value_t = 1.0,
-        value_name = "S",
-        allow_negative_numbers = true
-    )]
+    #[arg(long, default_value_t = 1.0, value_name = "S", allow_negative_numbers = true)]
     strength: f32,
     /// How the border's neighbours are found.
     #[arg(long, value_enum, default_value_t = WrapArg::Repeat, value_name = "W")]
@@ -135,6 +128,30 @@ enum CreaseArg {
     Average,
     /// Not at all.
     None,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum RefineArg {
+    /// Split while the estimated deviation from the displaced surface exceeds the tolerance.
+    Error,
+    /// The seed's test: split while area * largest derivative exceeds the tolerance.
+    Derivative,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum RepairArg {
+    /// Neighbours at most one level apart, then well-shaped patterns: no slivers.
+    Balanced,
+    /// The seed's zigzag and fan.
+    Seed,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
+enum NormalsArg {
+    /// Angle-weighted average of the displaced facets.
+    Angle,
+    /// The displaced surface's own normal, from the map's gradient.
+    Analytic,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug)]
@@ -165,9 +182,22 @@ impl Settings {
         Options {
             strength: self.strength,
             midlevel: self.midlevel,
+            refine: match self.refine {
+                RefineArg::Error => Refine::Error,
+                RefineArg::Derivative => Refine::Derivative,
+            },
             tolerance: self.tolerance,
+            budget: self.budget,
             max_level: self.max_level,
             max_triangles: self.max_triangles,
+            repair: match self.repair {
+                RepairArg::Balanced => Repair::Balanced,
+                RepairArg::Seed => Repair::Seed,
+            },
+            normals: match self.normals {
+                NormalsArg::Angle => Normals::Angle,
+                NormalsArg::Analytic => Normals::Analytic,
+            },
             crease: match self.crease {
                 CreaseArg::Average => Crease::Average,
                 CreaseArg::None => Crease::None,
@@ -185,12 +215,16 @@ impl Settings {
         serde_json::json!({
             "strength": self.strength,
             "midlevel": self.midlevel,
+            "refine": format!("{:?}", self.refine).to_lowercase(),
             "tolerance": self.tolerance,
+            "budget": self.budget,
             "max_level": self.max_level,
             "max_triangles": self.max_triangles,
             "wrap": self.wrap.name(),
             "crease": format!("{:?}", self.crease).to_lowercase(),
             "midpoint": format!("{:?}", self.midpoint).to_lowercase(),
+            "repair": format!("{:?}", self.repair).to_lowercase(),
+            "normals": format!("{:?}", self.normals).to_lowercase(),
             "crease_angle": self.crease_angle,
         })
     }
@@ -200,10 +234,7 @@ impl Settings {
 pub fn run() -> Result<()> {
     let cli = Cli::parse();
     if let Some(n) = cli.threads {
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-            .context("cannot start the worker threads")?;
+        rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("cannot start the worker threads")?;
     }
     match cli.command {
         Some(Command::Displace(args)) => displace(&args),
@@ -226,10 +257,7 @@ fn example() -> Result<()> {
         quiet: false,
     };
     displace(&args)?;
-    println!(
-        "wrote the bundled example to {}",
-        output.canonicalize().unwrap_or(output).display()
-    );
+    println!("wrote the bundled example to {}", output.canonicalize().unwrap_or(output).display());
     Ok(())
 }
 
@@ -257,8 +285,7 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
     let load_mesh = started.elapsed().as_secs_f64();
     let map = HeightMap::load(&args.map, args.settings.wrap.wrap())?;
     let load_map = started.elapsed().as_secs_f64() - load_mesh;
-    let done =
-        relief::displace(&mesh, &map, &options).map_err(|e| with_mesh_name(e, &args.mesh))?;
+    let done = relief::displace(&mesh, &map, &options).map_err(|e| with_mesh_name(e, &args.mesh))?;
     let write_started = Instant::now();
     write_mesh(&args.output, &done.mesh)?;
     let write = write_started.elapsed().as_secs_f64();
@@ -278,6 +305,8 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
         "texel_size": done.texel_size,
         "height_scale": done.height_scale,
         "max_derivative": done.max_derivative,
+        "tolerance": done.tolerance,
+        "estimated_max_error": done.estimated_max_error,
         "seconds": total,
         "stages": stages.iter().map(|(n, s)| (n.to_string(), serde_json::json!(s))).collect::<serde_json::Map<_, _>>(),
         "settings": args.settings.json(),
@@ -340,10 +369,7 @@ fn derivative(args: &DerivativeArgs) -> Result<()> {
 fn read_mesh(path: &Path) -> Result<relief::Mesh> {
     match relief::io::extension(path).as_str() {
         "obj" => Ok(relief::io::obj::read(path)?),
-        other => bail!(
-            "{}: unsupported mesh format '.{other}' (Relief reads .obj)",
-            path.display()
-        ),
+        other => bail!("{}: unsupported mesh format '.{other}' (Relief reads .obj)", path.display()),
     }
 }
 
@@ -351,10 +377,7 @@ fn read_mesh(path: &Path) -> Result<relief::Mesh> {
 fn write_mesh(path: &Path, mesh: &relief::Mesh) -> Result<()> {
     match relief::io::extension(path).as_str() {
         "obj" => Ok(relief::io::obj::write(path, mesh)?),
-        other => bail!(
-            "{}: unsupported output format '.{other}' (Relief writes .obj)",
-            path.display()
-        ),
+        other => bail!("{}: unsupported output format '.{other}' (Relief writes .obj)", path.display()),
     }
 }
 
@@ -376,10 +399,7 @@ fn refuse_overwriting_inputs(output: &Path, inputs: &[&Path]) -> Result<()> {
             _ => false,
         };
         if same {
-            bail!(
-                "{}: the output would overwrite an input file",
-                output.display()
-            );
+            bail!("{}: the output would overwrite an input file", output.display());
         }
     }
     Ok(())

@@ -12,14 +12,8 @@ use common::*;
 fn fails(mesh: &Path, map: &Path, extra: &[&str], needles: &[&str]) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out.obj");
-    let mut args = vec![
-        "displace",
-        mesh.to_str().unwrap(),
-        "--map",
-        map.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-    ];
+    let mut args =
+        vec!["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", out.to_str().unwrap()];
     args.extend_from_slice(extra);
     assert_fails_cleanly(&relief(&args), needles, &out);
 }
@@ -31,27 +25,14 @@ fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
 }
 
 fn plane() -> (std::path::PathBuf, std::path::PathBuf) {
-    (
-        data("cases/plane_bumps/base.obj"),
-        data("cases/plane_bumps/map.png"),
-    )
+    (data("cases/plane_bumps/base.obj"), data("cases/plane_bumps/map.png"))
 }
 
 #[test]
 fn missing_files_are_named() {
     let (mesh, map) = plane();
-    fails(
-        Path::new("no/such/mesh.obj"),
-        &map,
-        &[],
-        &["no/such/mesh.obj", "No such file"],
-    );
-    fails(
-        &mesh,
-        Path::new("no/such/map.png"),
-        &[],
-        &["no/such/map.png", "No such file"],
-    );
+    fails(Path::new("no/such/mesh.obj"), &map, &[], &["no/such/mesh.obj", "No such file"]);
+    fails(&mesh, Path::new("no/such/map.png"), &[], &["no/such/map.png", "No such file"]);
 }
 
 #[test]
@@ -60,42 +41,17 @@ fn malformed_obj_names_the_file_and_line() {
     let map = plane().1;
     let head = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\nvt 0 1\n";
     let cases = [
-        (
-            "bad_index.obj",
-            format!("{head}f 1/1 2/2 9/3\n"),
-            "bad_index.obj:7",
-            "out of range",
-        ),
+        ("bad_index.obj", format!("{head}f 1/1 2/2 9/3\n"), "bad_index.obj:7", "out of range"),
         (
             "nan.obj",
             "v 0 0 0\nv nan 0 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3/1\n".to_string(),
             "nan.obj:2",
             "not a finite number",
         ),
-        (
-            "msvc_nan.obj",
-            "v 0 0 0\nv 1.#IND 0 0\n".to_string(),
-            "msvc_nan.obj:2",
-            "bad number",
-        ),
-        (
-            "no_faces.obj",
-            head.to_string(),
-            "no_faces.obj:",
-            "no faces",
-        ),
-        (
-            "zero.obj",
-            format!("{head}f 0/1 1/2 2/3\n"),
-            "zero.obj:7",
-            "index 0",
-        ),
-        (
-            "word.obj",
-            format!("{head}f 1/1 2/x 3/3\n"),
-            "word.obj:7",
-            "bad texture coordinate index",
-        ),
+        ("msvc_nan.obj", "v 0 0 0\nv 1.#IND 0 0\n".to_string(), "msvc_nan.obj:2", "bad number"),
+        ("no_faces.obj", head.to_string(), "no_faces.obj:", "no faces"),
+        ("zero.obj", format!("{head}f 0/1 1/2 2/3\n"), "zero.obj:7", "index 0"),
+        ("word.obj", format!("{head}f 1/1 2/x 3/3\n"), "word.obj:7", "bad texture coordinate index"),
     ];
     for (name, text, place, what) in cases {
         let mesh = write(dir.path(), name, &text);
@@ -106,17 +62,8 @@ fn malformed_obj_names_the_file_and_line() {
 #[test]
 fn a_mesh_without_uvs_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let mesh = write(
-        dir.path(),
-        "no_uv.obj",
-        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
-    );
-    fails(
-        &mesh,
-        &plane().1,
-        &[],
-        &["no_uv.obj", "triangle 0", "no texture coordinates"],
-    );
+    let mesh = write(dir.path(), "no_uv.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");
+    fails(&mesh, &plane().1, &[], &["no_uv.obj", "triangle 0", "no texture coordinates"]);
 }
 
 #[test]
@@ -127,12 +74,7 @@ fn a_file_that_is_not_an_image_is_refused() {
     let truncated = dir.path().join("truncated.png");
     let bytes = std::fs::read(plane().1).unwrap();
     std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
-    fails(
-        &plane().0,
-        &truncated,
-        &[],
-        &["truncated.png", "cannot decode"],
-    );
+    fails(&plane().0, &truncated, &[], &["truncated.png", "cannot decode"]);
     let fake_exr = write(dir.path(), "fake.exr", "nope");
     fails(&plane().0, &fake_exr, &[], &["fake.exr", "EXR"]);
 }
@@ -140,12 +82,7 @@ fn a_file_that_is_not_an_image_is_refused() {
 #[test]
 fn options_out_of_range_are_refused() {
     let (mesh, map) = plane();
-    fails(
-        &mesh,
-        &map,
-        &["--tolerance", "0"],
-        &["tolerance", "greater than 0"],
-    );
+    fails(&mesh, &map, &["--tolerance", "0"], &["tolerance", "greater than 0"]);
     fails(&mesh, &map, &["--tolerance", "-1"], &["tolerance"]);
     fails(&mesh, &map, &["--strength", "NaN"], &["strength", "finite"]);
     fails(&mesh, &map, &["--max-level", "16"], &["max-level"]);
@@ -154,12 +91,7 @@ fn options_out_of_range_are_refused() {
 #[test]
 fn the_triangle_cap_ends_the_run() {
     let (mesh, map) = plane();
-    fails(
-        &mesh,
-        &map,
-        &["--tolerance", "1e-6", "--max-triangles", "5000"],
-        &["more than 5000 triangles"],
-    );
+    fails(&mesh, &map, &["--tolerance", "1e-6", "--max-triangles", "5000"], &["more than 5000 triangles"]);
 }
 
 #[test]
@@ -167,33 +99,16 @@ fn unknown_formats_and_overwriting_the_input_are_refused() {
     let (mesh, map) = plane();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out.stl");
-    let run = relief([
-        "displace",
-        mesh.to_str().unwrap(),
-        "--map",
-        map.to_str().unwrap(),
-        "-o",
-        out.to_str().unwrap(),
-    ]);
+    let run = relief(["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", out.to_str().unwrap()]);
     assert_fails_cleanly(&run, &["out.stl", "unsupported output format"], &out);
     let copy = dir.path().join("in.obj");
     std::fs::copy(&mesh, &copy).unwrap();
     let before = std::fs::read(&copy).unwrap();
-    let run = relief([
-        "displace",
-        copy.to_str().unwrap(),
-        "--map",
-        map.to_str().unwrap(),
-        "-o",
-        copy.to_str().unwrap(),
-    ]);
+    let run =
+        relief(["displace", copy.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", copy.to_str().unwrap()]);
     assert_eq!(run.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&run.stderr).contains("overwrite an input"));
-    assert_eq!(
-        std::fs::read(&copy).unwrap(),
-        before,
-        "the input is untouched"
-    );
+    assert_eq!(std::fs::read(&copy).unwrap(), before, "the input is untouched");
 }
 
 #[test]

@@ -15,11 +15,7 @@ fn plane_refines_where_the_map_has_detail_and_displaces_exactly() {
     let out = dir.path().join("plane.obj");
     let mesh = displace_case("plane_bumps", &out, &[]);
     assert_sound(&mesh, false);
-    assert!(
-        mesh.triangles.len() > 4 * 128,
-        "refined: {}",
-        mesh.triangles.len()
-    );
+    assert!(mesh.triangles.len() > 4 * 128, "refined: {}", mesh.triangles.len());
     // Every vertex sits at z = S (h(uv) - M) over its (x, y) = uv.
     let map = HeightMap::load(&data("cases/plane_bumps/map.png"), Wrap::Repeat).unwrap();
     for tri in &mesh.triangles {
@@ -35,23 +31,16 @@ fn plane_refines_where_the_map_has_detail_and_displaces_exactly() {
 #[test]
 fn a_smaller_tolerance_refines_more() {
     let dir = tempfile::tempdir().unwrap();
-    let coarse = displace_case(
-        "plane_bumps",
-        &dir.path().join("a.obj"),
-        &["--tolerance", "4"],
-    );
-    let fine = displace_case(
-        "plane_bumps",
-        &dir.path().join("b.obj"),
-        &["--tolerance", "0.25"],
-    );
-    assert!(fine.triangles.len() > 2 * coarse.triangles.len());
-    let capped = displace_case(
-        "plane_bumps",
-        &dir.path().join("c.obj"),
-        &["--tolerance", "0.25", "--max-level", "1"],
-    );
-    assert!(capped.triangles.len() <= 128 * 4);
+    for (mode, coarse, fine) in [("error", "4e-3", "2e-4"), ("derivative", "4", "0.25")] {
+        let run = |name: &str, extra: &[&str]| {
+            let args: Vec<&str> = ["--refine", mode].iter().chain(extra).copied().collect();
+            displace_case("plane_bumps", &dir.path().join(name), &args)
+        };
+        let (c, f) = (run("a.obj", &["--tolerance", coarse]), run("b.obj", &["--tolerance", fine]));
+        assert!(f.triangles.len() > 2 * c.triangles.len(), "{mode}");
+        let capped = run("c.obj", &["--tolerance", fine, "--max-level", "1"]);
+        assert!(capped.triangles.len() <= 128 * 4, "{mode}");
+    }
 }
 
 #[test]
@@ -60,11 +49,7 @@ fn closed_cases_stay_watertight_across_seams_and_poles() {
     for case in ["sphere_bumps", "torus_noise"] {
         for midpoint in ["hermite", "linear"] {
             let mesh = displace_case(case, &dir.path().join("o.obj"), &["--midpoint", midpoint]);
-            assert!(
-                mesh.triangles.len() > 1300,
-                "{case}: {}",
-                mesh.triangles.len()
-            );
+            assert!(mesh.triangles.len() > 1300, "{case}: {}", mesh.triangles.len());
             assert_sound(&mesh, true);
         }
     }
@@ -74,11 +59,7 @@ fn closed_cases_stay_watertight_across_seams_and_poles() {
 fn cube_creases_stay_closed_whether_averaged_or_fixed() {
     let dir = tempfile::tempdir().unwrap();
     for crease in ["average", "none"] {
-        let mesh = displace_case(
-            "cube_bricks",
-            &dir.path().join("o.obj"),
-            &["--crease", crease, "--tolerance", "0.5"],
-        );
+        let mesh = displace_case("cube_bricks", &dir.path().join("o.obj"), &["--crease", crease]);
         assert!(mesh.triangles.len() > 48 * 4);
         assert_sound(&mesh, true);
         // Output normals split at the creases: the 8 corners have 3 each.
@@ -96,30 +77,10 @@ fn hermite_midpoints_bulge_the_sphere_outwards() {
         let out = dir.path().join(format!("{midpoint}.obj"));
         let map = case.join("map.png").display().to_string();
         let base = case.join("base.obj").display().to_string();
-        let args = [
-            "displace",
-            &base,
-            "--map",
-            &map,
-            "-o",
-            out.to_str().unwrap(),
-            "-q",
-            "--strength",
-            "1e-6",
-        ];
-        relief_ok(args.iter().chain(&[
-            "--midpoint",
-            midpoint,
-            "--max-level",
-            "3",
-            "--tolerance",
-            "1e-20",
-        ]));
+        let args = ["displace", &base, "--map", &map, "-o", out.to_str().unwrap(), "-q", "--strength", "1e-6"];
+        relief_ok(args.iter().chain(&["--midpoint", midpoint, "--max-level", "3", "--tolerance", "1e-20"]));
         let mesh = relief::io::obj::read(&out).unwrap();
-        mesh.positions
-            .iter()
-            .map(|p| (1.0 - p.length()).abs())
-            .fold(0.0f32, f32::max)
+        mesh.positions.iter().map(|p| (1.0 - p.length()).abs()).fold(0.0f32, f32::max)
     };
     let (hermite, linear) = (worst("hermite"), worst("linear"));
     assert!(hermite < linear / 10.0, "hermite {hermite} linear {linear}");
@@ -158,23 +119,12 @@ fn real_meshes_come_out_sound() {
     let dir = tempfile::tempdir().unwrap();
     // Spot (quads, no normals: crease angle) and Bob (triangles, normals, groups).
     let cases = [
-        (
-            example("spot_quadrangulated.obj"),
-            example("bricks.png"),
-            true,
-        ),
+        (example("spot_quadrangulated.obj"), example("bricks.png"), true),
         (data("bob/bob_tri.obj"), data("gravel.png"), true),
     ];
     for (mesh, map, closed) in cases {
         let out = dir.path().join("real.obj");
-        let args = [
-            "displace",
-            mesh.to_str().unwrap(),
-            "--map",
-            map.to_str().unwrap(),
-            "-o",
-            out.to_str().unwrap(),
-        ];
+        let args = ["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", out.to_str().unwrap()];
         relief_ok(args.iter().chain(&["--strength", "0.01", "-q"]));
         let result = relief::io::obj::read(&out).unwrap();
         assert_sound(&result, closed);
@@ -185,28 +135,20 @@ fn real_meshes_come_out_sound() {
 fn report_json_has_the_counts_stages_and_settings() {
     let dir = tempfile::tempdir().unwrap();
     let report = dir.path().join("r.json");
-    let mesh = displace_case(
-        "plane_bumps",
-        &dir.path().join("o.obj"),
-        &["--report", report.to_str().unwrap()],
-    );
-    let json: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let mesh = displace_case("plane_bumps", &dir.path().join("o.obj"), &["--report", report.to_str().unwrap()]);
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     assert_eq!(json["input_triangles"], 128);
     assert_eq!(json["output_triangles"], mesh.triangles.len());
     assert_eq!(json["output_vertices"], mesh.positions.len());
     assert!(json["seconds"].as_f64().unwrap() > 0.0);
-    for stage in [
-        "derivative",
-        "refine",
-        "subdivide",
-        "displace",
-        "normals",
-        "write",
-    ] {
+    for stage in ["refine", "subdivide", "displace", "normals", "write"] {
         assert!(json["stages"][stage].is_number(), "{stage}");
     }
-    assert_eq!(json["settings"]["tolerance"], 1.0);
+    // The error mode's default tolerance: |strength| / 256.
+    assert!((json["tolerance"].as_f64().unwrap() - 0.1 / 256.0).abs() < 1e-9);
+    assert!(json["estimated_max_error"].as_f64().unwrap() <= 0.1 / 256.0 + 1e-9);
+    assert_eq!(json["settings"]["refine"], "error");
+    assert_eq!(json["settings"]["repair"], "balanced");
     assert_eq!(json["settings"]["midpoint"], "hermite");
 }
 
@@ -216,12 +158,7 @@ fn the_summary_gives_counts_and_stage_times() {
     let case = data("cases/plane_bumps");
     let out = dir.path().join("o.obj");
     let (base, map) = (case.join("base.obj"), case.join("map.png"));
-    let args = [
-        "displace",
-        base.to_str().unwrap(),
-        "--map",
-        map.to_str().unwrap(),
-    ];
+    let args = ["displace", base.to_str().unwrap(), "--map", map.to_str().unwrap()];
     let run = relief_ok(args.iter().chain(&["-o", out.to_str().unwrap()]));
     let text = String::from_utf8_lossy(&run.stdout);
     assert!(text.contains("128 triangles in"), "{text}");
@@ -253,17 +190,9 @@ fn derivative_command_writes_an_image_of_the_map() {
     assert!(der.texels.contains(&0.0));
     assert!(der.texels.contains(&1.0));
     let exr = dir.path().join("der.exr");
-    relief_ok([
-        "derivative",
-        map.to_str().unwrap(),
-        "-o",
-        exr.to_str().unwrap(),
-    ]);
+    relief_ok(["derivative", map.to_str().unwrap(), "-o", exr.to_str().unwrap()]);
     let raw = HeightMap::load(&exr, Wrap::Repeat).unwrap();
-    assert!(raw
-        .texels
-        .iter()
-        .all(|&v| (0.0..=std::f32::consts::PI).contains(&v)));
+    assert!(raw.texels.iter().all(|&v| (0.0..=std::f32::consts::PI).contains(&v)));
 }
 
 #[test]
@@ -271,12 +200,7 @@ fn with_no_arguments_it_runs_the_bundled_example() {
     let run = relief_ok(std::iter::empty::<&str>());
     let text = String::from_utf8_lossy(&run.stdout);
     assert!(text.contains("wrote the bundled example to"), "{text}");
-    let path = text
-        .lines()
-        .last()
-        .unwrap()
-        .trim_start_matches("wrote the bundled example to ")
-        .trim();
+    let path = text.lines().last().unwrap().trim_start_matches("wrote the bundled example to ").trim();
     let mesh = relief::io::obj::read(std::path::Path::new(path)).unwrap();
     assert_sound(&mesh, true);
 }

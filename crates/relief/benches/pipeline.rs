@@ -13,11 +13,7 @@ fn setup() -> (relief::Mesh, HeightMap, Options) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
     let mesh = relief::io::obj::read(&root.join("spot_quadrangulated.obj")).unwrap();
     let map = HeightMap::load(&root.join("bricks.png"), Wrap::Repeat).unwrap();
-    let options = Options {
-        strength: 0.02,
-        tolerance: 0.04,
-        ..Options::default()
-    };
+    let options = Options { strength: 0.02, tolerance: 0.04, ..Options::default() };
     (mesh, map, options)
 }
 
@@ -25,31 +21,22 @@ fn bench(c: &mut Criterion) {
     let (mesh, map, options) = setup();
     let out = relief::displace(&mesh, &map, &options).unwrap();
     let triangles = out.mesh.triangles.len() as u64;
-    println!(
-        "output: {triangles} triangles, {} vertices",
-        out.mesh.positions.len()
-    );
+    println!("output: {triangles} triangles, {} vertices", out.mesh.positions.len());
 
     let mut group = c.benchmark_group("spot_bricks_1M");
     group.sample_size(10);
     group.throughput(Throughput::Elements(triangles));
-    group.bench_function("pipeline", |b| {
-        b.iter(|| relief::displace(&mesh, &map, &options).unwrap())
-    });
+    group.bench_function("pipeline", |b| b.iter(|| relief::displace(&mesh, &map, &options).unwrap()));
 
     // The stages one by one, each on the previous stage's output.
     let (base, _) = relief::prepare(&mesh, &options).unwrap();
     let texel = derivative::texel_size(&base, &map).unwrap();
     let scale = derivative::height_scale(options.strength, texel);
-    group.bench_function("derivative", |b| {
-        b.iter(|| derivative::DerivativeMap::new(&map, scale))
-    });
+    group.bench_function("derivative", |b| b.iter(|| derivative::DerivativeMap::new(&map, scale)));
     let der = derivative::DerivativeMap::new(&map, scale);
     let table = edges::EdgeTable::new(&base);
     let test = refine::SplitTest::new(&der, options.tolerance as f64, texel, options.max_level);
-    group.bench_function("refine", |b| {
-        b.iter(|| refine::refine(&base, &test, u64::MAX).unwrap())
-    });
+    group.bench_function("refine", |b| b.iter(|| refine::refine(&base, &test, u64::MAX).unwrap()));
     let trees = refine::refine(&base, &test, u64::MAX).unwrap();
     let sub = |b: &mut criterion::Bencher| {
         b.iter(|| subdivide::subdivide(&base, &table, &trees, options.midpoint, u64::MAX).unwrap())
@@ -61,9 +48,7 @@ fn bench(c: &mut Criterion) {
         midlevel: options.midlevel,
         crease: options.crease,
     };
-    group.bench_function("displace", |b| {
-        b.iter(|| relief::displace::displace(&refined, &map, &params))
-    });
+    group.bench_function("displace", |b| b.iter(|| relief::displace::displace(&refined, &map, &params)));
     let positions = relief::displace::displace(&refined, &map, &params);
     group.bench_function("normals", |b| {
         b.iter(|| normals::angle_weighted(&positions, &refined.triangles, refined.normals.len()))

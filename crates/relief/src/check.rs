@@ -30,10 +30,7 @@ pub struct Report {
 impl Report {
     /// No boundary, no non-manifold or misoriented edge, no T-junction.
     pub fn watertight(&self) -> bool {
-        self.boundary_edges == 0
-            && self.nonmanifold_edges == 0
-            && self.misoriented_edges == 0
-            && self.t_junctions == 0
+        self.boundary_edges == 0 && self.nonmanifold_edges == 0 && self.misoriented_edges == 0 && self.t_junctions == 0
     }
 }
 
@@ -84,10 +81,7 @@ fn is_degenerate(positions: &[Vec3], t: &[u32; 3]) -> bool {
     }
     let [a, b, c] = t.map(|i| positions[i as usize]);
     let cross = (b - a).cross(c - a).length();
-    let scale = (b - a)
-        .length_squared()
-        .max((c - a).length_squared())
-        .max((c - b).length_squared());
+    let scale = (b - a).length_squared().max((c - a).length_squared()).max((c - b).length_squared());
     cross.is_nan() || cross <= scale * 1e-7
 }
 
@@ -126,13 +120,7 @@ mod tests {
     use super::*;
 
     fn square() -> Vec<Vec3> {
-        vec![
-            Vec3::ZERO,
-            Vec3::X,
-            Vec3::new(1.0, 1.0, 0.0),
-            Vec3::Y,
-            Vec3::new(0.5, 0.0, 0.0),
-        ]
+        vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y, Vec3::new(0.5, 0.0, 0.0)]
     }
 
     #[test]
@@ -140,10 +128,7 @@ mod tests {
         let p = square();
         // The bottom edge 0-1 of one face is split at 4 by the other side's faces.
         let ok = check(&p, &[[0, 1, 2], [0, 2, 3]]);
-        assert_eq!(
-            (ok.boundary_edges, ok.t_junctions, ok.misoriented_edges),
-            (4, 0, 0)
-        );
+        assert_eq!((ok.boundary_edges, ok.t_junctions, ok.misoriented_edges), (4, 0, 0));
         let flipped = check(&p, &[[0, 1, 2], [0, 3, 2]]);
         assert_eq!(flipped.misoriented_edges, 1);
         let tj = check(&p, &[[0, 4, 2], [4, 1, 2], [0, 2, 3], [1, 0, 3]]);

@@ -22,16 +22,7 @@ use crate::mesh::Mesh;
 
 /// The eight neighbours in counter-clockwise order, so that consecutive
 /// pairs form the fan's triangles with upward normals.
-const RING: [(i64, i64); 8] = [
-    (1, 0),
-    (1, 1),
-    (0, 1),
-    (-1, 1),
-    (-1, 0),
-    (-1, -1),
-    (0, -1),
-    (1, -1),
-];
+const RING: [(i64, i64); 8] = [(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1)];
 
 /// Per-texel derivative values, laid out like the height map.
 #[derive(Clone, Debug, PartialEq)]
@@ -48,20 +39,12 @@ impl DerivativeMap {
     pub fn new(map: &HeightMap, scale: f32) -> Self {
         let scale = scale.abs();
         let mut values = vec![0.0f32; map.width * map.height];
-        values
-            .par_chunks_mut(map.width)
-            .enumerate()
-            .for_each(|(j, row)| {
-                for (i, value) in row.iter_mut().enumerate() {
-                    *value = texel_derivative(map, i as i64, j as i64, scale);
-                }
-            });
-        DerivativeMap {
-            width: map.width,
-            height: map.height,
-            values,
-            wrap: map.wrap,
-        }
+        values.par_chunks_mut(map.width).enumerate().for_each(|(j, row)| {
+            for (i, value) in row.iter_mut().enumerate() {
+                *value = texel_derivative(map, i as i64, j as i64, scale);
+            }
+        });
+        DerivativeMap { width: map.width, height: map.height, values, wrap: map.wrap }
     }
 
     /// The value of texel `(i, j)`, wrapped.
@@ -90,18 +73,11 @@ impl DerivativeMap {
         let ext = crate::io::extension(path);
         let image: image::DynamicImage = if ext == "exr" {
             let rgb: Vec<f32> = rows.flatten().flat_map(|&v| [v, v, v]).collect();
-            image::Rgb32FImage::from_raw(w, h, rgb)
-                .expect("sizes agree")
-                .into()
+            image::Rgb32FImage::from_raw(w, h, rgb).expect("sizes agree").into()
         } else {
             let max = self.max().max(f32::MIN_POSITIVE);
-            let grey: Vec<u16> = rows
-                .flatten()
-                .map(|&v| (v / max * 65535.0).round() as u16)
-                .collect();
-            image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, grey)
-                .expect("sizes agree")
-                .into()
+            let grey: Vec<u16> = rows.flatten().map(|&v| (v / max * 65535.0).round() as u16).collect();
+            image::ImageBuffer::<image::Luma<u16>, _>::from_raw(w, h, grey).expect("sizes agree").into()
         };
         let format = image::ImageFormat::from_extension(&ext).ok_or_else(|| Error::Image {
             path: path.to_path_buf(),
@@ -109,17 +85,11 @@ impl DerivativeMap {
         })?;
         crate::io::write_atomically(path, |w| {
             let mut buffer = std::io::Cursor::new(Vec::new());
-            image
-                .write_to(&mut buffer, format)
-                .map_err(std::io::Error::other)?;
+            image.write_to(&mut buffer, format).map_err(std::io::Error::other)?;
             std::io::Write::write_all(w, buffer.get_ref())
         })
         .map_err(|e| match e {
-            Error::Io { source, .. }
-                if source
-                    .get_ref()
-                    .is_some_and(|s| s.is::<image::ImageError>()) =>
-            {
+            Error::Io { source, .. } if source.get_ref().is_some_and(|s| s.is::<image::ImageError>()) => {
                 fail(image::ImageError::IoError(source))
             }
             other => other,
@@ -131,13 +101,7 @@ impl DerivativeMap {
 /// normals of the fan's triangles, the heights multiplied by `scale`.
 pub fn texel_derivative(map: &HeightMap, i: i64, j: i64, scale: f32) -> f32 {
     let centre = map.texel(i, j) * scale;
-    let point = |(di, dj): (i64, i64)| {
-        Vec3::new(
-            di as f32,
-            dj as f32,
-            map.texel(i + di, j + dj) * scale - centre,
-        )
-    };
+    let point = |(di, dj): (i64, i64)| Vec3::new(di as f32, dj as f32, map.texel(i + di, j + dj) * scale - centre);
     let ring = RING.map(point);
     let normals: [Vec3; 8] = std::array::from_fn(|k| ring[k].cross(ring[(k + 1) % 8]).normalize());
     largest_angle(&normals)
@@ -161,8 +125,7 @@ fn largest_angle(normals: &[Vec3; 8]) -> f32 {
 /// divided by sqrt(W * H) (DESIGN.md). `None` when the mesh has no UV area.
 pub fn texel_size(mesh: &Mesh, map: &HeightMap) -> Option<f64> {
     let (area, uv_area) = mesh.areas();
-    (uv_area > 0.0 && area > 0.0)
-        .then(|| (area / uv_area).sqrt() / ((map.width * map.height) as f64).sqrt())
+    (uv_area > 0.0 && area > 0.0).then(|| (area / uv_area).sqrt() / ((map.width * map.height) as f64).sqrt())
 }
 
 /// DESIGN.md's default height scale: `strength / texel_size`, in texels per

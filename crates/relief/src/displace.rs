@@ -44,10 +44,8 @@ pub fn displace(refined: &Refined, map: &HeightMap, params: &Displacement) -> Ve
 /// The displacement vector of position `p`.
 fn offset(refined: &Refined, map: &HeightMap, params: &Displacement, p: usize) -> Vec3 {
     let uvs = &refined.uvs[refined.uv_first[p] as usize..refined.uv_first[p + 1] as usize];
-    let normals =
-        &refined.normals[refined.normal_first[p] as usize..refined.normal_first[p + 1] as usize];
-    if uvs.is_empty() || normals.is_empty() || (normals.len() > 1 && params.crease == Crease::None)
-    {
+    let normals = &refined.normals[refined.normal_first[p] as usize..refined.normal_first[p + 1] as usize];
+    if uvs.is_empty() || normals.is_empty() || (normals.len() > 1 && params.crease == Crease::None) {
         return Vec3::ZERO;
     }
     let h = uvs.iter().map(|&uv| map.sample(uv)).sum::<f32>() / uvs.len() as f32;

@@ -117,12 +117,8 @@ impl EdgeTable {
         self.uv_class_first.push(0);
         self.normal_class_first.push(0);
         for faces in &incident {
-            let uv_key = |&(t, k): &(u32, u8)| {
-                self.canonical_pair(mesh, t, k, |c| mesh.uvs[c.uv as usize].extend(0.0))
-            };
-            let n_key = |&(t, k): &(u32, u8)| {
-                self.canonical_pair(mesh, t, k, |c| mesh.normals[c.normal as usize])
-            };
+            let uv_key = |&(t, k): &(u32, u8)| self.canonical_pair(mesh, t, k, |c| mesh.uvs[c.uv as usize].extend(0.0));
+            let n_key = |&(t, k): &(u32, u8)| self.canonical_pair(mesh, t, k, |c| mesh.normals[c.normal as usize]);
             let uv = group(faces, uv_key);
             let normal = group(faces, n_key);
             for (&(t, k), (&u, &n)) in faces.iter().zip(uv.0.iter().zip(&normal.0)) {
@@ -139,26 +135,15 @@ impl EdgeTable {
             self.uv_class_sides.extend(uv.1);
             self.normal_class_sides.extend(normal.1);
             self.uv_class_first.push(self.uv_class_sides.len() as u32);
-            self.normal_class_first
-                .push(self.normal_class_sides.len() as u32);
+            self.normal_class_first.push(self.normal_class_sides.len() as u32);
         }
     }
 
     /// An attribute at the side's `lo` and `hi` ends, as bit patterns.
-    fn canonical_pair(
-        &self,
-        mesh: &Mesh,
-        t: u32,
-        k: u8,
-        attribute: impl Fn(&crate::mesh::Corner) -> Vec3,
-    ) -> [u32; 6] {
+    fn canonical_pair(&self, mesh: &Mesh, t: u32, k: u8, attribute: impl Fn(&crate::mesh::Corner) -> Vec3) -> [u32; 6] {
         let tri = &mesh.triangles[t as usize];
         let (a, b) = (&tri[k as usize], &tri[(k as usize + 1) % 3]);
-        let (lo, hi) = if self.sides[t as usize][k as usize].forward() {
-            (a, b)
-        } else {
-            (b, a)
-        };
+        let (lo, hi) = if self.sides[t as usize][k as usize].forward() { (a, b) } else { (b, a) };
         let (x, y) = (attribute(lo).to_array(), attribute(hi).to_array());
         [x[0], x[1], x[2], y[0], y[1], y[2]].map(f32::to_bits)
     }

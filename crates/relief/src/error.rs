@@ -18,11 +18,7 @@ pub enum Error {
     },
     /// A text file (OBJ) is malformed at a given line.
     #[error("{path}:{line}: {message}")]
-    Parse {
-        path: PathBuf,
-        line: usize,
-        message: String,
-    },
+    Parse { path: PathBuf, line: usize, message: String },
     /// An image could not be decoded or holds unusable values.
     #[error("{path}: {message}")]
     Image { path: PathBuf, message: String },
@@ -43,18 +39,12 @@ pub enum Error {
 impl Error {
     /// An I/O error on `path`.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io {
-            path: path.into(),
-            source,
-        }
+        Error::Io { path: path.into(), source }
     }
 
     /// A mesh error about `what` (a file name or "mesh").
     pub fn mesh(what: impl Into<String>, message: impl Into<String>) -> Self {
-        Error::Mesh {
-            what: what.into(),
-            message: message.into(),
-        }
+        Error::Mesh { what: what.into(), message: message.into() }
     }
 }
 

@@ -49,29 +49,16 @@ pub struct HeightMap {
 impl HeightMap {
     /// A map from bottom-up rows; `None` when the sizes disagree or are 0.
     pub fn new(width: usize, height: usize, texels: Vec<f32>, wrap: Wrap) -> Option<Self> {
-        (width > 0 && height > 0 && texels.len() == width * height).then_some(HeightMap {
-            width,
-            height,
-            texels,
-            wrap,
-        })
+        (width > 0 && height > 0 && texels.len() == width * height).then_some(HeightMap { width, height, texels, wrap })
     }
 
     /// Reads an image file; the kind is told by its content, EXR by name.
     pub fn load(path: &Path, wrap: Wrap) -> Result<Self> {
-        let (width, height, top_down) = if crate::io::extension(path) == "exr" {
-            decode_exr(path)?
-        } else {
-            decode_image(path)?
-        };
-        let map = from_top_down(width, height, top_down, wrap).ok_or_else(|| Error::Image {
-            path: path.to_path_buf(),
-            message: "the image is empty".into(),
-        })?;
-        map.check_finite().map_err(|message| Error::Image {
-            path: path.to_path_buf(),
-            message,
-        })?;
+        let (width, height, top_down) =
+            if crate::io::extension(path) == "exr" { decode_exr(path)? } else { decode_image(path)? };
+        let map = from_top_down(width, height, top_down, wrap)
+            .ok_or_else(|| Error::Image { path: path.to_path_buf(), message: "the image is empty".into() })?;
+        map.check_finite().map_err(|message| Error::Image { path: path.to_path_buf(), message })?;
         Ok(map)
     }
 
@@ -115,30 +102,20 @@ fn from_top_down(width: usize, height: usize, top_down: Vec<f32>, wrap: Wrap) ->
     if width == 0 || top_down.len() != width * height {
         return None;
     }
-    let texels = top_down
-        .chunks_exact(width)
-        .rev()
-        .flatten()
-        .copied()
-        .collect();
+    let texels = top_down.chunks_exact(width).rev().flatten().copied().collect();
     HeightMap::new(width, height, texels, wrap)
 }
 
 /// Decodes with `image`, keeping the first channel at its native depth.
 fn decode_image(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
-    let fail = |message: String| Error::Image {
-        path: path.to_path_buf(),
-        message,
-    };
+    let fail = |message: String| Error::Image { path: path.to_path_buf(), message };
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     // Told by content, not by name: a misnamed file still reads, and a
     // file that is no image says so.
     let format = image::guess_format(&bytes)
         .map_err(|_| fail("not an image in a format Relief reads (PNG, JPEG, TIFF, EXR)".into()))?;
     let reader = image::ImageReader::with_format(std::io::Cursor::new(bytes), format);
-    let image = reader
-        .decode()
-        .map_err(|e| fail(format!("cannot decode the image: {e}")))?;
+    let image = reader.decode().map_err(|e| fail(format!("cannot decode the image: {e}")))?;
     let (w, h) = (image.width() as usize, image.height() as usize);
     Ok((w, h, first_channel(&image)))
 }
@@ -169,20 +146,14 @@ fn first_channel(image: &image::DynamicImage) -> Vec<f32> {
 /// Decodes the first flat layer of an EXR: channel `R` if present, else `Y`,
 /// else the first channel.
 fn decode_exr(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
-    let image = exr::prelude::read_first_flat_layer_from_file(path).map_err(|e| Error::Image {
-        path: path.to_path_buf(),
-        message: format!("cannot decode the EXR image: {e}"),
-    })?;
+    let image = exr::prelude::read_first_flat_layer_from_file(path)
+        .map_err(|e| Error::Image { path: path.to_path_buf(), message: format!("cannot decode the EXR image: {e}") })?;
     let layer = &image.layer_data;
     let channels = &layer.channel_data.list;
-    let pick = ["R", "Y"]
-        .iter()
-        .find_map(|name| channels.iter().find(|c| c.name.eq(name)))
-        .or(channels.first())
-        .ok_or_else(|| Error::Image {
-            path: path.to_path_buf(),
-            message: "the EXR image has no channels".into(),
-        })?;
+    let pick =
+        ["R", "Y"].iter().find_map(|name| channels.iter().find(|c| c.name.eq(name))).or(channels.first()).ok_or_else(
+            || Error::Image { path: path.to_path_buf(), message: "the EXR image has no channels".into() },
+        )?;
     let values = pick.sample_data.values_as_f32().collect();
     Ok((layer.size.width(), layer.size.height(), values))
 }

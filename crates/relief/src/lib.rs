@@ -36,8 +36,11 @@
 //! # Ok::<(), relief::Error>(())
 //! ```
 
+pub mod balance;
+pub mod budget;
 pub mod check;
 pub mod derivative;
+pub mod deviation;
 pub mod displace;
 pub mod edges;
 pub mod error;
@@ -58,6 +61,30 @@ pub use error::{Error, Result};
 pub use height_map::{HeightMap, Wrap};
 pub use mesh::Mesh;
 pub use midpoint::MidpointRule;
+pub use repair::Repair;
+
+/// How refinement decides where to split.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Refine {
+    /// Split while the estimated deviation from the displaced surface, in
+    /// world units, exceeds the tolerance. Default.
+    #[default]
+    Error,
+    /// The seed's test: split while area (in texels) times the largest
+    /// derivative (radians) under the triangle exceeds the tolerance.
+    Derivative,
+}
+
+/// Where output normals come from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Normals {
+    /// Angle-weighted average of the displaced facets. Default.
+    #[default]
+    Angle,
+    /// The displaced surface's own normal, from the map's gradient in the
+    /// base surface's frame.
+    Analytic,
+}
 
 /// Everything [`displace`] can be told. Defaults follow Blender's Displace
 /// modifier where it has a word for the setting.
@@ -68,10 +95,17 @@ pub struct Options {
     /// Height that does not move. Default value: 0.5 (use 0 for maps whose
     /// zero is black).
     pub midlevel: f32,
-    /// The seed's split tolerance: a triangle splits while its area in
-    /// texels times the largest derivative (radians) under it exceeds this.
-    /// Default value: 1.
-    pub tolerance: f32,
+    /// The split criterion. Default value: error.
+    pub refine: Refine,
+    /// The criterion's tolerance: world units in the error mode, area in
+    /// texels times radians in the derivative mode. Default value: `None`,
+    /// which means `|strength| / 256` (about one 8-bit height step) in the
+    /// error mode and 1 in the derivative mode.
+    pub tolerance: Option<f32>,
+    /// Refine worst error first until the output has at most this many
+    /// triangles (error mode; the tolerance still stops it early). Default
+    /// value: `None`.
+    pub budget: Option<u64>,
     /// Deepest 1-to-4 split below a base triangle, at most 15. Default
     /// value: 10.
     pub max_level: u32,
@@ -82,6 +116,11 @@ pub struct Options {
     pub crease: Crease,
     /// Where new vertices on smooth edges go. Default value: hermite.
     pub midpoint: MidpointRule,
+    /// How leaves next to finer neighbours are triangulated. Default value:
+    /// balanced.
+    pub repair: Repair,
+    /// Where output normals come from. Default value: angle.
+    pub normals: Normals,
     /// For meshes without normals or smoothing groups: faces meeting at a
     /// smaller angle than this (degrees) are smooth. Default value: 30.
     pub crease_angle: f32,
@@ -95,11 +134,15 @@ impl Default for Options {
         Options {
             strength: 1.0,
             midlevel: 0.5,
-            tolerance: 1.0,
+            refine: Refine::Error,
+            tolerance: None,
+            budget: None,
             max_level: 10,
             max_triangles: 20_000_000,
             crease: Crease::Average,
             midpoint: MidpointRule::Hermite,
+            repair: Repair::Balanced,
+            normals: Normals::Angle,
             crease_angle: 30.0,
             height_scale: None,
         }
@@ -109,19 +152,14 @@ impl Default for Options {
 impl Options {
     /// Checks every field's range.
     pub fn validate(&self) -> Result<()> {
-        let bad = |name, message: &str| {
-            Err(Error::Option {
-                name,
-                message: message.into(),
-            })
-        };
+        let bad = |name, message: &str| Err(Error::Option { name, message: message.into() });
         if !self.strength.is_finite() {
             return bad("strength", "must be a finite number");
         }
         if !self.midlevel.is_finite() {
             return bad("midlevel", "must be a finite number");
         }
-        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+        if self.tolerance.is_some_and(|t| !(t.is_finite() && t > 0.0)) {
             return bad("tolerance", "must be a number greater than 0");
         }
         if self.max_level > lattice::MAX_LEVEL {
@@ -130,6 +168,12 @@ impl Options {
         if self.max_triangles == 0 {
             return bad("max-triangles", "must be at least 1");
         }
+        if self.budget.is_some_and(|b| b == 0 || b > self.max_triangles) {
+            return bad("budget", "must be at least 1 and at most --max-triangles");
+        }
+        if self.budget.is_some() && self.refine == Refine::Derivative {
+            return bad("budget", "works with the error refinement, not the derivative one");
+        }
         if !(0.0..=180.0).contains(&self.crease_angle) {
             return bad("crease-angle", "must be between 0 and 180 degrees");
         }
@@ -137,6 +181,14 @@ impl Options {
             return bad("height-scale", "must be a finite number");
         }
         Ok(())
+    }
+
+    /// The tolerance in use: the given one, or the mode's default.
+    pub fn tolerance_for(&self, texel_size: f64) -> f32 {
+        self.tolerance.unwrap_or(match self.refine {
+            Refine::Derivative => 1.0,
+            Refine::Error => (self.strength.abs() / 256.0).max(texel_size as f32 * 1e-3),
+        })
     }
 }
 
@@ -159,8 +211,12 @@ pub struct Displaced {
     pub texel_size: f64,
     /// Texels per unit of height used by the derivative map.
     pub height_scale: f32,
-    /// The largest value of the derivative map, radians.
-    pub max_derivative: f32,
+    /// The largest value of the derivative map, radians (derivative mode).
+    pub max_derivative: Option<f32>,
+    /// The tolerance used.
+    pub tolerance: f32,
+    /// The error and budget modes' estimate of the largest deviation left.
+    pub estimated_max_error: Option<f32>,
     pub stages: Vec<Stage>,
 }
 
@@ -173,55 +229,92 @@ pub fn displace(mesh: &Mesh, map: &HeightMap, options: &Options) -> Result<Displ
     clock.lap("prepare");
     let texel_size = derivative::texel_size(&base, map)
         .ok_or_else(|| Error::mesh("mesh", "the UVs cover no area, so the map cannot be placed"))?;
-    let height_scale = options
-        .height_scale
-        .unwrap_or_else(|| derivative::height_scale(options.strength, texel_size));
-    let der = derivative::DerivativeMap::new(map, height_scale);
-    clock.lap("derivative");
+    let height_scale = options.height_scale.unwrap_or_else(|| derivative::height_scale(options.strength, texel_size));
+    let tolerance = options.tolerance_for(texel_size);
     let edges = edges::EdgeTable::new(&base);
     clock.lap("edges");
-    let test = refine::SplitTest::new(
-        &der,
-        options.tolerance as f64,
-        texel_size,
-        options.max_level,
-    );
-    let trees = refine::refine(&base, &test, options.max_triangles)?;
+    let (mut trees, max_derivative, estimated_max_error) =
+        decide_splits(&base, &edges, map, options, texel_size, &mut clock)?;
     clock.lap("refine");
-    let refined = subdivide::subdivide(
-        &base,
-        &edges,
-        &trees,
-        options.midpoint,
-        options.max_triangles,
-    )?;
+    if options.repair == Repair::Balanced {
+        balance::balance(&edges, &mut trees);
+        clock.lap("balance");
+    }
+    let settings = subdivide::Settings {
+        midpoint: options.midpoint,
+        repair: options.repair,
+        max_triangles: options.max_triangles,
+    };
+    let refined = subdivide::subdivide(&base, &edges, &trees, &settings)?;
     drop(trees);
     clock.lap("subdivide");
-    let params = displace::Displacement {
-        strength: options.strength,
-        midlevel: options.midlevel,
-        crease: options.crease,
-    };
+    let params =
+        displace::Displacement { strength: options.strength, midlevel: options.midlevel, crease: options.crease };
     let positions = displace::displace(&refined, map, &params);
     clock.lap("displace");
-    let normals = normals::angle_weighted(&positions, &refined.triangles, refined.normals.len());
-    clock.lap("normals");
-    let mesh_out = Mesh {
-        positions,
-        uvs: refined.uvs,
-        normals,
-        triangles: refined.triangles,
-        smoothing: None,
+    let normals = match options.normals {
+        Normals::Angle => normals::angle_weighted(&positions, &refined.triangles, refined.normals.len()),
+        Normals::Analytic => normals::analytic(&base, &refined, map, options.strength),
     };
+    clock.lap("normals");
+    let mesh_out = Mesh { positions, uvs: refined.uvs, normals, triangles: refined.triangles, smoothing: None };
     Ok(Displaced {
         mesh: mesh_out,
         input_triangles: mesh.triangles.len(),
         degenerate_removed,
         texel_size,
         height_scale,
-        max_derivative: der.max(),
+        max_derivative,
+        tolerance,
+        estimated_max_error,
         stages: clock.stages,
     })
+}
+
+/// The split decisions of the chosen mode: trees, the largest derivative
+/// (derivative mode) and the estimated deviation left (error modes).
+fn decide_splits(
+    base: &Mesh,
+    edges: &edges::EdgeTable,
+    map: &HeightMap,
+    options: &Options,
+    texel_size: f64,
+    clock: &mut Clock,
+) -> Result<(Vec<refine::Tree>, Option<f32>, Option<f32>)> {
+    let tolerance = options.tolerance_for(texel_size);
+    if options.refine == Refine::Derivative {
+        let scale = options.height_scale.unwrap_or_else(|| derivative::height_scale(options.strength, texel_size));
+        let der = derivative::DerivativeMap::new(map, scale);
+        clock.lap("derivative");
+        let test = refine::SplitTest::new(&der, tolerance as f64, texel_size, options.max_level);
+        let trees = refine::refine(base, &refine::Criterion::Derivative(test), options.max_triangles)?;
+        return Ok((trees, Some(der.max()), None));
+    }
+    let curvature = base
+        .triangles
+        .iter()
+        .map(|tri| {
+            let frames = tri.map(|c| midpoint::Frame {
+                position: base.positions[c.position as usize],
+                normal: base.normals[c.normal as usize],
+            });
+            deviation::curvature_term(options.midpoint, frames, [true; 3])
+        })
+        .collect();
+    let test = refine::ErrorTest {
+        deviation: deviation::Deviation::new(map, options.strength),
+        tolerance,
+        curvature,
+        max_level: options.max_level.min(lattice::MAX_LEVEL),
+    };
+    clock.lap("error bounds");
+    if let Some(target) = options.budget {
+        let (trees, left) = budget::refine(base, edges, &test, target, options.repair)?;
+        return Ok((trees, None, Some(left)));
+    }
+    let trees = refine::refine(base, &refine::Criterion::Error(test), options.max_triangles)?;
+    let worst = trees.iter().map(|t| t.max_error).fold(0.0f32, f32::max);
+    Ok((trees, None, Some(worst)))
 }
 
 /// The base mesh as the stages need it: no degenerate triangles, valid,
@@ -245,20 +338,14 @@ struct Clock {
 
 impl Default for Clock {
     fn default() -> Self {
-        Clock {
-            last: Instant::now(),
-            stages: Vec::new(),
-        }
+        Clock { last: Instant::now(), stages: Vec::new() }
     }
 }
 
 impl Clock {
     fn lap(&mut self, name: &'static str) {
         let now = Instant::now();
-        self.stages.push(Stage {
-            name,
-            seconds: (now - self.last).as_secs_f64(),
-        });
+        self.stages.push(Stage { name, seconds: (now - self.last).as_secs_f64() });
         self.last = now;
     }
 }

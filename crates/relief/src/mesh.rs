@@ -26,11 +26,7 @@ pub struct Corner {
 impl Corner {
     /// A corner with all three indices given.
     pub const fn new(position: u32, uv: u32, normal: u32) -> Self {
-        Corner {
-            position,
-            uv,
-            normal,
-        }
+        Corner { position, uv, normal }
     }
 }
 
@@ -49,10 +45,7 @@ pub struct Mesh {
 impl Mesh {
     /// True when every corner has a normal.
     pub fn has_normals(&self) -> bool {
-        self.triangles
-            .iter()
-            .flatten()
-            .all(|c| c.normal != NONE && (c.normal as usize) < self.normals.len())
+        self.triangles.iter().flatten().all(|c| c.normal != NONE && (c.normal as usize) < self.normals.len())
     }
 
     /// Checks the invariants listed in the module doc; `what` names the
@@ -61,26 +54,15 @@ impl Mesh {
         if self.triangles.is_empty() {
             return Err(Error::mesh(what, "the mesh has no faces"));
         }
-        check_finite(
-            what,
-            "position",
-            self.positions.iter().map(|p| p.to_array()),
-        )?;
-        check_finite(
-            what,
-            "texture coordinate",
-            self.uvs.iter().map(|t| [t.x, t.y, 0.0]),
-        )?;
+        check_finite(what, "position", self.positions.iter().map(|p| p.to_array()))?;
+        check_finite(what, "texture coordinate", self.uvs.iter().map(|t| [t.x, t.y, 0.0]))?;
         check_finite(what, "normal", self.normals.iter().map(|n| n.to_array()))?;
         for (t, tri) in self.triangles.iter().enumerate() {
             self.check_triangle(what, t, tri)?;
         }
         if let Some(groups) = &self.smoothing {
             if groups.len() != self.triangles.len() {
-                return Err(Error::mesh(
-                    what,
-                    "smoothing groups do not match the triangles",
-                ));
+                return Err(Error::mesh(what, "smoothing groups do not match the triangles"));
             }
         }
         Ok(())
@@ -89,28 +71,16 @@ impl Mesh {
     fn check_triangle(&self, what: &str, t: usize, tri: &[Corner; 3]) -> Result<()> {
         for c in tri {
             if c.position as usize >= self.positions.len() {
-                return Err(Error::mesh(
-                    what,
-                    format!("triangle {t}: position index out of range"),
-                ));
+                return Err(Error::mesh(what, format!("triangle {t}: position index out of range")));
             }
             if c.uv == NONE {
-                return Err(Error::mesh(
-                    what,
-                    format!("triangle {t} has no texture coordinates (the mesh needs UVs)"),
-                ));
+                return Err(Error::mesh(what, format!("triangle {t} has no texture coordinates (the mesh needs UVs)")));
             }
             if c.uv as usize >= self.uvs.len() {
-                return Err(Error::mesh(
-                    what,
-                    format!("triangle {t}: UV index out of range"),
-                ));
+                return Err(Error::mesh(what, format!("triangle {t}: UV index out of range")));
             }
             if c.normal != NONE && c.normal as usize >= self.normals.len() {
-                return Err(Error::mesh(
-                    what,
-                    format!("triangle {t}: normal index out of range"),
-                ));
+                return Err(Error::mesh(what, format!("triangle {t}: normal index out of range")));
             }
         }
         Ok(())
@@ -122,9 +92,7 @@ impl Mesh {
         let keep: Vec<bool> = self
             .triangles
             .iter()
-            .map(|[a, b, c]| {
-                a.position != b.position && b.position != c.position && c.position != a.position
-            })
+            .map(|[a, b, c]| a.position != b.position && b.position != c.position && c.position != a.position)
             .collect();
         let removed = keep.iter().filter(|k| !**k).count();
         if removed > 0 {
@@ -160,10 +128,7 @@ impl Mesh {
 fn check_finite(what: &str, kind: &str, values: impl Iterator<Item = [f32; 3]>) -> Result<()> {
     for (i, v) in values.enumerate() {
         if v.iter().any(|x| !x.is_finite()) {
-            return Err(Error::mesh(
-                what,
-                format!("{kind} {} is not a finite number", i + 1),
-            ));
+            return Err(Error::mesh(what, format!("{kind} {} is not a finite number", i + 1)));
         }
     }
     Ok(())

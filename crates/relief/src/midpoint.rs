@@ -36,10 +36,7 @@ pub fn split(rule: MidpointRule, smooth: bool, a: Frame, b: Frame) -> Frame {
         (MidpointRule::Hermite, true) => hermite(a, b),
         _ => (a.position + b.position) * 0.5,
     };
-    Frame {
-        position,
-        normal: mean_normal(a.normal, b.normal),
-    }
+    Frame { position, normal: mean_normal(a.normal, b.normal) }
 }
 
 /// The seed's Hermite midpoint.
@@ -61,10 +58,7 @@ mod tests {
 
     fn on_circle(angle: f32) -> Frame {
         let n = Vec3::new(angle.cos(), angle.sin(), 0.0);
-        Frame {
-            position: n,
-            normal: n,
-        }
+        Frame { position: n, normal: n }
     }
 
     #[test]
@@ -74,12 +68,7 @@ mod tests {
         // (cos theta + sin^2 theta / 2, 0): within theta^4 / 8 of the arc.
         for degrees in [5.0f32, 15.0, 30.0] {
             let theta = degrees.to_radians();
-            let m = split(
-                MidpointRule::Hermite,
-                true,
-                on_circle(-theta),
-                on_circle(theta),
-            );
+            let m = split(MidpointRule::Hermite, true, on_circle(-theta), on_circle(theta));
             let expected = theta.cos() + theta.sin().powi(2) / 2.0;
             assert!((m.position.x - expected).abs() < 1e-6, "{degrees}");
             assert!(m.position.y.abs() < 1e-6);
@@ -98,14 +87,8 @@ mod tests {
 
     #[test]
     fn hermite_is_symmetric() {
-        let a = Frame {
-            position: Vec3::new(0.1, 0.2, 0.3),
-            normal: Vec3::new(0.0, 0.3, 1.0).normalize(),
-        };
-        let b = Frame {
-            position: Vec3::new(1.3, -0.2, 0.1),
-            normal: Vec3::new(0.4, 0.0, 1.0).normalize(),
-        };
+        let a = Frame { position: Vec3::new(0.1, 0.2, 0.3), normal: Vec3::new(0.0, 0.3, 1.0).normalize() };
+        let b = Frame { position: Vec3::new(1.3, -0.2, 0.1), normal: Vec3::new(0.4, 0.0, 1.0).normalize() };
         assert_eq!(hermite(a, b), hermite(b, a));
     }
 }

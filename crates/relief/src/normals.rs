@@ -14,7 +14,11 @@ use glam::Vec3;
 use rayon::prelude::*;
 use rustc_hash::FxHashMap;
 
+use glam::{Mat2, Vec2};
+
+use crate::height_map::HeightMap;
 use crate::mesh::{Corner, Mesh, NONE};
+use crate::subdivide::Refined;
 
 /// Unit face normal and the three corner angles of a triangle.
 pub fn face_normal_and_angles(p: [Vec3; 3]) -> (Vec3, [f32; 3]) {
@@ -60,12 +64,10 @@ pub fn complete(mesh: &mut Mesh, crease_angle: f32) {
                 }
             }
             let n = sum.normalize_or_zero();
-            let id = *index
-                .entry(n.to_array().map(f32::to_bits))
-                .or_insert_with(|| {
-                    normals.push(n);
-                    normals.len() as u32 - 1
-                });
+            let id = *index.entry(n.to_array().map(f32::to_bits)).or_insert_with(|| {
+                normals.push(n);
+                normals.len() as u32 - 1
+            });
             mesh.triangles[t][k].normal = id;
         }
     }
@@ -101,9 +103,68 @@ pub fn angle_weighted(positions: &[Vec3], triangles: &[[Corner; 3]], slots: usiz
             sums[c.normal as usize] += *t;
         }
     }
-    sums.par_iter_mut()
-        .for_each(|n| *n = n.normalize_or(Vec3::Z));
+    sums.par_iter_mut().for_each(|n| *n = n.normalize_or(Vec3::Z));
     sums
+}
+
+/// Output normals from the map's gradient: at each corner, the normal of
+/// `X = P + strength * h * N` with `P_u`, `P_v` the base triangle's UV
+/// tangents (made orthogonal to the corner's base normal `N`) and `h_u`,
+/// `h_v` central differences half a texel wide; each normal slot takes the
+/// normalised mean of its corners' normals, so normals stay smooth within
+/// smoothing groups and split at creases.
+pub fn analytic(base: &Mesh, refined: &Refined, map: &HeightMap, strength: f32) -> Vec<Vec3> {
+    let frames: Vec<Option<[Vec3; 2]>> = base.triangles.par_iter().map(|t| uv_tangents(base, t)).collect();
+    let (du, dv) = (0.5 / map.width as f32, 0.5 / map.height as f32);
+    let terms: Vec<[Vec3; 3]> = refined
+        .triangles
+        .par_iter()
+        .zip(&refined.base_triangle)
+        .map(|(tri, &t)| {
+            tri.map(|c| {
+                let n = refined.normals[c.normal as usize];
+                let Some([pu, pv]) = frames[t as usize] else {
+                    return n;
+                };
+                let uv = refined.uvs[c.uv as usize];
+                let hu = (map.sample(uv + Vec2::new(du, 0.0)) - map.sample(uv - Vec2::new(du, 0.0))) / (2.0 * du);
+                let hv = (map.sample(uv + Vec2::new(0.0, dv)) - map.sample(uv - Vec2::new(0.0, dv))) / (2.0 * dv);
+                let xu = pu - n * pu.dot(n) + n * (strength * hu);
+                let xv = pv - n * pv.dot(n) + n * (strength * hv);
+                let m = xu.cross(xv).normalize_or(n);
+                // Mirrored UVs turn the cross product around.
+                if m.dot(n) < 0.0 {
+                    -m
+                } else {
+                    m
+                }
+            })
+        })
+        .collect();
+    let mut sums = vec![Vec3::ZERO; refined.normals.len()];
+    for (tri, term) in refined.triangles.iter().zip(&terms) {
+        for (c, t) in tri.iter().zip(term) {
+            sums[c.normal as usize] += *t;
+        }
+    }
+    sums.par_iter_mut().for_each(|n| *n = n.normalize_or(Vec3::Z));
+    sums
+}
+
+/// `dP/du` and `dP/dv` of a base triangle, `None` when its UVs are degenerate.
+fn uv_tangents(mesh: &Mesh, tri: &[Corner; 3]) -> Option<[Vec3; 2]> {
+    let [p0, p1, p2] = tri.map(|c| mesh.positions[c.position as usize]);
+    let [t0, t1, t2] = tri.map(|c| mesh.uvs[c.uv as usize]);
+    let d = Mat2::from_cols(t1 - t0, t2 - t0);
+    if d.determinant().abs() < 1e-20 {
+        return None;
+    }
+    let inv = d.inverse();
+    // [P_u P_v] = [e1 e2] D^-1, column by column.
+    let (e1, e2) = (p1 - p0, p2 - p0);
+    let pu = e1 * inv.x_axis.x + e2 * inv.x_axis.y;
+    let pv = e1 * inv.y_axis.x + e2 * inv.y_axis.y;
+    Some([pu, pv])
 }
 
 #[cfg(test)]
@@ -122,10 +183,7 @@ mod tests {
             ],
             uvs: vec![Vec2::ZERO],
             normals: vec![],
-            triangles: vec![
-                [0, 1, 2].map(|p| Corner::new(p, 0, NONE)),
-                [1, 0, 3].map(|p| Corner::new(p, 0, NONE)),
-            ],
+            triangles: vec![[0, 1, 2].map(|p| Corner::new(p, 0, NONE)), [1, 0, 3].map(|p| Corner::new(p, 0, NONE))],
             smoothing,
         }
     }
@@ -163,10 +221,7 @@ mod tests {
             Vec3::new(0.0, 0.0, -100.0),
             Vec3::new(100.0, 0.0, 0.0),
         ];
-        let tris = vec![
-            [0, 1, 2].map(|p| Corner::new(p, 0, 0)),
-            [0, 4, 3].map(|p| Corner::new(p, 0, 0)),
-        ];
+        let tris = vec![[0, 1, 2].map(|p| Corner::new(p, 0, 0)), [0, 4, 3].map(|p| Corner::new(p, 0, 0))];
         let n = angle_weighted(&positions, &tris, 1)[0];
         assert!((n - Vec3::new(0.0, 1.0, 1.0).normalize()).length() < 1e-6);
     }

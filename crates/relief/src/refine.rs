@@ -25,6 +25,7 @@ use rayon::prelude::*;
 use rustc_hash::FxHashSet;
 
 use crate::derivative::DerivativeMap;
+use crate::deviation::Deviation;
 use crate::error::{Error, Result};
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
@@ -39,6 +40,9 @@ pub struct Tree {
     pub interior: Vec<[Key; 3]>,
     /// Per side, the split points' distances from the side's first corner.
     pub side_points: [Vec<u32>; 3],
+    /// The error mode's largest estimated deviation over the leaves (0 in
+    /// the derivative mode).
+    pub max_error: f32,
 }
 
 /// The seed's split test over a derivative map.
@@ -55,11 +59,8 @@ pub struct SplitTest<'a> {
 impl<'a> SplitTest<'a> {
     /// A test with the given `tolerance` (> 0) and deepest level.
     pub fn new(map: &'a DerivativeMap, tolerance: f64, texel_size: f64, max_level: u32) -> Self {
-        let row_max: Vec<f32> = map
-            .values
-            .chunks_exact(map.width)
-            .map(|r| r.iter().fold(0.0f32, |a, &b| a.max(b)))
-            .collect();
+        let row_max: Vec<f32> =
+            map.values.chunks_exact(map.width).map(|r| r.iter().fold(0.0f32, |a, &b| a.max(b))).collect();
         let max = row_max.iter().fold(0.0f32, |a, &b| a.max(b));
         SplitTest {
             map,
@@ -85,8 +86,8 @@ impl<'a> SplitTest<'a> {
         let (w, h) = (self.map.width as i64, self.map.height as i64);
         let ymin = p.iter().fold(f32::INFINITY, |a, q| a.min(q.y));
         let ymax = p.iter().fold(f32::NEG_INFINITY, |a, q| a.max(q.y));
-        let xspan = p.iter().fold(f32::NEG_INFINITY, |a, q| a.max(q.x))
-            - p.iter().fold(f32::INFINITY, |a, q| a.min(q.x));
+        let xspan =
+            p.iter().fold(f32::NEG_INFINITY, |a, q| a.max(q.x)) - p.iter().fold(f32::INFINITY, |a, q| a.min(q.x));
         let (j0, j1) = (ymin.floor() as i64, ymax.floor() as i64);
         if j1 - j0 >= 2 * h || xspan as i64 >= 2 * w {
             // Covers the map several times over: every texel counts.
@@ -133,12 +134,17 @@ fn slab_extent(p: [Vec2; 3], y0: f32, y1: f32) -> Option<(f32, f32)> {
 }
 
 /// Counts leaves across threads and stops the run at the cap.
-struct Budget {
+pub struct Budget {
     used: AtomicU64,
     cap: u64,
 }
 
 impl Budget {
+    /// A budget of `cap` leaves.
+    pub fn new(cap: u64) -> Self {
+        Budget { used: AtomicU64::new(0), cap }
+    }
+
     fn take(&self, n: u64) -> Result<()> {
         let before = self.used.fetch_add(n, Ordering::Relaxed);
         if before + n > self.cap {
@@ -148,63 +154,147 @@ impl Budget {
     }
 }
 
-/// Refines every base triangle of `mesh` (in parallel; deterministic).
-pub fn refine(mesh: &Mesh, test: &SplitTest, max_triangles: u64) -> Result<Vec<Tree>> {
-    let budget = Budget {
-        used: AtomicU64::new(0),
-        cap: max_triangles,
+/// How refinement decides to split.
+pub enum Criterion<'a> {
+    /// The seed's test: `area * max_derivative > tolerance`.
+    Derivative(SplitTest<'a>),
+    /// Estimated world-space deviation above `tolerance`.
+    Error(ErrorTest<'a>),
+}
+
+/// The error-driven test with its per-base-triangle curvature terms.
+pub struct ErrorTest<'a> {
+    pub deviation: Deviation<'a>,
+    pub tolerance: f32,
+    /// Per base triangle, [`crate::deviation::curvature_term`] at level 0.
+    pub curvature: Vec<f32>,
+    pub max_level: u32,
+}
+
+impl ErrorTest<'_> {
+    /// The estimated deviation of a node; `stop` ends a scan early (the
+    /// caller only needs to know it exceeds the tolerance).
+    pub fn estimate(&self, t: usize, node: &Node, stop: bool) -> f32 {
+        let curvature = self.curvature[t] / 4f32.powi(node.level as i32);
+        let bound = self.deviation.bound(node.uv) + curvature;
+        if bound <= self.tolerance && stop {
+            return bound;
+        }
+        let h = node.uv.map(|p| self.deviation.height(p));
+        let limit = if stop { self.tolerance - curvature } else { f32::INFINITY };
+        (self.deviation.map_error(node.uv, h, limit) + curvature).min(bound)
+    }
+}
+
+/// A triangle of a base triangle's quadtree, as a split decision sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Node {
+    /// Lattice corners, in the base triangle's winding.
+    pub keys: [Key; 3],
+    /// Texel-space corners (`uv * (W, H)`).
+    pub uv: [Vec2; 3],
+    pub level: u32,
+}
+
+impl Node {
+    /// The whole base triangle with texel-space corners `uv`.
+    pub fn root(uv: [Vec2; 3]) -> Self {
+        Node { keys: lattice::CORNERS, uv, level: 0 }
+    }
+
+    /// The four children: corners 0, 1, 2, then the centre; the midpoints
+    /// of sides 0, 1, 2 are `mid[0..3]`.
+    pub fn children(&self) -> ([Node; 4], [Key; 3]) {
+        let (k, p) = (self.keys, self.uv);
+        let m: [Key; 3] = std::array::from_fn(|i| {
+            lattice::midpoint(k[i], k[(i + 1) % 3]).expect("levels stay above the lattice's resolution")
+        });
+        let q: [Vec2; 3] = std::array::from_fn(|i| (p[i] + p[(i + 1) % 3]) * 0.5);
+        let level = self.level + 1;
+        let node = |keys, uv| Node { keys, uv, level };
+        let children = [
+            node([k[0], m[0], m[2]], [p[0], q[0], q[2]]),
+            node([m[0], k[1], m[1]], [q[0], p[1], q[1]]),
+            node([m[2], m[1], k[2]], [q[2], q[1], p[2]]),
+            node([m[0], m[1], m[2]], [q[0], q[1], q[2]]),
+        ];
+        (children, m)
+    }
+}
+
+/// Refines every base triangle of `mesh` by `criterion` (in parallel;
+/// deterministic).
+pub fn refine(mesh: &Mesh, criterion: &Criterion, max_triangles: u64) -> Result<Vec<Tree>> {
+    let budget = Budget::new(max_triangles);
+    let (w, h) = match criterion {
+        Criterion::Derivative(test) => (test.map.width, test.map.height),
+        Criterion::Error(test) => (test.deviation.width(), test.deviation.height_texels()),
     };
-    let scale = Vec2::new(test.map.width as f32, test.map.height as f32);
+    let scale = Vec2::new(w as f32, h as f32);
     mesh.triangles
         .par_iter()
-        .map(|tri| {
-            let [a, b, c] = tri.map(|k| mesh.positions[k.position as usize]);
-            let area = 0.5 * (b - a).cross(c - a).length() as f64 / test.texel_area;
+        .enumerate()
+        .map(|(t, tri)| {
             let uv = tri.map(|k| mesh.uvs[k.uv as usize] * scale);
-            refine_triangle(test, uv, area, &budget)
+            match criterion {
+                Criterion::Derivative(test) => {
+                    let [a, b, c] = tri.map(|k| mesh.positions[k.position as usize]);
+                    let area = 0.5 * (b - a).cross(c - a).length() as f64 / test.texel_area;
+                    build_tree(uv, &budget, |node| {
+                        node.level < test.max_level && test.splits(node.uv, area / 4f64.powi(node.level as i32))
+                    })
+                }
+                Criterion::Error(test) => {
+                    let mut worst = 0.0f32;
+                    let mut tree = build_tree(uv, &budget, |node| {
+                        let can_split = node.level < test.max_level;
+                        let e = test.estimate(t, node, can_split);
+                        let split = can_split && e > test.tolerance;
+                        if !split {
+                            worst = worst.max(e);
+                        }
+                        split
+                    })?;
+                    tree.max_error = worst;
+                    Ok(tree)
+                }
+            }
         })
         .collect()
 }
 
-/// Refines one base triangle with texel-space corners `uv` and `area` in
-/// texels, depth first, children in the order corner 0, 1, 2, centre.
-fn refine_triangle(test: &SplitTest, uv: [Vec2; 3], area: f64, budget: &Budget) -> Result<Tree> {
+/// Builds one base triangle's quadtree, depth first, splitting the nodes
+/// `split` says to.
+pub fn build_tree(uv: [Vec2; 3], budget: &Budget, mut split: impl FnMut(&Node) -> bool) -> Result<Tree> {
     let mut tree = Tree::default();
     let mut seen: FxHashSet<Key> = FxHashSet::default();
-    let mut stack = vec![(lattice::CORNERS, uv, 0u32)];
+    let mut stack = vec![Node::root(uv)];
     let mut pending = 0u64;
-    while let Some((k, p, level)) = stack.pop() {
-        let sub_area = area / 4f64.powi(level as i32);
-        if level >= test.max_level || !test.splits(p, sub_area) {
-            tree.leaves.push(k);
+    while let Some(node) = stack.pop() {
+        if !split(&node) {
+            tree.leaves.push(node.keys);
             pending += 1;
             if pending == 4096 {
                 budget.take(std::mem::take(&mut pending))?;
             }
             continue;
         }
-        let m: [Key; 3] = std::array::from_fn(|i| {
-            let (a, b) = (k[i], k[(i + 1) % 3]);
-            let m = lattice::midpoint(a, b).expect("levels stay above the lattice's resolution");
-            tree.register(&mut seen, m, a, b);
-            m
-        });
-        let q: [Vec2; 3] = std::array::from_fn(|i| (p[i] + p[(i + 1) % 3]) * 0.5);
-        let children = [
-            ([k[0], m[0], m[2]], [p[0], q[0], q[2]]),
-            ([m[0], k[1], m[1]], [q[0], p[1], q[1]]),
-            ([m[2], m[1], k[2]], [q[2], q[1], p[2]]),
-            ([m[0], m[1], m[2]], [q[0], q[1], q[2]]),
-        ];
-        for (ck, cp) in children.into_iter().rev() {
-            stack.push((ck, cp, level + 1));
-        }
+        let (children, mid) = node.children();
+        tree.register_split(&mut seen, node.keys, mid);
+        stack.extend(children.into_iter().rev());
     }
     budget.take(pending)?;
     Ok(tree)
 }
 
 impl Tree {
+    /// Records the three midpoints `mid` of a split of the node `keys`.
+    pub(crate) fn register_split(&mut self, seen: &mut FxHashSet<Key>, keys: [Key; 3], mid: [Key; 3]) {
+        for (i, m) in mid.into_iter().enumerate() {
+            self.register(seen, m, keys[i], keys[(i + 1) % 3]);
+        }
+    }
+
     /// Records the new vertex `m` splitting edge `a`-`b`.
     fn register(&mut self, seen: &mut FxHashSet<Key>, m: Key, a: Key, b: Key) {
         match lattice::side_of(m) {
@@ -225,38 +315,20 @@ mod tests {
         let mut values = vec![0.0; 16];
         values[4 + 2] = 1.0;
         let map = HeightMap::new(4, 4, vec![0.0; 16], Wrap::Repeat).unwrap();
-        DerivativeMap {
-            values,
-            ..DerivativeMap::new(&map, 1.0)
-        }
+        DerivativeMap { values, ..DerivativeMap::new(&map, 1.0) }
     }
 
     #[test]
     fn splits_only_triangles_that_cover_a_high_texel() {
         let der = spike();
         let test = SplitTest::new(&der, 0.5, 1.0, 8);
-        let covers = [
-            Vec2::new(2.2, 1.2),
-            Vec2::new(2.8, 1.3),
-            Vec2::new(2.5, 1.8),
-        ];
-        let misses = [
-            Vec2::new(0.2, 3.2),
-            Vec2::new(0.8, 3.3),
-            Vec2::new(0.5, 3.8),
-        ];
+        let covers = [Vec2::new(2.2, 1.2), Vec2::new(2.8, 1.3), Vec2::new(2.5, 1.8)];
+        let misses = [Vec2::new(0.2, 3.2), Vec2::new(0.8, 3.3), Vec2::new(0.5, 3.8)];
         assert!(test.splits(covers, 1.0));
-        assert!(
-            !test.splits(covers, 0.4),
-            "area * der = 0.4 is below the tolerance"
-        );
+        assert!(!test.splits(covers, 0.4), "area * der = 0.4 is below the tolerance");
         assert!(!test.splits(misses, 1.0));
         // Smaller than a texel, but its corner lies on the high texel.
-        let tiny = [
-            Vec2::new(2.99, 1.99),
-            Vec2::new(3.01, 1.99),
-            Vec2::new(3.0, 2.01),
-        ];
+        let tiny = [Vec2::new(2.99, 1.99), Vec2::new(3.01, 1.99), Vec2::new(3.0, 2.01)];
         assert!(test.splits(tiny, 1.0));
         // Wrapped: u outside [0, 1] reaches the same texel.
         let wrapped = covers.map(|p| p + Vec2::new(-4.0, 8.0));
@@ -265,17 +337,11 @@ mod tests {
 
     #[test]
     fn a_uniform_split_makes_a_full_quadtree() {
-        let der = DerivativeMap {
-            values: vec![1.0; 16],
-            ..spike()
-        };
+        let der = DerivativeMap { values: vec![1.0; 16], ..spike() };
         let test = SplitTest::new(&der, 1e-9, 1.0, 2);
-        let budget = Budget {
-            used: AtomicU64::new(0),
-            cap: 100,
-        };
         let uv = [Vec2::ZERO, Vec2::new(4.0, 0.0), Vec2::new(0.0, 4.0)];
-        let tree = refine_triangle(&test, uv, 8.0, &budget).unwrap();
+        let decide = |n: &Node| n.level < test.max_level && test.splits(n.uv, 8.0 / 4f64.powi(n.level as i32));
+        let tree = build_tree(uv, &Budget::new(100), decide).unwrap();
         assert_eq!(tree.leaves.len(), 16);
         // 15 vertices in all at level 2: 3 corners, 3 * 3 on the sides, 3 inside.
         assert_eq!(tree.interior.len(), 3);
@@ -284,13 +350,6 @@ mod tests {
             s.sort();
             assert_eq!(s, vec![lattice::N / 4, lattice::N / 2, 3 * lattice::N / 4]);
         }
-        let capped = Budget {
-            used: AtomicU64::new(0),
-            cap: 15,
-        };
-        assert!(matches!(
-            refine_triangle(&test, uv, 8.0, &capped),
-            Err(Error::TooManyTriangles { limit: 15 })
-        ));
+        assert!(matches!(build_tree(uv, &Budget::new(15), decide), Err(Error::TooManyTriangles { limit: 15 })));
     }
 }

@@ -13,8 +13,66 @@
 //! other two sides, `AC` and `BC`, from `AB` towards `C`, alternating sides,
 //! until one side reaches its second-last vertex; then fan from that vertex
 //! over what remains of the other side.
+//!
+//! After balancing ([`crate::balance`]) every side holds at most its
+//! midpoint, and [`triangulate_balanced`] uses the four red-green patterns
+//! instead: 1, 2 (bisection from the opposite corner), 3 (a corner triangle
+//! and a quad cut along its better diagonal) or 4 (1-to-4) triangles.
+
+use glam::Vec3;
 
 use crate::lattice::{self, Key};
+use crate::normals::face_normal_and_angles;
+
+/// Which repair makes the triangles of a leaf with split sides.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Repair {
+    /// Balance neighbours to one level apart, then red-green patterns with
+    /// the better diagonal: no slivers. Default.
+    #[default]
+    Balanced,
+    /// The seed's zigzag and fan, with no balancing.
+    Seed,
+}
+
+/// Triangulates a leaf of a balanced refinement (each side holds at most
+/// its midpoint); `position` places a key, to choose diagonals by their
+/// smallest angle. Falls back to the seed's rule for longer sides.
+pub fn triangulate_balanced(sides: [&[Key]; 3], position: impl Fn(Key) -> Vec3, out: &mut Vec<[Key; 3]>) {
+    if sides.iter().any(|s| s.len() > 3) {
+        return triangulate(sides, out);
+    }
+    let c = [sides[0][0], sides[1][0], sides[2][0]];
+    let m: [Option<Key>; 3] = sides.map(|s| (s.len() == 3).then(|| s[1]));
+    match m.iter().flatten().count() {
+        0 => out.push(c),
+        1 => {
+            let s = m.iter().position(Option::is_some).unwrap();
+            let mid = m[s].unwrap();
+            out.push([c[s], mid, c[(s + 2) % 3]]);
+            out.push([mid, c[(s + 1) % 3], c[(s + 2) % 3]]);
+        }
+        2 => {
+            let u = m.iter().position(Option::is_none).unwrap();
+            let (a, b, apex) = (c[u], c[(u + 1) % 3], c[(u + 2) % 3]);
+            let (mb, ma) = (m[(u + 1) % 3].unwrap(), m[(u + 2) % 3].unwrap());
+            out.push([mb, apex, ma]);
+            let first = [[a, b, mb], [a, mb, ma]];
+            let second = [[a, b, ma], [b, mb, ma]];
+            let worst = |q: &[[Key; 3]; 2]| q.iter().map(|t| min_angle(t.map(&position))).fold(f32::INFINITY, f32::min);
+            out.extend(if worst(&second) > worst(&first) { second } else { first });
+        }
+        _ => {
+            let [m0, m1, m2] = m.map(Option::unwrap);
+            out.extend([[c[0], m0, m2], [m0, c[1], m1], [m2, m1, c[2]], [m0, m1, m2]]);
+        }
+    }
+}
+
+fn min_angle(p: [Vec3; 3]) -> f32 {
+    let (_, angles) = face_normal_and_angles(p);
+    angles[0].min(angles[1]).min(angles[2])
+}
 
 /// Triangulates a leaf with side chains `sides`, appending to `out`.
 pub fn triangulate(sides: [&[Key]; 3], out: &mut Vec<[Key; 3]>) {
@@ -28,11 +86,8 @@ pub fn triangulate(sides: [&[Key]; 3], out: &mut Vec<[Key; 3]>) {
 /// All three sides are split: 1-to-4 at the side midpoints, then repair.
 fn split_four(s: [&[Key]; 3], out: &mut Vec<[Key; 3]>) {
     let mid = |side: &[Key]| {
-        let m =
-            lattice::midpoint(side[0], side[side.len() - 1]).expect("a split side has a midpoint");
-        side.iter()
-            .position(|&k| k == m)
-            .expect("a split side holds its midpoint")
+        let m = lattice::midpoint(side[0], side[side.len() - 1]).expect("a split side has a midpoint");
+        side.iter().position(|&k| k == m).expect("a split side holds its midpoint")
     };
     let [i0, i1, i2] = s.map(mid);
     let [m0, m1, m2] = [s[0][i0], s[1][i1], s[2][i2]];
@@ -85,6 +140,30 @@ mod tests {
         out
     }
 
+    fn balanced(sides: [&[Key]; 3]) -> Vec<[Key; 3]> {
+        let place = |k: Key| {
+            let (a, b) = lattice::coords(k);
+            Vec3::new(a as f32, b as f32, 0.0)
+        };
+        let mut out = Vec::new();
+        triangulate_balanced(sides, place, &mut out);
+        out
+    }
+
+    #[test]
+    fn balanced_patterns_bisect_and_pick_the_better_diagonal() {
+        let m = [key(N / 2, 0), key(N / 2, N / 2), key(0, N / 2)];
+        assert_eq!(balanced([&[C0, C1], &[C1, C2], &[C2, C0]]), vec![[C0, C1, C2]]);
+        // The hypotenuse split: two right isosceles halves.
+        assert_eq!(balanced([&[C0, C1], &[C1, m[1], C2], &[C2, C0]]), vec![[C1, m[1], C0], [m[1], C2, C0]]);
+        // Sides 0 and 1 split, side 2 whole: corner triangle at C1, then the
+        // quad C2 C0 m0 m1 cut along C0-m1 (45 deg) rather than C2-m0 (18.4 deg).
+        let got = balanced([&[C0, m[0], C1], &[C1, m[1], C2], &[C2, C0]]);
+        assert_eq!(got, vec![[m[0], C1, m[1]], [C2, C0, m[1]], [C0, m[0], m[1]]]);
+        let all = balanced([&[C0, m[0], C1], &[C1, m[1], C2], &[C2, m[2], C0]]);
+        assert_eq!(all.len(), 4);
+    }
+
     #[test]
     fn an_unsplit_leaf_stays_whole() {
         assert_eq!(run([&[C0, C1], &[C1, C2], &[C2, C0]]), vec![[C0, C1, C2]]);
@@ -93,10 +172,7 @@ mod tests {
     #[test]
     fn one_split_side_fans_from_the_opposite_corner() {
         let m0 = key(N / 2, 0);
-        assert_eq!(
-            run([&[C0, m0, C1], &[C1, C2], &[C2, C0]]),
-            vec![[C1, C2, m0], [m0, C2, C0]]
-        );
+        assert_eq!(run([&[C0, m0, C1], &[C1, C2], &[C2, C0]]), vec![[C1, C2, m0], [m0, C2, C0]]);
     }
 
     #[test]
@@ -106,13 +182,7 @@ mod tests {
         let got = run([&[C0, a, m0, b, C1], &[C1, m1, C2], &[C2, C0]]);
         // Unsplit side C2-C0: zigzag from it, P = C2 m1 C1, Q = C0 a m0 b C1;
         // one step on P reaches m1, P's second-last vertex: fan from m1.
-        let expected = vec![
-            [C2, C0, m1],
-            [m1, C0, a],
-            [m1, a, m0],
-            [m1, m0, b],
-            [m1, b, C1],
-        ];
+        let expected = vec![[C2, C0, m1], [m1, C0, a], [m1, a, m0], [m1, m0, b], [m1, b, C1]];
         assert_eq!(got, expected);
     }
 
@@ -140,16 +210,7 @@ mod tests {
         let m = [key(N / 2, 0), key(N / 2, N / 2), key(0, N / 2)];
         let a = key(N / 4, 0); // side 0 split again between C0 and m0
         let got = run([&[C0, a, m[0], C1], &[C1, m[1], C2], &[C2, m[2], C0]]);
-        assert_eq!(
-            got,
-            vec![
-                [m[0], m[2], a],
-                [a, m[2], C0],
-                [m[0], C1, m[1]],
-                [m[2], m[1], C2],
-                [m[0], m[1], m[2]],
-            ]
-        );
+        assert_eq!(got, vec![[m[0], m[2], a], [a, m[2], C0], [m[0], C1, m[1]], [m[2], m[1], C2], [m[0], m[1], m[2]],]);
         // V - 2 triangles for V = 7 boundary vertices.
         assert_eq!(got.len(), 5);
     }

@@ -22,7 +22,7 @@
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
-use rustc_hash::FxHashMap;
+use rustc_hash::{FxHashMap, FxHashSet};
 
 use crate::edges::{EdgeKind, EdgeTable};
 use crate::error::{Error, Result};
@@ -30,7 +30,7 @@ use crate::lattice::{self, Key};
 use crate::mesh::{Corner, Mesh};
 use crate::midpoint::{self, Frame, MidpointRule};
 use crate::refine::Tree;
-use crate::repair;
+use crate::repair::{self, Repair};
 
 /// A refined, undisplaced mesh whose attribute slots are grouped by
 /// position: position `p` owns UV slots `uv_first[p]..uv_first[p + 1]` and
@@ -45,44 +45,34 @@ pub struct Refined {
     pub normals: Vec<Vec3>,
     pub normal_first: Vec<u32>,
     pub triangles: Vec<[Corner; 3]>,
+    /// The base triangle each triangle came from.
+    pub base_triangle: Vec<u32>,
 }
 
-/// Builds the refined mesh; fails if it would exceed `max_triangles`.
-pub fn subdivide(
-    mesh: &Mesh,
-    edges: &EdgeTable,
-    trees: &[Tree],
-    rule: MidpointRule,
-    max_triangles: u64,
-) -> Result<Refined> {
+/// How [`subdivide`] places vertices and repairs leaves.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Settings {
+    pub midpoint: MidpointRule,
+    pub repair: Repair,
+    pub max_triangles: u64,
+}
+
+/// Builds the refined mesh; fails if it would exceed the triangle cap.
+pub fn subdivide(mesh: &Mesh, edges: &EdgeTable, trees: &[Tree], settings: &Settings) -> Result<Refined> {
+    let rule = settings.midpoint;
+    let max_triangles = settings.max_triangles;
     let base = BaseSlots::new(mesh);
     let points = edge_points(edges, trees);
-    let edge_verts: Vec<EdgeVertices> = (0..edges.len())
-        .into_par_iter()
-        .map(|e| EdgeVertices::new(mesh, edges, e, &points[e], rule))
-        .collect();
+    let edge_verts: Vec<EdgeVertices> =
+        (0..edges.len()).into_par_iter().map(|e| EdgeVertices::new(mesh, edges, e, &points[e], rule)).collect();
     let layout = Layout::new(mesh, &base, &edge_verts, trees);
     let parts: Vec<TrianglePart> = (0..trees.len())
         .into_par_iter()
-        .map(|t| {
-            TrianglePart::new(
-                mesh,
-                edges,
-                &base,
-                &points,
-                &edge_verts,
-                &layout,
-                t,
-                &trees[t],
-                rule,
-            )
-        })
+        .map(|t| TrianglePart::new(mesh, edges, &base, &points, &edge_verts, &layout, t, &trees[t], settings))
         .collect();
     let total: u64 = parts.iter().map(|p| p.triangles.len() as u64).sum();
     if total > max_triangles {
-        return Err(Error::TooManyTriangles {
-            limit: max_triangles,
-        });
+        return Err(Error::TooManyTriangles { limit: max_triangles });
     }
     Ok(assemble(mesh, base, edge_verts, parts))
 }
@@ -101,16 +91,8 @@ struct BaseSlots {
 impl BaseSlots {
     fn new(mesh: &Mesh) -> Self {
         let (uv_first, uvs, corner_uv) = distinct_per_position(mesh, |c| mesh.uvs[c.uv as usize]);
-        let (normal_first, normals, corner_normal) =
-            distinct_per_position(mesh, |c| mesh.normals[c.normal as usize]);
-        BaseSlots {
-            uv_first,
-            uvs,
-            normal_first,
-            normals,
-            corner_uv,
-            corner_normal,
-        }
+        let (normal_first, normals, corner_normal) = distinct_per_position(mesh, |c| mesh.normals[c.normal as usize]);
+        BaseSlots { uv_first, uvs, normal_first, normals, corner_uv, corner_normal }
     }
 }
 
@@ -162,7 +144,7 @@ fn prefix_sums(counts: impl Iterator<Item = u32>) -> Vec<u32> {
 
 /// Per base edge, the sorted split points in lattice units from its `lo`
 /// end, merged from all its faces.
-fn edge_points(edges: &EdgeTable, trees: &[Tree]) -> Vec<Vec<u32>> {
+pub fn edge_points(edges: &EdgeTable, trees: &[Tree]) -> Vec<Vec<u32>> {
     let mut points: Vec<Vec<u32>> = vec![Vec::new(); edges.len()];
     for (sides, tree) in edges.sides.iter().zip(trees) {
         for (side, ts) in sides.iter().zip(&tree.side_points) {
@@ -175,6 +157,51 @@ fn edge_points(edges: &EdgeTable, trees: &[Tree]) -> Vec<Vec<u32>> {
         p.dedup();
     });
     points
+}
+
+/// Every vertex key base triangle `t` sees: its corners, its interior
+/// vertices and the merged split points on its sides.
+pub fn vertex_keys(edges: &EdgeTable, points: &[Vec<u32>], t: usize, tree: &Tree) -> FxHashSet<Key> {
+    let mut keys: FxHashSet<Key> = lattice::CORNERS.into_iter().collect();
+    keys.extend(tree.interior.iter().map(|v| v[0]));
+    for (k, side) in edges.sides[t].iter().enumerate() {
+        keys.extend(points[side.id()].iter().map(|&c| lattice::on_side(k, side_distance(*side, c))));
+    }
+    keys
+}
+
+/// A canonical edge parameter as a distance from the side's first corner.
+fn side_distance(side: crate::edges::SignedEdge, canonical: u32) -> u32 {
+    if side.forward() {
+        canonical
+    } else {
+        lattice::N - canonical
+    }
+}
+
+/// How many triangles [`subdivide`] will make, without making them: a leaf
+/// with `V` vertices on its sides becomes `V - 2` triangles.
+pub fn count_triangles(edges: &EdgeTable, trees: &[Tree]) -> u64 {
+    let points = edge_points(edges, trees);
+    trees
+        .par_iter()
+        .enumerate()
+        .map(|(t, tree)| {
+            let keys = vertex_keys(edges, &points, t, tree);
+            let mut chain = Vec::new();
+            let mut total = 0u64;
+            for leaf in &tree.leaves {
+                let mut v = 0;
+                for k in 0..3 {
+                    chain.clear();
+                    side_chain(leaf[k], leaf[(k + 1) % 3], &|m| keys.contains(&m), &mut chain);
+                    v += chain.len() - 1;
+                }
+                total += v as u64 - 2;
+            }
+            total
+        })
+        .sum()
 }
 
 /// The vertices on one base edge: a position each, and `uv_classes` UVs and
@@ -201,72 +228,37 @@ impl EdgeVertices {
             }
         };
         let uv_side = |c: usize| ends(edges.uv_class_sides[edges.uv_class_first[e] as usize + c]);
-        let n_side =
-            |c: usize| ends(edges.normal_class_sides[edges.normal_class_first[e] as usize + c]);
+        let n_side = |c: usize| ends(edges.normal_class_sides[edges.normal_class_first[e] as usize + c]);
         let [lo, hi] = edges.ends[e].map(|p| mesh.positions[p as usize]);
         let positions = if edges.kinds[e] == EdgeKind::Smooth {
             let (a, b) = n_side(0);
-            let frame = |c: Corner, p| Frame {
-                position: p,
-                normal: mesh.normals[c.normal as usize],
-            };
+            let frame = |c: Corner, p| Frame { position: p, normal: mesh.normals[c.normal as usize] };
             let mid = |x: Frame, y: Frame| midpoint::split(rule, true, x, y);
-            fill_dyadic(ts, frame(a, lo), frame(b, hi), mid)
-                .iter()
-                .map(|f| f.position)
-                .collect()
+            fill_dyadic(ts, frame(a, lo), frame(b, hi), mid).iter().map(|f| f.position).collect()
         } else {
             fill_dyadic(ts, lo, hi, |x, y| (x + y) * 0.5)
         };
         let mut uvs = vec![Vec2::ZERO; ts.len() * uv_classes];
         for c in 0..uv_classes {
             let (a, b) = uv_side(c);
-            let values = fill_dyadic(
-                ts,
-                mesh.uvs[a.uv as usize],
-                mesh.uvs[b.uv as usize],
-                |x, y| (x + y) * 0.5,
-            );
-            values
-                .iter()
-                .enumerate()
-                .for_each(|(i, v)| uvs[i * uv_classes + c] = *v);
+            let values = fill_dyadic(ts, mesh.uvs[a.uv as usize], mesh.uvs[b.uv as usize], |x, y| (x + y) * 0.5);
+            values.iter().enumerate().for_each(|(i, v)| uvs[i * uv_classes + c] = *v);
         }
         let mut normals = vec![Vec3::ZERO; ts.len() * normal_classes];
         for c in 0..normal_classes {
             let (a, b) = n_side(c);
-            let (na, nb) = (
-                mesh.normals[a.normal as usize],
-                mesh.normals[b.normal as usize],
-            );
+            let (na, nb) = (mesh.normals[a.normal as usize], mesh.normals[b.normal as usize]);
             let values = fill_dyadic(ts, na, nb, midpoint::mean_normal);
-            values
-                .iter()
-                .enumerate()
-                .for_each(|(i, v)| normals[i * normal_classes + c] = *v);
+            values.iter().enumerate().for_each(|(i, v)| normals[i * normal_classes + c] = *v);
         }
-        EdgeVertices {
-            positions,
-            uvs,
-            normals,
-            uv_classes,
-            normal_classes,
-        }
+        EdgeVertices { positions, uvs, normals, uv_classes, normal_classes }
     }
 }
 
 /// Values at the sorted dyadic points `ts` of `[0, N]`, each the `mid` of
 /// the values at the ends of the interval it halves.
 fn fill_dyadic<T: Copy + Default>(ts: &[u32], lo: T, hi: T, mid: impl Fn(T, T) -> T) -> Vec<T> {
-    fn go<T: Copy>(
-        ts: &[u32],
-        out: &mut [T],
-        a: u32,
-        b: u32,
-        va: T,
-        vb: T,
-        mid: &impl Fn(T, T) -> T,
-    ) {
+    fn go<T: Copy>(ts: &[u32], out: &mut [T], a: u32, b: u32, va: T, vb: T, mid: &impl Fn(T, T) -> T) {
         if b - a < 2 {
             return;
         }
@@ -298,23 +290,10 @@ struct Layout {
 
 impl Layout {
     fn new(mesh: &Mesh, base: &BaseSlots, edges: &[EdgeVertices], trees: &[Tree]) -> Self {
-        let offset = |start: usize, v: Vec<u32>| {
-            v.into_iter()
-                .map(|x| x + start as u32)
-                .collect::<Vec<u32>>()
-        };
-        let edge_position = offset(
-            mesh.positions.len(),
-            prefix_sums(edges.iter().map(|e| e.positions.len() as u32)),
-        );
-        let edge_uv = offset(
-            base.uvs.len(),
-            prefix_sums(edges.iter().map(|e| e.uvs.len() as u32)),
-        );
-        let edge_normal = offset(
-            base.normals.len(),
-            prefix_sums(edges.iter().map(|e| e.normals.len() as u32)),
-        );
+        let offset = |start: usize, v: Vec<u32>| v.into_iter().map(|x| x + start as u32).collect::<Vec<u32>>();
+        let edge_position = offset(mesh.positions.len(), prefix_sums(edges.iter().map(|e| e.positions.len() as u32)));
+        let edge_uv = offset(base.uvs.len(), prefix_sums(edges.iter().map(|e| e.uvs.len() as u32)));
+        let edge_normal = offset(base.normals.len(), prefix_sums(edges.iter().map(|e| e.normals.len() as u32)));
         let interior = prefix_sums(trees.iter().map(|t| t.interior.len() as u32));
         Layout {
             tri_position: offset(*edge_position.last().unwrap() as usize, interior.clone()),
@@ -353,44 +332,30 @@ impl TrianglePart {
         layout: &Layout,
         t: usize,
         tree: &Tree,
-        rule: MidpointRule,
+        settings: &Settings,
     ) -> Self {
+        let rule = settings.midpoint;
         let mut local = Local::default();
         for (k, &key) in lattice::CORNERS.iter().enumerate() {
             let c = mesh.triangles[t][k];
             let corner = Corner::new(c.position, base.corner_uv[t][k], base.corner_normal[t][k]);
-            let frame = Frame {
-                position: mesh.positions[c.position as usize],
-                normal: mesh.normals[c.normal as usize],
-            };
-            local.add(
-                key,
-                Vertex {
-                    corner,
-                    frame,
-                    uv: mesh.uvs[c.uv as usize],
-                },
-            );
+            let frame =
+                Frame { position: mesh.positions[c.position as usize], normal: mesh.normals[c.normal as usize] };
+            local.add(key, Vertex { corner, frame, uv: mesh.uvs[c.uv as usize] });
         }
         for k in 0..3 {
             let side = edges.sides[t][k];
             let e = side.id();
             let ev = &edge_verts[e];
-            let (uc, nc) = (
-                edges.uv_class[t][k] as usize,
-                edges.normal_class[t][k] as usize,
-            );
+            let (uc, nc) = (edges.uv_class[t][k] as usize, edges.normal_class[t][k] as usize);
             for (i, &c) in points[e].iter().enumerate() {
-                let s = if side.forward() { c } else { lattice::N - c };
+                let s = side_distance(side, c);
                 let corner = Corner::new(
                     layout.edge_position[e] + i as u32,
                     layout.edge_uv[e] + (i * ev.uv_classes + uc) as u32,
                     layout.edge_normal[e] + (i * ev.normal_classes + nc) as u32,
                 );
-                let frame = Frame {
-                    position: ev.positions[i],
-                    normal: ev.normals[i * ev.normal_classes + nc],
-                };
+                let frame = Frame { position: ev.positions[i], normal: ev.normals[i * ev.normal_classes + nc] };
                 let uv = ev.uvs[i * ev.uv_classes + uc];
                 local.add(lattice::on_side(k, s), Vertex { corner, frame, uv });
             }
@@ -399,26 +364,12 @@ impl TrianglePart {
         for (l, &[m, a, b]) in tree.interior.iter().enumerate() {
             let (va, vb) = (local.get(a), local.get(b));
             let l = l as u32;
-            let corner = Corner::new(
-                layout.tri_position[t] + l,
-                layout.tri_uv[t] + l,
-                layout.tri_normal[t] + l,
-            );
+            let corner = Corner::new(layout.tri_position[t] + l, layout.tri_uv[t] + l, layout.tri_normal[t] + l);
             let frame = midpoint::split(rule, true, va.frame, vb.frame);
-            local.add(
-                m,
-                Vertex {
-                    corner,
-                    frame,
-                    uv: (va.uv + vb.uv) * 0.5,
-                },
-            );
+            local.add(m, Vertex { corner, frame, uv: (va.uv + vb.uv) * 0.5 });
         }
-        let triangles = triangulate_leaves(&tree.leaves, &local);
-        TrianglePart {
-            interior: local.verts.split_off(first_interior),
-            triangles,
-        }
+        let triangles = triangulate_leaves(&tree.leaves, &local, settings.repair);
+        TrianglePart { interior: local.verts.split_off(first_interior), triangles }
     }
 }
 
@@ -441,44 +392,44 @@ impl Local {
 }
 
 /// Every leaf triangulated over the vertices on its sides.
-fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local) -> Vec<[Corner; 3]> {
+fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local, repair: Repair) -> Vec<[Corner; 3]> {
     let mut out = Vec::with_capacity(leaves.len());
     let mut keys: Vec<[Key; 3]> = Vec::new();
     let mut chains: [Vec<Key>; 3] = Default::default();
     for leaf in leaves {
         for (k, chain) in chains.iter_mut().enumerate() {
             chain.clear();
-            side_chain(leaf[k], leaf[(k + 1) % 3], &local.index, chain);
+            side_chain(leaf[k], leaf[(k + 1) % 3], &|m| local.index.contains_key(&m), chain);
         }
         keys.clear();
-        repair::triangulate([&chains[0], &chains[1], &chains[2]], &mut keys);
+        let sides = [&chains[0][..], &chains[1], &chains[2]];
+        match repair {
+            Repair::Balanced => repair::triangulate_balanced(sides, |k| local.get(k).frame.position, &mut keys),
+            Repair::Seed => repair::triangulate(sides, &mut keys),
+        }
         out.extend(keys.iter().map(|t| t.map(|k| local.get(k).corner)));
     }
     out
 }
 
-/// The vertices on the segment `a`-`b`, ends included, in order. Vertices
-/// on a lattice segment are found by halving, since all splits are dyadic.
-fn side_chain(a: Key, b: Key, index: &FxHashMap<Key, u32>, out: &mut Vec<Key>) {
-    fn inner(a: Key, b: Key, index: &FxHashMap<Key, u32>, out: &mut Vec<Key>) {
-        if let Some(m) = lattice::midpoint(a, b).filter(|m| index.contains_key(m)) {
-            inner(a, m, index, out);
+/// The vertices on the segment `a`-`b`, ends included, in order; `has`
+/// says whether a key is a vertex. Vertices on a lattice segment are found
+/// by halving, since all splits are dyadic.
+fn side_chain(a: Key, b: Key, has: &impl Fn(Key) -> bool, out: &mut Vec<Key>) {
+    fn inner(a: Key, b: Key, has: &impl Fn(Key) -> bool, out: &mut Vec<Key>) {
+        if let Some(m) = lattice::midpoint(a, b).filter(|&m| has(m)) {
+            inner(a, m, has, out);
             out.push(m);
-            inner(m, b, index, out);
+            inner(m, b, has, out);
         }
     }
     out.push(a);
-    inner(a, b, index, out);
+    inner(a, b, has, out);
     out.push(b);
 }
 
 /// Concatenates base, edge and interior vertices and all triangles.
-fn assemble(
-    mesh: &Mesh,
-    base: BaseSlots,
-    edge_verts: Vec<EdgeVertices>,
-    parts: Vec<TrianglePart>,
-) -> Refined {
+fn assemble(mesh: &Mesh, base: BaseSlots, edge_verts: Vec<EdgeVertices>, parts: Vec<TrianglePart>) -> Refined {
     let mut positions = mesh.positions.clone();
     let mut uvs = base.uvs;
     let mut normals = base.normals;
@@ -488,29 +439,17 @@ fn assemble(
         positions.extend_from_slice(&ev.positions);
         uvs.extend_from_slice(&ev.uvs);
         normals.extend_from_slice(&ev.normals);
-        uv_counts.extend(std::iter::repeat_n(
-            ev.uv_classes as u32,
-            ev.positions.len(),
-        ));
-        normal_counts.extend(std::iter::repeat_n(
-            ev.normal_classes as u32,
-            ev.positions.len(),
-        ));
+        uv_counts.extend(std::iter::repeat_n(ev.uv_classes as u32, ev.positions.len()));
+        normal_counts.extend(std::iter::repeat_n(ev.normal_classes as u32, ev.positions.len()));
     }
     let interior: usize = parts.iter().map(|p| p.interior.len()).sum();
-    positions.extend(
-        parts
-            .iter()
-            .flat_map(|p| p.interior.iter().map(|v| v.frame.position)),
-    );
+    positions.extend(parts.iter().flat_map(|p| p.interior.iter().map(|v| v.frame.position)));
     uvs.extend(parts.iter().flat_map(|p| p.interior.iter().map(|v| v.uv)));
-    normals.extend(
-        parts
-            .iter()
-            .flat_map(|p| p.interior.iter().map(|v| v.frame.normal)),
-    );
+    normals.extend(parts.iter().flat_map(|p| p.interior.iter().map(|v| v.frame.normal)));
     uv_counts.extend(std::iter::repeat_n(1, interior));
     normal_counts.extend(std::iter::repeat_n(1, interior));
+    let base_triangle =
+        parts.iter().enumerate().flat_map(|(t, p)| std::iter::repeat_n(t as u32, p.triangles.len())).collect();
     let triangles = parts.into_iter().flat_map(|p| p.triangles).collect();
     Refined {
         positions,
@@ -519,6 +458,7 @@ fn assemble(
         normals,
         normal_first: prefix_sums(normal_counts.into_iter()),
         triangles,
+        base_triangle,
     }
 }
 
@@ -529,7 +469,7 @@ mod tests {
     use crate::check;
     use crate::height_map::{HeightMap, Wrap};
     use crate::mesh::{Corner, Mesh};
-    use crate::{displace, Crease, Options};
+    use crate::{displace, Crease, Options, Refine, Repair};
 
     /// A 64x64 map with one sharp bump in the cell around (0.2, 0.2).
     fn bump_map() -> HeightMap {
@@ -553,59 +493,46 @@ mod tests {
             Vec3::new(-1.0, -1.0, 1.0),
         ];
         let faces = [[0u32, 1, 2], [0, 3, 1], [0, 2, 3], [1, 3, 2]];
-        let island = [
-            Vec2::new(0.0, 0.0),
-            Vec2::new(0.45, 0.0),
-            Vec2::new(0.0, 0.45),
-        ];
-        let offsets = [
-            Vec2::ZERO,
-            Vec2::new(0.5, 0.0),
-            Vec2::new(0.0, 0.5),
-            Vec2::new(0.5, 0.5),
-        ];
-        let mut mesh = Mesh {
-            positions,
-            ..Mesh::default()
-        };
+        let island = [Vec2::new(0.0, 0.0), Vec2::new(0.45, 0.0), Vec2::new(0.0, 0.45)];
+        let offsets = [Vec2::ZERO, Vec2::new(0.5, 0.0), Vec2::new(0.0, 0.5), Vec2::new(0.5, 0.5)];
+        let mut mesh = Mesh { positions, ..Mesh::default() };
         for (f, face) in faces.iter().enumerate() {
             let [a, b, c] = face.map(|p| mesh.positions[p as usize]);
             mesh.normals.push((b - a).cross(c - a).normalize());
             let uv0 = mesh.uvs.len() as u32;
             mesh.uvs.extend(island.iter().map(|&t| t + offsets[f]));
-            mesh.triangles.push(std::array::from_fn(|k| {
-                Corner::new(face[k], uv0 + k as u32, f as u32)
-            }));
+            mesh.triangles.push(std::array::from_fn(|k| Corner::new(face[k], uv0 + k as u32, f as u32)));
         }
         mesh
     }
 
     fn position_triangles(mesh: &Mesh) -> Vec<[u32; 3]> {
-        mesh.triangles
-            .iter()
-            .map(|t| t.map(|c| c.position))
-            .collect()
+        mesh.triangles.iter().map(|t| t.map(|c| c.position)).collect()
+    }
+
+    /// Every refinement mode with every repair.
+    fn variants() -> Vec<Options> {
+        let mut out = Vec::new();
+        for (refine, tolerance) in [(Refine::Derivative, 0.05), (Refine::Error, 0.002)] {
+            for repair in [Repair::Balanced, Repair::Seed] {
+                out.push(Options { strength: 0.3, refine, tolerance: Some(tolerance), repair, ..Options::default() });
+            }
+        }
+        out
     }
 
     #[test]
     fn seams_and_creases_stay_watertight_when_one_side_refines() {
-        for crease in [Crease::Average, Crease::None] {
-            let options = Options {
-                strength: 0.3,
-                tolerance: 0.05,
-                crease,
-                ..Options::default()
-            };
+        for (crease, base) in
+            [Crease::Average, Crease::None].into_iter().flat_map(|c| variants().into_iter().map(move |v| (c, v)))
+        {
+            let options = Options { crease, ..base };
             let out = displace(&tetrahedron(), &bump_map(), &options).unwrap();
             let report = check::check(&out.mesh.positions, &position_triangles(&out.mesh));
-            assert!(report.watertight(), "{crease:?}: {report:?}");
+            assert!(report.watertight(), "{options:?}: {report:?}");
             assert_eq!(report.degenerate_triangles, 0);
             // Face 0 refined, the others (flat map) not: 3 unsplit faces.
-            assert!(
-                out.mesh.triangles.len() > 20,
-                "{}",
-                out.mesh.triangles.len()
-            );
+            assert!(out.mesh.triangles.len() > 20, "{}", out.mesh.triangles.len());
         }
     }
 
@@ -617,34 +544,21 @@ mod tests {
             positions: vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
             uvs: vec![Vec2::ZERO, Vec2::X, Vec2::ONE, Vec2::Y],
             normals: vec![Vec3::Z],
-            triangles: vec![
-                [0, 1, 3].map(|p| Corner::new(p, p, 0)),
-                [1, 2, 3].map(|p| Corner::new(p, p, 0)),
-            ],
+            triangles: vec![[0, 1, 3].map(|p| Corner::new(p, p, 0)), [1, 2, 3].map(|p| Corner::new(p, p, 0))],
             smoothing: None,
         };
-        let options = Options {
-            strength: 0.3,
-            tolerance: 0.05,
-            ..Options::default()
-        };
-        let out = displace(&mesh, &bump_map(), &options).unwrap();
-        assert!(
-            out.mesh.triangles.len() > 20,
-            "{}",
-            out.mesh.triangles.len()
-        );
-        let report = check::check(&out.mesh.positions, &position_triangles(&out.mesh));
-        assert_eq!(report.t_junctions, 0, "{report:?}");
-        assert_eq!(report.misoriented_edges, 0);
-        assert_eq!(report.nonmanifold_edges, 0);
-        // Only the square's outline is boundary: no crack inside.
-        let outline: f32 = 4.0;
-        let boundary_length: f32 = boundary_edges(&out.mesh)
-            .iter()
-            .map(|(a, b)| (*a - *b).length())
-            .sum();
-        assert!(boundary_length < outline * 1.05, "{boundary_length}");
+        for options in variants() {
+            let out = displace(&mesh, &bump_map(), &options).unwrap();
+            assert!(out.mesh.triangles.len() > 20, "{}", out.mesh.triangles.len());
+            let report = check::check(&out.mesh.positions, &position_triangles(&out.mesh));
+            assert_eq!(report.t_junctions, 0, "{report:?}");
+            assert_eq!(report.misoriented_edges, 0);
+            assert_eq!(report.nonmanifold_edges, 0);
+            // Only the square's outline is boundary: no crack inside.
+            let outline: f32 = 4.0;
+            let boundary_length: f32 = boundary_edges(&out.mesh).iter().map(|(a, b)| (*a - *b).length()).sum();
+            assert!(boundary_length < outline * 1.05, "{boundary_length}");
+        }
     }
 
     fn boundary_edges(mesh: &Mesh) -> Vec<(Vec3, Vec3)> {
@@ -656,10 +570,6 @@ mod tests {
             }
         }
         let p = |i: u32| mesh.positions[i as usize];
-        count
-            .into_iter()
-            .filter(|(_, n)| *n == 1)
-            .map(|((a, b), _)| (p(a), p(b)))
-            .collect()
+        count.into_iter().filter(|(_, n)| *n == 1).map(|((a, b), _)| (p(a), p(b))).collect()
     }
 }

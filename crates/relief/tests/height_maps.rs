@@ -8,9 +8,7 @@ use std::path::Path;
 use relief::{HeightMap, Wrap};
 
 fn fixture(name: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
-        .join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
 }
 
 #[test]
@@ -21,12 +19,7 @@ fn a_16_bit_png_and_float_exrs_of_one_dem_agree() {
     assert_eq!((png.width, png.height), (403, 344));
     assert_eq!((grey.width, grey.height), (403, 344));
     assert_eq!(grey.texels, rgb.texels);
-    let worst = png
-        .texels
-        .iter()
-        .zip(&grey.texels)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
+    let worst = png.texels.iter().zip(&grey.texels).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
     // u16 = round(e * 65535): within half a step of the float value.
     assert!(worst <= 1.0 / 131070.0 + 1e-7, "{worst}");
     assert!(png.texels.iter().all(|&h| (0.0..=1.0).contains(&h)));
@@ -60,17 +53,10 @@ fn png_tiff_and_jpeg_decode_to_the_contract_units() {
         // The top-left pixel is texel (0, H-1): rows are stored bottom-up.
         assert_eq!(map.texels[map.width], 0.2, "{name}");
         assert_eq!(map.texels[0], 0.0, "{name}");
-        assert_eq!(
-            map.texels.iter().filter(|&&v| v != 0.0).count(),
-            1,
-            "{name}: first channel only"
-        );
+        assert_eq!(map.texels.iter().filter(|&&v| v != 0.0).count(), 1, "{name}: first channel only");
     }
     let mut flat = image::GrayImage::new(8, 8);
     flat.pixels_mut().for_each(|p| *p = image::Luma([128]));
     let jpeg = round_trip(dir.path(), "flat.jpg", flat.into());
-    assert!(jpeg
-        .texels
-        .iter()
-        .all(|&v| (v - 128.0 / 255.0).abs() < 2.0 / 255.0));
+    assert!(jpeg.texels.iter().all(|&v| (v - 128.0 / 255.0).abs() < 2.0 / 255.0));
 }

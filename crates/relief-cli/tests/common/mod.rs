@@ -11,16 +11,12 @@ use relief::Mesh;
 
 /// The folder of test fixtures.
 pub fn data(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/data")
-        .join(rel)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(rel)
 }
 
 /// The repository's examples folder.
 pub fn example(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../examples")
-        .join(rel)
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples").join(rel)
 }
 
 /// Runs `relief` with `args`.
@@ -29,11 +25,7 @@ where
     I: IntoIterator<Item = S>,
     S: AsRef<std::ffi::OsStr>,
 {
-    Command::new(env!("CARGO_BIN_EXE_relief"))
-        .args(args)
-        .env("RUST_BACKTRACE", "1")
-        .output()
-        .expect("the binary runs")
+    Command::new(env!("CARGO_BIN_EXE_relief")).args(args).env("RUST_BACKTRACE", "1").output().expect("the binary runs")
 }
 
 /// Runs `relief` and asserts success.
@@ -43,11 +35,7 @@ where
     S: AsRef<std::ffi::OsStr>,
 {
     let out = relief(args);
-    assert!(
-        out.status.success(),
-        "relief failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "relief failed: {}", String::from_utf8_lossy(&out.stderr));
     out
 }
 
@@ -56,14 +44,8 @@ pub fn displace_case(case: &str, out: &Path, extra: &[&str]) -> Mesh {
     let dir = data(&format!("cases/{case}"));
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("case.json")).unwrap()).unwrap();
-    let (s, m) = (
-        json["S"].as_f64().unwrap().to_string(),
-        json["M"].as_f64().unwrap().to_string(),
-    );
-    let mut args: Vec<String> = vec![
-        "displace".into(),
-        dir.join("base.obj").display().to_string(),
-    ];
+    let (s, m) = (json["S"].as_f64().unwrap().to_string(), json["M"].as_f64().unwrap().to_string());
+    let mut args: Vec<String> = vec!["displace".into(), dir.join("base.obj").display().to_string()];
     args.extend(["--map".into(), dir.join("map.png").display().to_string()]);
     args.extend(["-o".into(), out.display().to_string(), "-q".into()]);
     args.extend(["--strength".into(), s, "--midlevel".into(), m]);
@@ -74,11 +56,7 @@ pub fn displace_case(case: &str, out: &Path, extra: &[&str]) -> Mesh {
 
 /// The invariant checkers' view of a mesh.
 pub fn check(mesh: &Mesh) -> Report {
-    let tris: Vec<[u32; 3]> = mesh
-        .triangles
-        .iter()
-        .map(|t| t.map(|c| c.position))
-        .collect();
+    let tris: Vec<[u32; 3]> = mesh.triangles.iter().map(|t| t.map(|c| c.position)).collect();
     relief::check::check(&mesh.positions, &tris)
 }
 

@@ -13,10 +13,7 @@ use crate::error::{Error, Result};
 
 /// Writes `path` through `body`, atomically: on any error the target is left
 /// untouched and the temporary file is removed.
-pub fn write_atomically(
-    path: &Path,
-    body: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
-) -> Result<()> {
+pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>) -> Result<()> {
     let tmp = temporary_name(path);
     let result = File::create(&tmp).and_then(|file| {
         let mut writer = BufWriter::with_capacity(1 << 20, file);
@@ -35,16 +32,11 @@ pub fn write_atomically(
 /// `dir/.name.relief-tmp.PID`: hidden, in the same folder so that the rename
 /// stays on one file system.
 fn temporary_name(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     path.with_file_name(format!(".{name}.relief-tmp.{}", std::process::id()))
 }
 
 /// The lower-cased extension of `path`, or "".
 pub fn extension(path: &Path) -> String {
-    path.extension()
-        .map(|e| e.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default()
+    path.extension().map(|e| e.to_string_lossy().to_ascii_lowercase()).unwrap_or_default()
 }

@@ -25,11 +25,7 @@ use crate::mesh::{Corner, Mesh, NONE};
 pub fn read(path: &Path) -> Result<Mesh> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let text = String::from_utf8_lossy(&bytes);
-    parse(&text).map_err(|(line, message)| Error::Parse {
-        path: path.to_path_buf(),
-        line,
-        message,
-    })
+    parse(&text).map_err(|(line, message)| Error::Parse { path: path.to_path_buf(), line, message })
 }
 
 /// A parse failure: the 1-based line and what was wrong.
@@ -42,10 +38,7 @@ pub fn parse(text: &str) -> Result<Mesh, ParseError> {
         parser.line(line).map_err(|message| (i + 1, message))?;
     }
     if parser.mesh.triangles.is_empty() {
-        return Err((
-            text.lines().count().max(1),
-            "the file has no faces".to_string(),
-        ));
+        return Err((text.lines().count().max(1), "the file has no faces".to_string()));
     }
     let mut mesh = parser.mesh;
     if parser.saw_smoothing {
@@ -85,9 +78,7 @@ impl Parser {
                 self.saw_smoothing = true;
                 self.group = match tokens.next() {
                     None | Some("off") => 0,
-                    Some(g) => g
-                        .parse()
-                        .map_err(|_| format!("bad smoothing group '{g}'"))?,
+                    Some(g) => g.parse().map_err(|_| format!("bad smoothing group '{g}'"))?,
                 };
             }
             _ => {}
@@ -102,15 +93,10 @@ impl Parser {
             self.polygon.push(corner);
         }
         if self.polygon.len() < 3 {
-            return Err(format!(
-                "a face needs at least 3 corners, this one has {}",
-                self.polygon.len()
-            ));
+            return Err(format!("a face needs at least 3 corners, this one has {}", self.polygon.len()));
         }
         for k in 1..self.polygon.len() - 1 {
-            self.mesh
-                .triangles
-                .push([self.polygon[0], self.polygon[k], self.polygon[k + 1]]);
+            self.mesh.triangles.push([self.polygon[0], self.polygon[k], self.polygon[k + 1]]);
             self.groups.push(self.group);
         }
         Ok(())
@@ -119,12 +105,7 @@ impl Parser {
     fn corner(&self, token: &str) -> Result<Corner, String> {
         let mut parts = token.split('/');
         let position = index(parts.next(), self.mesh.positions.len(), "vertex", token)?;
-        let uv = index(
-            parts.next(),
-            self.mesh.uvs.len(),
-            "texture coordinate",
-            token,
-        )?;
+        let uv = index(parts.next(), self.mesh.uvs.len(), "texture coordinate", token)?;
         let normal = index(parts.next(), self.mesh.normals.len(), "normal", token)?;
         if position == NONE || parts.next().is_some() {
             return Err(format!("bad face corner '{token}'"));
@@ -137,8 +118,7 @@ impl Parser {
 /// which must read as a bad number, not as `1.` and a comment.
 fn strip_comment(line: &str) -> &str {
     let bytes = line.as_bytes();
-    let start = (0..bytes.len())
-        .find(|&i| bytes[i] == b'#' && (i == 0 || bytes[i - 1].is_ascii_whitespace()));
+    let start = (0..bytes.len()).find(|&i| bytes[i] == b'#' && (i == 0 || bytes[i - 1].is_ascii_whitespace()));
     start.map_or(line, |i| &line[..i])
 }
 
@@ -152,13 +132,9 @@ fn numbers<'a, const N: usize>(
     for (k, slot) in out.iter_mut().enumerate() {
         match tokens.next() {
             Some(t) => {
-                let x: f32 = t
-                    .parse()
-                    .map_err(|_| format!("bad number '{t}' in {what}"))?;
+                let x: f32 = t.parse().map_err(|_| format!("bad number '{t}' in {what}"))?;
                 if !x.is_finite() {
-                    return Err(format!(
-                        "{what} has a coordinate that is not a finite number ('{t}')"
-                    ));
+                    return Err(format!("{what} has a coordinate that is not a finite number ('{t}')"));
                 }
                 *slot = x;
             }
@@ -175,22 +151,14 @@ fn index(field: Option<&str>, count: usize, what: &str, token: &str) -> Result<u
     let Some(field) = field.filter(|f| !f.is_empty()) else {
         return Ok(NONE);
     };
-    let i: i64 = field
-        .parse()
-        .map_err(|_| format!("bad {what} index in '{token}'"))?;
+    let i: i64 = field.parse().map_err(|_| format!("bad {what} index in '{token}'"))?;
     let resolved = match i {
-        0 => {
-            return Err(format!(
-                "{what} index 0 in '{token}' (OBJ indices start at 1)"
-            ))
-        }
+        0 => return Err(format!("{what} index 0 in '{token}' (OBJ indices start at 1)")),
         i if i > 0 => i - 1,
         i => count as i64 + i,
     };
     if resolved < 0 || resolved >= count as i64 {
-        return Err(format!(
-            "{what} index {i} in '{token}' is out of range (there are {count})"
-        ));
+        return Err(format!("{what} index {i} in '{token}' is out of range (there are {count})"));
     }
     Ok(resolved as u32)
 }
@@ -205,15 +173,9 @@ pub fn write(path: &Path, mesh: &Mesh) -> Result<()> {
 /// chunks written in order, so the bytes do not depend on the thread count.
 pub fn write_to(w: &mut impl Write, mesh: &Mesh) -> std::io::Result<()> {
     writeln!(w, "# written by relief {}", env!("CARGO_PKG_VERSION"))?;
-    write_parallel(w, &mesh.positions, |out, f, _, p| {
-        put_numbers(out, f, "v", &p.to_array())
-    })?;
-    write_parallel(w, &mesh.uvs, |out, f, _, t| {
-        put_numbers(out, f, "vt", &t.to_array())
-    })?;
-    write_parallel(w, &mesh.normals, |out, f, _, n| {
-        put_numbers(out, f, "vn", &n.to_array())
-    })?;
+    write_parallel(w, &mesh.positions, |out, f, _, p| put_numbers(out, f, "v", &p.to_array()))?;
+    write_parallel(w, &mesh.uvs, |out, f, _, t| put_numbers(out, f, "vt", &t.to_array()))?;
+    write_parallel(w, &mesh.normals, |out, f, _, n| put_numbers(out, f, "vn", &n.to_array()))?;
     write_parallel(w, &mesh.triangles, |out, _, i, tri| face(out, i, tri))
 }
 
@@ -290,10 +252,7 @@ mod tests {
         let text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv -1 1 0\nvt 0 0\n\
                     s 2\nf 1/1 2/1 3/1 4/1 5/1\ns off\nf 1/1 2/1 3/1\ns 0\nf 1/1 3/1 4/1\ns 7\nf 1/1 4/1 5/1\n";
         let mesh = parse(text).unwrap();
-        let fan: Vec<[u32; 3]> = mesh.triangles[..3]
-            .iter()
-            .map(|t| t.map(|c| c.position))
-            .collect();
+        let fan: Vec<[u32; 3]> = mesh.triangles[..3].iter().map(|t| t.map(|c| c.position)).collect();
         assert_eq!(fan, vec![[0, 1, 2], [0, 2, 3], [0, 3, 4]]);
         assert_eq!(mesh.smoothing, Some(vec![2, 2, 2, 0, 0, 7]));
     }

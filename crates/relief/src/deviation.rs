@@ -1,0 +1,301 @@
+//! The error-driven split test: how far, in world units, a triangle is from
+//! the displaced surface it stands for.
+//!
+//! Input: a triangle's texel-space corners, its corner heights, the base
+//! curvature term of its base triangle and its level. Output: an estimate
+//! of its largest deviation, `|strength| * max |h - lerp(h_corners)|` over
+//! the texel centres it covers (the map term) plus the base surface's
+//! curvature term (the midpoint rule's bulge, quartered per level).
+//!
+//! Fast path: a min/max pyramid of the map bounds the map term by the
+//! height range over the triangle's bounding box (the linear interpolation
+//! of corner heights stays inside that range), so flat regions decide in
+//! O(1); only triangles near the tolerance are scanned, and a scan stops at
+//! the first texel over the threshold.
+
+use glam::Vec2;
+
+use crate::height_map::{HeightMap, Wrap};
+use crate::midpoint::{self, Frame, MidpointRule};
+
+/// Min/max of the map over power-of-two cells: level `k` has cells of
+/// `2^k x 2^k` texels (clipped at the border).
+pub struct MinMaxPyramid {
+    levels: Vec<Level>,
+}
+
+struct Level {
+    width: usize,
+    height: usize,
+    min: Vec<f32>,
+    max: Vec<f32>,
+}
+
+impl MinMaxPyramid {
+    /// Builds the pyramid up to a single cell.
+    pub fn new(map: &HeightMap) -> Self {
+        let mut levels =
+            vec![Level { width: map.width, height: map.height, min: map.texels.clone(), max: map.texels.clone() }];
+        while levels.last().is_some_and(|l| l.width > 1 || l.height > 1) {
+            let next = levels.last().unwrap().halve();
+            levels.push(next);
+        }
+        MinMaxPyramid { levels }
+    }
+
+    /// (min, max) over texels `i0..=i1` x `j0..=j1` (unwrapped indices,
+    /// wrapped or clamped by `wrap`).
+    pub fn range(&self, wrap: Wrap, i: (i64, i64), j: (i64, i64)) -> (f32, f32) {
+        let base = &self.levels[0];
+        let mut out = (f32::INFINITY, f32::NEG_INFINITY);
+        for (x0, x1) in spans(wrap, i, base.width) {
+            for (y0, y1) in spans(wrap, j, base.height) {
+                let r = self.range_inside((x0, x1), (y0, y1));
+                out = (out.0.min(r.0), out.1.max(r.1));
+            }
+        }
+        out
+    }
+
+    /// (min, max) over an in-range rectangle, from at most 2x2 cells.
+    fn range_inside(&self, (x0, x1): (usize, usize), (y0, y1): (usize, usize)) -> (f32, f32) {
+        let mut k = 0;
+        while k + 1 < self.levels.len() && ((x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1) {
+            k += 1;
+        }
+        let level = &self.levels[k];
+        let mut out = (f32::INFINITY, f32::NEG_INFINITY);
+        for cj in (y0 >> k)..=(y1 >> k).min(level.height - 1) {
+            for ci in (x0 >> k)..=(x1 >> k).min(level.width - 1) {
+                let c = cj * level.width + ci;
+                out = (out.0.min(level.min[c]), out.1.max(level.max[c]));
+            }
+        }
+        out
+    }
+}
+
+impl Level {
+    fn halve(&self) -> Level {
+        let (w, h) = (self.width.div_ceil(2), self.height.div_ceil(2));
+        let mut min = vec![f32::INFINITY; w * h];
+        let mut max = vec![f32::NEG_INFINITY; w * h];
+        for j in 0..self.height {
+            for i in 0..self.width {
+                let (c, s) = ((j / 2) * w + i / 2, j * self.width + i);
+                min[c] = min[c].min(self.min[s]);
+                max[c] = max[c].max(self.max[s]);
+            }
+        }
+        Level { width: w, height: h, min, max }
+    }
+}
+
+/// An unwrapped index range as at most two in-range spans.
+fn spans(wrap: Wrap, (a, b): (i64, i64), n: usize) -> Vec<(usize, usize)> {
+    let n = n as i64;
+    match wrap {
+        Wrap::Clamp => vec![(a.clamp(0, n - 1) as usize, b.clamp(0, n - 1) as usize)],
+        Wrap::Repeat if b - a + 1 >= n => vec![(0, n as usize - 1)],
+        Wrap::Repeat => {
+            let (s, e) = (a.rem_euclid(n), a.rem_euclid(n) + (b - a));
+            if e < n {
+                vec![(s as usize, e as usize)]
+            } else {
+                vec![(s as usize, n as usize - 1), (0, (e - n) as usize)]
+            }
+        }
+    }
+}
+
+/// The error-driven test over one height map.
+pub struct Deviation<'a> {
+    map: &'a HeightMap,
+    pyramid: MinMaxPyramid,
+    strength: f32,
+}
+
+impl<'a> Deviation<'a> {
+    /// A test for displacement by `strength`.
+    pub fn new(map: &'a HeightMap, strength: f32) -> Self {
+        Deviation { map, pyramid: MinMaxPyramid::new(map), strength: strength.abs() }
+    }
+
+    /// The map's width in texels.
+    pub fn width(&self) -> usize {
+        self.map.width
+    }
+
+    /// The map's height in texels.
+    pub fn height_texels(&self) -> usize {
+        self.map.height
+    }
+
+    /// Height at a texel-space point.
+    pub fn height(&self, p: Vec2) -> f32 {
+        self.map.sample(p / Vec2::new(self.map.width as f32, self.map.height as f32))
+    }
+
+    /// A cheap upper bound of the map term: the height range over the
+    /// triangle's texels (one texel of margin for bilinear corners).
+    pub fn bound(&self, p: [Vec2; 3]) -> f32 {
+        let lo = p[0].min(p[1]).min(p[2]);
+        let hi = p[0].max(p[1]).max(p[2]);
+        let i = ((lo.x - 0.5).floor() as i64, (hi.x - 0.5).floor() as i64 + 1);
+        let j = ((lo.y - 0.5).floor() as i64, (hi.y - 0.5).floor() as i64 + 1);
+        let (min, max) = self.pyramid.range(self.map.wrap, i, j);
+        (max - min) * self.strength
+    }
+
+    /// The map term: `|strength| * max |h - lerp|` over the places where
+    /// the bilinear map can differ most from a plane — the texel centres
+    /// inside the triangle and, since along a slanted edge the difference
+    /// is quadratic between grid lines, points every half texel along its
+    /// sides. Stops early once it exceeds `stop`.
+    pub fn map_error(&self, p: [Vec2; 3], h: [f32; 3], stop: f32) -> f32 {
+        let edges = self.edge_error(p, h, stop);
+        if edges > stop {
+            return edges;
+        }
+        self.interior_error(p, h, stop).max(edges)
+    }
+
+    /// The largest difference along the three sides.
+    fn edge_error(&self, p: [Vec2; 3], h: [f32; 3], stop: f32) -> f32 {
+        let mut worst = 0.0f32;
+        for k in 0..3 {
+            let (a, b) = (p[k], p[(k + 1) % 3]);
+            let steps = ((b - a).length() * 2.0).ceil().min(1e6) as usize;
+            for s in 1..steps {
+                let t = s as f32 / steps as f32;
+                let lerp = h[k] + (h[(k + 1) % 3] - h[k]) * t;
+                worst = worst.max((self.height(a + (b - a) * t) - lerp).abs() * self.strength);
+                if worst > stop {
+                    return worst;
+                }
+            }
+        }
+        worst
+    }
+
+    /// The largest difference at texel centres inside the triangle.
+    fn interior_error(&self, p: [Vec2; 3], h: [f32; 3], stop: f32) -> f32 {
+        let Some(bary) = Barycentric::new(p) else {
+            return 0.0;
+        };
+        let ymin = p[0].y.min(p[1].y).min(p[2].y);
+        let ymax = p[0].y.max(p[1].y).max(p[2].y);
+        let mut worst = 0.0f32;
+        for j in (ymin - 0.5).ceil() as i64..=(ymax - 0.5).floor() as i64 {
+            let y = j as f32 + 0.5;
+            let Some((x0, x1)) = row_span(p, y) else {
+                continue;
+            };
+            for i in (x0 - 0.5).ceil() as i64..=(x1 - 0.5).floor() as i64 {
+                let c = Vec2::new(i as f32 + 0.5, y);
+                let w = bary.weights(c);
+                let lerp = w[0] * h[0] + w[1] * h[1] + w[2] * h[2];
+                worst = worst.max((self.map.texel(i, j) - lerp).abs() * self.strength);
+                if worst > stop {
+                    return worst;
+                }
+            }
+        }
+        worst
+    }
+}
+
+/// The x extent of triangle `p` on the line `y`.
+fn row_span(p: [Vec2; 3], y: f32) -> Option<(f32, f32)> {
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for k in 0..3 {
+        let (a, b) = (p[k], p[(k + 1) % 3]);
+        if (a.y - y) * (b.y - y) <= 0.0 && a.y != b.y {
+            let x = a.x + (y - a.y) / (b.y - a.y) * (b.x - a.x);
+            lo = lo.min(x);
+            hi = hi.max(x);
+        } else if a.y == y {
+            lo = lo.min(a.x);
+            hi = hi.max(a.x);
+        }
+    }
+    (lo <= hi).then_some((lo, hi))
+}
+
+/// Barycentric coordinates in a 2D triangle.
+struct Barycentric {
+    origin: Vec2,
+    inverse: [Vec2; 2],
+}
+
+impl Barycentric {
+    fn new(p: [Vec2; 3]) -> Option<Self> {
+        let (e1, e2) = (p[1] - p[0], p[2] - p[0]);
+        let det = e1.perp_dot(e2);
+        (det.abs() > 1e-12).then(|| Barycentric {
+            origin: p[0],
+            inverse: [Vec2::new(e2.y, -e2.x) / det, Vec2::new(-e1.y, e1.x) / det],
+        })
+    }
+
+    fn weights(&self, q: Vec2) -> [f32; 3] {
+        let d = q - self.origin;
+        let (b, c) = (self.inverse[0].dot(d), self.inverse[1].dot(d));
+        [1.0 - b - c, b, c]
+    }
+}
+
+/// The base curvature term of a triangle with corner frames `f`: how far
+/// the midpoint rule moves a midpoint off the flat triangle, times 4/3
+/// (a curved patch bulges more at its centre than at its edge midpoints).
+/// Zero for the linear rule, whose refinement stays on the flat triangle.
+pub fn curvature_term(rule: MidpointRule, f: [Frame; 3], smooth: [bool; 3]) -> f32 {
+    if rule == MidpointRule::Linear {
+        return 0.0;
+    }
+    let mut worst = 0.0f32;
+    for k in 0..3 {
+        if smooth[k] {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            let bulge = midpoint::hermite(a, b) - (a.position + b.position) * 0.5;
+            worst = worst.max(bulge.length());
+        }
+    }
+    worst * 4.0 / 3.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn map(w: usize, h: usize, f: impl Fn(usize, usize) -> f32) -> HeightMap {
+        HeightMap::new(w, h, (0..w * h).map(|k| f(k % w, k / w)).collect(), Wrap::Repeat).unwrap()
+    }
+
+    #[test]
+    fn a_planar_ramp_has_no_map_error_and_a_bump_has_its_height() {
+        let ramp = map(16, 16, |i, j| 0.01 * i as f32 + 0.02 * j as f32);
+        let d = Deviation::new(&ramp, 2.0);
+        let p = [Vec2::new(2.0, 2.0), Vec2::new(12.0, 3.0), Vec2::new(4.0, 13.0)];
+        let h = p.map(|q| d.height(q));
+        assert!(d.map_error(p, h, f32::INFINITY) < 1e-5);
+        let bump = map(16, 16, |i, j| if (i, j) == (6, 6) { 1.0 } else { 0.0 });
+        let d = Deviation::new(&bump, 2.0);
+        let h = p.map(|q| d.height(q));
+        assert!((d.map_error(p, h, f32::INFINITY) - 2.0).abs() < 1e-6);
+        assert!(d.bound(p) >= 2.0);
+        // Far from the bump, the bound alone says flat.
+        let far = [Vec2::new(10.0, 10.0), Vec2::new(14.0, 10.0), Vec2::new(10.0, 14.0)];
+        assert_eq!(d.bound(far), 0.0);
+    }
+
+    #[test]
+    fn pyramid_ranges_wrap_and_clamp() {
+        let m = map(5, 3, |i, j| (i + 10 * j) as f32);
+        let p = MinMaxPyramid::new(&m);
+        assert_eq!(p.range(Wrap::Repeat, (4, 5), (0, 0)), (0.0, 4.0));
+        assert_eq!(p.range(Wrap::Repeat, (1, 2), (1, 2)), (11.0, 22.0));
+        assert_eq!(p.range(Wrap::Clamp, (-3, 0), (5, 9)), (20.0, 20.0));
+        assert_eq!(p.range(Wrap::Repeat, (-100, 100), (0, 2)), (0.0, 24.0));
+    }
+}
