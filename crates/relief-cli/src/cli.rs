@@ -160,6 +160,8 @@ enum MidpointArg {
     Hermite,
     /// The straight midpoint.
     Linear,
+    /// PN triangles: cubic patches from corner positions and normals.
+    Pn,
 }
 
 impl WrapArg {
@@ -205,6 +207,7 @@ impl Settings {
             midpoint: match self.midpoint {
                 MidpointArg::Hermite => MidpointRule::Hermite,
                 MidpointArg::Linear => MidpointRule::Linear,
+                MidpointArg::Pn => MidpointRule::Pn,
             },
             crease_angle: self.crease_angle,
             height_scale: None,
@@ -300,6 +303,7 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
         "input_triangles": done.input_triangles,
         "degenerate_triangles_removed": done.degenerate_removed,
         "output_triangles": done.mesh.triangles.len(),
+        "leaves": done.leaves,
         "output_vertices": done.mesh.positions.len(),
         "map_size": [map.width, map.height],
         "texel_size": done.texel_size,

@@ -1,19 +1,19 @@
 //! The whole pipeline and each stage on the bundled example refined to
 //! about a million triangles: Spot (5 856 triangles) with the brick map,
-//! strength 0.02, tolerance 0.04. Throughput is in output triangles.
+//! strength 0.02, error tolerance 1.5e-4. Throughput is in output triangles.
 //!
 //! Run: `cargo bench -p relief --bench pipeline`
 
 use std::path::Path;
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use relief::{derivative, edges, normals, refine, subdivide, HeightMap, Options, Wrap};
+use relief::{balance, edges, normals, refine, subdivide, HeightMap, Options, Wrap};
 
 fn setup() -> (relief::Mesh, HeightMap, Options) {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../examples");
     let mesh = relief::io::obj::read(&root.join("spot_quadrangulated.obj")).unwrap();
     let map = HeightMap::load(&root.join("bricks.png"), Wrap::Repeat).unwrap();
-    let options = Options { strength: 0.02, tolerance: 0.04, ..Options::default() };
+    let options = Options { strength: 0.02, tolerance: Some(1.5e-4), ..Options::default() };
     (mesh, map, options)
 }
 
@@ -30,19 +30,20 @@ fn bench(c: &mut Criterion) {
 
     // The stages one by one, each on the previous stage's output.
     let (base, _) = relief::prepare(&mesh, &options).unwrap();
-    let texel = derivative::texel_size(&base, &map).unwrap();
-    let scale = derivative::height_scale(options.strength, texel);
-    group.bench_function("derivative", |b| b.iter(|| derivative::DerivativeMap::new(&map, scale)));
-    let der = derivative::DerivativeMap::new(&map, scale);
+    let texel = relief::derivative::texel_size(&base, &map).unwrap();
     let table = edges::EdgeTable::new(&base);
-    let test = refine::SplitTest::new(&der, options.tolerance as f64, texel, options.max_level);
-    group.bench_function("refine", |b| b.iter(|| refine::refine(&base, &test, u64::MAX).unwrap()));
-    let trees = refine::refine(&base, &test, u64::MAX).unwrap();
-    let sub = |b: &mut criterion::Bencher| {
-        b.iter(|| subdivide::subdivide(&base, &table, &trees, options.midpoint, u64::MAX).unwrap())
-    };
-    group.bench_function("subdivide", sub);
-    let refined = subdivide::subdivide(&base, &table, &trees, options.midpoint, u64::MAX).unwrap();
+    let test = || relief::error_test(&base, &map, &options, texel);
+    let criterion = refine::Criterion::Error(test());
+    group.bench_function("error_bounds", |b| b.iter(test));
+    group.bench_function("refine", |b| b.iter(|| refine::refine(&base, &criterion, u64::MAX).unwrap()));
+    let mut trees = refine::refine(&base, &criterion, u64::MAX).unwrap();
+    group.bench_function("balance", |b| {
+        b.iter_batched(|| trees.clone(), |mut t| balance::balance(&table, &mut t), criterion::BatchSize::LargeInput)
+    });
+    balance::balance(&table, &mut trees);
+    let settings = subdivide::Settings { max_triangles: u64::MAX, ..Default::default() };
+    group.bench_function("subdivide", |b| b.iter(|| subdivide::subdivide(&base, &table, &trees, &settings).unwrap()));
+    let refined = subdivide::subdivide(&base, &table, &trees, &settings).unwrap();
     let params = relief::displace::Displacement {
         strength: options.strength,
         midlevel: options.midlevel,

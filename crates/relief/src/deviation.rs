@@ -13,7 +13,7 @@
 //! O(1); only triangles near the tolerance are scanned, and a scan stops at
 //! the first texel over the threshold.
 
-use glam::Vec2;
+use glam::{Vec2, Vec3};
 
 use crate::height_map::{HeightMap, Wrap};
 use crate::midpoint::{self, Frame, MidpointRule};
@@ -139,12 +139,22 @@ impl<'a> Deviation<'a> {
     /// A cheap upper bound of the map term: the height range over the
     /// triangle's texels (one texel of margin for bilinear corners).
     pub fn bound(&self, p: [Vec2; 3]) -> f32 {
+        let (min, max) = self.height_range(p);
+        (max - min) * self.strength
+    }
+
+    /// The range of heights over the triangle's texels (one texel of margin).
+    pub fn height_range(&self, p: [Vec2; 3]) -> (f32, f32) {
         let lo = p[0].min(p[1]).min(p[2]);
         let hi = p[0].max(p[1]).max(p[2]);
         let i = ((lo.x - 0.5).floor() as i64, (hi.x - 0.5).floor() as i64 + 1);
         let j = ((lo.y - 0.5).floor() as i64, (hi.y - 0.5).floor() as i64 + 1);
-        let (min, max) = self.pyramid.range(self.map.wrap, i, j);
-        (max - min) * self.strength
+        self.pyramid.range(self.map.wrap, i, j)
+    }
+
+    /// `|strength|`.
+    pub fn strength(&self) -> f32 {
+        self.strength
     }
 
     /// The map term: `|strength| * max |h - lerp|` over the places where
@@ -257,9 +267,23 @@ pub fn curvature_term(rule: MidpointRule, f: [Frame; 3], smooth: [bool; 3]) -> f
     for k in 0..3 {
         if smooth[k] {
             let (a, b) = (f[k], f[(k + 1) % 3]);
-            let bulge = midpoint::hermite(a, b) - (a.position + b.position) * 0.5;
+            let bulge = midpoint::split(rule, true, a, b).position - (a.position + b.position) * 0.5;
             worst = worst.max(bulge.length());
         }
+    }
+    worst * 4.0 / 3.0
+}
+
+/// The normal-spread term of a triangle with corner normals `n`: how far
+/// the normalised mean normal leaves the plain mean, `1 - cos(theta / 2)`
+/// for normals `theta` apart, times 4/3 as above. Displacing by `d` along
+/// normals that turn bends the surface by about `d` times this, even where
+/// the height is constant.
+pub fn spread_term(n: [Vec3; 3]) -> f32 {
+    let mut worst = 0.0f32;
+    for k in 0..3 {
+        let sum = (n[k] + n[(k + 1) % 3]) * 0.5;
+        worst = worst.max((sum.normalize_or_zero() - sum).length());
     }
     worst * 4.0 / 3.0
 }

@@ -100,7 +100,7 @@ pub struct Options {
     /// The criterion's tolerance: world units in the error mode, area in
     /// texels times radians in the derivative mode. Default value: `None`,
     /// which means `|strength| / 256` (about one 8-bit height step) in the
-    /// error mode and 1 in the derivative mode.
+    /// error mode, none with a budget, and 1 in the derivative mode.
     pub tolerance: Option<f32>,
     /// Refine worst error first until the output has at most this many
     /// triangles (error mode; the tolerance still stops it early). Default
@@ -183,11 +183,13 @@ impl Options {
         Ok(())
     }
 
-    /// The tolerance in use: the given one, or the mode's default.
+    /// The tolerance in use: the given one, or the mode's default (none
+    /// with a budget: then only the budget stops refinement).
     pub fn tolerance_for(&self, texel_size: f64) -> f32 {
-        self.tolerance.unwrap_or(match self.refine {
-            Refine::Derivative => 1.0,
-            Refine::Error => (self.strength.abs() / 256.0).max(texel_size as f32 * 1e-3),
+        self.tolerance.unwrap_or(match (self.refine, self.budget) {
+            (Refine::Derivative, _) => 1.0,
+            (Refine::Error, Some(_)) => 0.0,
+            (Refine::Error, None) => (self.strength.abs() / 256.0).max(texel_size as f32 * 1e-3),
         })
     }
 }
@@ -215,6 +217,9 @@ pub struct Displaced {
     pub max_derivative: Option<f32>,
     /// The tolerance used.
     pub tolerance: f32,
+    /// Leaves of the refinement before repair (each becomes one or more
+    /// output triangles).
+    pub leaves: usize,
     /// The error and budget modes' estimate of the largest deviation left.
     pub estimated_max_error: Option<f32>,
     pub stages: Vec<Stage>,
@@ -240,6 +245,7 @@ pub fn displace(mesh: &Mesh, map: &HeightMap, options: &Options) -> Result<Displ
         balance::balance(&edges, &mut trees);
         clock.lap("balance");
     }
+    let leaves = trees.iter().map(|t| t.leaves.len()).sum();
     let settings = subdivide::Settings {
         midpoint: options.midpoint,
         repair: options.repair,
@@ -266,6 +272,7 @@ pub fn displace(mesh: &Mesh, map: &HeightMap, options: &Options) -> Result<Displ
         height_scale,
         max_derivative,
         tolerance,
+        leaves,
         estimated_max_error,
         stages: clock.stages,
     })
@@ -290,6 +297,20 @@ fn decide_splits(
         let trees = refine::refine(base, &refine::Criterion::Derivative(test), options.max_triangles)?;
         return Ok((trees, Some(der.max()), None));
     }
+    let test = error_test(base, map, options, texel_size);
+    clock.lap("error bounds");
+    if let Some(target) = options.budget {
+        let (trees, left) = budget::refine(base, edges, &test, target, options.repair)?;
+        return Ok((trees, None, Some(left)));
+    }
+    let trees = refine::refine(base, &refine::Criterion::Error(test), options.max_triangles)?;
+    let worst = trees.iter().map(|t| t.max_error).fold(0.0f32, f32::max);
+    Ok((trees, None, Some(worst)))
+}
+
+/// The error-driven split test for `base` (prepared) and `map`: the map's
+/// min/max pyramid and each base triangle's curvature term.
+pub fn error_test<'a>(base: &Mesh, map: &'a HeightMap, options: &Options, texel_size: f64) -> refine::ErrorTest<'a> {
     let curvature = base
         .triangles
         .iter()
@@ -301,20 +322,16 @@ fn decide_splits(
             deviation::curvature_term(options.midpoint, frames, [true; 3])
         })
         .collect();
-    let test = refine::ErrorTest {
+    let spread =
+        base.triangles.iter().map(|t| deviation::spread_term(t.map(|c| base.normals[c.normal as usize]))).collect();
+    refine::ErrorTest {
         deviation: deviation::Deviation::new(map, options.strength),
-        tolerance,
+        tolerance: options.tolerance_for(texel_size),
         curvature,
+        spread,
+        midlevel: options.midlevel,
         max_level: options.max_level.min(lattice::MAX_LEVEL),
-    };
-    clock.lap("error bounds");
-    if let Some(target) = options.budget {
-        let (trees, left) = budget::refine(base, edges, &test, target, options.repair)?;
-        return Ok((trees, None, Some(left)));
     }
-    let trees = refine::refine(base, &refine::Criterion::Error(test), options.max_triangles)?;
-    let worst = trees.iter().map(|t| t.max_error).fold(0.0f32, f32::max);
-    Ok((trees, None, Some(worst)))
 }
 
 /// The base mesh as the stages need it: no degenerate triangles, valid,

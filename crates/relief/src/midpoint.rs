@@ -21,6 +21,11 @@ pub enum MidpointRule {
     Hermite,
     /// The straight midpoint (a faceted base stays faceted).
     Linear,
+    /// PN triangles (Vlachos et al. 2001): each base triangle is a cubic
+    /// Bezier patch from its corner positions and normals, with quadratic
+    /// normals; a smooth edge's curve depends only on its two ends, so
+    /// neighbours agree on it. Crease and boundary sides stay straight.
+    Pn,
 }
 
 /// A vertex's position and unit normal.
@@ -34,6 +39,7 @@ pub struct Frame {
 pub fn split(rule: MidpointRule, smooth: bool, a: Frame, b: Frame) -> Frame {
     let position = match (rule, smooth) {
         (MidpointRule::Hermite, true) => hermite(a, b),
+        (MidpointRule::Pn, true) => return pn_edge(a, b, 0.5),
         _ => (a.position + b.position) * 0.5,
     };
     Frame { position, normal: mean_normal(a.normal, b.normal) }
@@ -45,6 +51,77 @@ pub fn hermite(a: Frame, b: Frame) -> Vec3 {
     let length = e.length();
     let tangent = |n: Vec3| (e - n * e.dot(n)).normalize_or_zero() * length;
     (a.position + b.position) * 0.5 + (tangent(a.normal) - tangent(b.normal)) * 0.125
+}
+
+/// The point at `t` along the PN curve of a smooth edge `a`-`b`, with its
+/// quadratic normal: the patch of either face, restricted to the edge.
+pub fn pn_edge(a: Frame, b: Frame, t: f32) -> Frame {
+    let (c0, c1) = (pn_control(a, b), pn_control(b, a));
+    let s = 1.0 - t;
+    let position =
+        a.position * (s * s * s) + c0 * (3.0 * s * s * t) + c1 * (3.0 * s * t * t) + b.position * (t * t * t);
+    let mid = pn_normal(a, b);
+    let normal = (a.normal * (s * s) + mid * (s * t) + b.normal * (t * t)).normalize_or(a.normal);
+    Frame { position, normal }
+}
+
+/// The edge control point next to `a` on edge `a`-`b`: a third of the way,
+/// projected onto `a`'s tangent plane.
+fn pn_control(a: Frame, b: Frame) -> Vec3 {
+    let w = (b.position - a.position).dot(a.normal);
+    (a.position * 2.0 + b.position - a.normal * w) / 3.0
+}
+
+/// The mid-edge coefficient of PN's quadratic normals: the mean normal
+/// reflected in the plane perpendicular to the edge.
+fn pn_normal(a: Frame, b: Frame) -> Vec3 {
+    let e = b.position - a.position;
+    let sum = a.normal + b.normal;
+    let v = 2.0 * e.dot(sum) / e.length_squared().max(f32::MIN_POSITIVE);
+    (sum - e * v).normalize_or(mean_normal(a.normal, b.normal))
+}
+
+/// A PN triangle over a base triangle; sides that are not smooth get
+/// straight control points, so they match the straight edge vertices.
+#[derive(Clone, Debug)]
+pub struct PnPatch {
+    corners: [Frame; 3],
+    /// Per side `k` (corner `k` to `k + 1`): the control points next to
+    /// corner `k` and next to corner `k + 1`, and the mid-edge normal.
+    sides: [(Vec3, Vec3, Vec3); 3],
+    centre: Vec3,
+}
+
+impl PnPatch {
+    /// The patch of corners `f`; `smooth[k]` says whether side `k` is.
+    pub fn new(f: [Frame; 3], smooth: [bool; 3]) -> Self {
+        let sides: [(Vec3, Vec3, Vec3); 3] = std::array::from_fn(|k| {
+            let (a, b) = (f[k], f[(k + 1) % 3]);
+            if smooth[k] {
+                (pn_control(a, b), pn_control(b, a), pn_normal(a, b))
+            } else {
+                let straight = |p: Vec3, q: Vec3| (p * 2.0 + q) / 3.0;
+                (straight(a.position, b.position), straight(b.position, a.position), mean_normal(a.normal, b.normal))
+            }
+        });
+        let e = sides.iter().map(|s| s.0 + s.1).sum::<Vec3>() / 6.0;
+        let v = (f[0].position + f[1].position + f[2].position) / 3.0;
+        PnPatch { corners: f, sides, centre: e + (e - v) * 0.5 }
+    }
+
+    /// The patch's point and normal at barycentric weights `w`.
+    pub fn eval(&self, w: [f32; 3]) -> Frame {
+        let mut position = self.centre * (6.0 * w[0] * w[1] * w[2]);
+        let mut normal = Vec3::ZERO;
+        for k in 0..3 {
+            let (i, j) = (k, (k + 1) % 3);
+            let (near_i, near_j, n) = self.sides[k];
+            position += self.corners[i].position * w[i].powi(3);
+            position += near_i * (3.0 * w[i] * w[i] * w[j]) + near_j * (3.0 * w[i] * w[j] * w[j]);
+            normal += self.corners[i].normal * (w[i] * w[i]) + n * (w[i] * w[j]);
+        }
+        Frame { position, normal: normal.normalize_or(self.corners[0].normal) }
+    }
 }
 
 /// The normalised mean of two unit normals (the first if they cancel).
@@ -83,6 +160,41 @@ mod tests {
         let straight = (a.position + b.position) * 0.5;
         assert_eq!(split(MidpointRule::Hermite, false, a, b).position, straight);
         assert_eq!(split(MidpointRule::Linear, true, a, b).position, straight);
+    }
+
+    #[test]
+    fn pn_midpoint_on_a_circular_arc_and_its_patch_agree() {
+        for degrees in [5.0f32, 15.0, 30.0] {
+            let theta = degrees.to_radians();
+            let (a, b) = (on_circle(-theta), on_circle(theta));
+            let m = pn_edge(a, b, 0.5);
+            // Control points (2 p0 + p1 + 2 sin^2 n0) / 3 put the midpoint at
+            // x = cos + sin^2 cos / 2: within 3 theta^4 / 8 of the arc.
+            let expected = theta.cos() + theta.sin().powi(2) * theta.cos() / 2.0;
+            assert!((m.position.x - expected).abs() < 1e-6, "{degrees}: {}", m.position);
+            assert!((1.0 - m.position.length()).abs() < 3.0 * theta.powi(4) / 8.0 * 1.05);
+            assert!((m.normal - Vec3::X).length() < 1e-5);
+            // The patch restricted to a smooth side is the edge's curve.
+            let c = Frame {
+                position: Vec3::new(theta.cos(), 0.0, theta.sin()),
+                normal: Vec3::new(theta.cos(), 0.0, theta.sin()),
+            };
+            let patch = PnPatch::new([a, b, c], [true; 3]);
+            let on_side = patch.eval([0.75, 0.25, 0.0]);
+            let curve = pn_edge(a, b, 0.25);
+            assert!((on_side.position - curve.position).length() < 1e-6);
+            assert!((on_side.normal - curve.normal).length() < 1e-5);
+            assert!((patch.eval([0.0, 0.0, 1.0]).position - c.position).length() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn pn_keeps_a_plane_flat() {
+        let f = |x: f32, y: f32| Frame { position: Vec3::new(x, y, 0.0), normal: Vec3::Z };
+        let patch = PnPatch::new([f(0.0, 0.0), f(1.0, 0.0), f(0.0, 1.0)], [true, false, true]);
+        let p = patch.eval([0.2, 0.3, 0.5]);
+        assert!((p.position - Vec3::new(0.3, 0.5, 0.0)).length() < 1e-6);
+        assert_eq!(p.normal, Vec3::Z);
     }
 
     #[test]

@@ -168,6 +168,10 @@ pub struct ErrorTest<'a> {
     pub tolerance: f32,
     /// Per base triangle, [`crate::deviation::curvature_term`] at level 0.
     pub curvature: Vec<f32>,
+    /// Per base triangle, [`crate::deviation::spread_term`] at level 0.
+    pub spread: Vec<f32>,
+    /// The height that does not move.
+    pub midlevel: f32,
     pub max_level: u32,
 }
 
@@ -175,8 +179,13 @@ impl ErrorTest<'_> {
     /// The estimated deviation of a node; `stop` ends a scan early (the
     /// caller only needs to know it exceeds the tolerance).
     pub fn estimate(&self, t: usize, node: &Node, stop: bool) -> f32 {
-        let curvature = self.curvature[t] / 4f32.powi(node.level as i32);
-        let bound = self.deviation.bound(node.uv) + curvature;
+        let shrink = 4f32.powi(node.level as i32);
+        let (min, max) = self.deviation.height_range(node.uv);
+        let lift = (max - self.midlevel).abs().max((min - self.midlevel).abs()) * self.deviation.strength();
+        // Terms that do not depend on the scan: the base's bulge and the
+        // bending of displacement along turning normals.
+        let curvature = (self.curvature[t] + lift * self.spread[t]) / shrink;
+        let bound = (max - min) * self.deviation.strength() + curvature;
         if bound <= self.tolerance && stop {
             return bound;
         }

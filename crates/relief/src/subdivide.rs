@@ -233,8 +233,14 @@ impl EdgeVertices {
         let positions = if edges.kinds[e] == EdgeKind::Smooth {
             let (a, b) = n_side(0);
             let frame = |c: Corner, p| Frame { position: p, normal: mesh.normals[c.normal as usize] };
-            let mid = |x: Frame, y: Frame| midpoint::split(rule, true, x, y);
-            fill_dyadic(ts, frame(a, lo), frame(b, hi), mid).iter().map(|f| f.position).collect()
+            let (fa, fb) = (frame(a, lo), frame(b, hi));
+            if rule == MidpointRule::Pn {
+                // The edge's own curve at each point: exact, not recursive.
+                ts.iter().map(|&t| midpoint::pn_edge(fa, fb, t as f32 / lattice::N as f32).position).collect()
+            } else {
+                let mid = |x: Frame, y: Frame| midpoint::split(rule, true, x, y);
+                fill_dyadic(ts, fa, fb, mid).iter().map(|f| f.position).collect()
+            }
         } else {
             fill_dyadic(ts, lo, hi, |x, y| (x + y) * 0.5)
         };
@@ -248,7 +254,12 @@ impl EdgeVertices {
         for c in 0..normal_classes {
             let (a, b) = n_side(c);
             let (na, nb) = (mesh.normals[a.normal as usize], mesh.normals[b.normal as usize]);
-            let values = fill_dyadic(ts, na, nb, midpoint::mean_normal);
+            let values = if rule == MidpointRule::Pn && edges.kinds[e] == EdgeKind::Smooth {
+                let (fa, fb) = (Frame { position: lo, normal: na }, Frame { position: hi, normal: nb });
+                ts.iter().map(|&t| midpoint::pn_edge(fa, fb, t as f32 / lattice::N as f32).normal).collect()
+            } else {
+                fill_dyadic(ts, na, nb, midpoint::mean_normal)
+            };
             values.iter().enumerate().for_each(|(i, v)| normals[i * normal_classes + c] = *v);
         }
         EdgeVertices { positions, uvs, normals, uv_classes, normal_classes }
@@ -361,11 +372,18 @@ impl TrianglePart {
             }
         }
         let first_interior = local.verts.len();
+        let patch = (rule == MidpointRule::Pn).then(|| {
+            let smooth = edges.sides[t].map(|s| edges.kinds[s.id()] == EdgeKind::Smooth);
+            midpoint::PnPatch::new(std::array::from_fn(|k| local.verts[k].frame), smooth)
+        });
         for (l, &[m, a, b]) in tree.interior.iter().enumerate() {
             let (va, vb) = (local.get(a), local.get(b));
             let l = l as u32;
             let corner = Corner::new(layout.tri_position[t] + l, layout.tri_uv[t] + l, layout.tri_normal[t] + l);
-            let frame = midpoint::split(rule, true, va.frame, vb.frame);
+            let frame = match &patch {
+                Some(patch) => patch.eval(lattice::weights(m)),
+                None => midpoint::split(rule, true, va.frame, vb.frame),
+            };
             local.add(m, Vertex { corner, frame, uv: (va.uv + vb.uv) * 0.5 });
         }
         let triangles = triangulate_leaves(&tree.leaves, &local, settings.repair);
