@@ -27,6 +27,23 @@ enum Command {
     Displace(DisplaceArgs),
     /// Write the seed's derivative map of a height map as an image.
     Derivative(DerivativeArgs),
+    /// Benchmarks.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchCommand {
+    /// Error against triangle count on analytic planes and spheres, for
+    /// uniform subdivision and every refinement mode: a table and an SVG plot.
+    Fidelity {
+        /// Folder for fidelity.md and fidelity.svg.
+        #[arg(short, long, default_value = "out/fidelity", value_name = "DIR")]
+        output: PathBuf,
+        /// Small maps (128 texels) for a fast check.
+        #[arg(long)]
+        quick: bool,
+    },
 }
 
 #[derive(Args, Debug)]
@@ -136,6 +153,8 @@ enum RefineArg {
     Error,
     /// The seed's test: split while area * largest derivative exceeds the tolerance.
     Derivative,
+    /// Every triangle down to --max-level (uniform subdivision, for comparison).
+    Uniform,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug)]
@@ -187,6 +206,7 @@ impl Settings {
             refine: match self.refine {
                 RefineArg::Error => Refine::Error,
                 RefineArg::Derivative => Refine::Derivative,
+                RefineArg::Uniform => Refine::Uniform,
             },
             tolerance: self.tolerance,
             budget: self.budget,
@@ -242,6 +262,7 @@ pub fn run() -> Result<()> {
     match cli.command {
         Some(Command::Displace(args)) => displace(&args),
         Some(Command::Derivative(args)) => derivative(&args),
+        Some(Command::Bench(BenchCommand::Fidelity { output, quick })) => crate::bench::fidelity(&output, quick),
         None => example(),
     }
 }

@@ -3,6 +3,7 @@
 //! A thin binary: flags are parsed by clap, validated once into
 //! `relief::Options`, and every error reaches the user as one line.
 
+mod bench;
 mod cli;
 
 use std::process::ExitCode;

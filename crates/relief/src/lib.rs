@@ -73,6 +73,9 @@ pub enum Refine {
     /// The seed's test: split while area (in texels) times the largest
     /// derivative (radians) under the triangle exceeds the tolerance.
     Derivative,
+    /// Every triangle split down to `max_level`: uniform subdivision, for
+    /// comparison.
+    Uniform,
 }
 
 /// Where output normals come from.
@@ -171,8 +174,8 @@ impl Options {
         if self.budget.is_some_and(|b| b == 0 || b > self.max_triangles) {
             return bad("budget", "must be at least 1 and at most --max-triangles");
         }
-        if self.budget.is_some() && self.refine == Refine::Derivative {
-            return bad("budget", "works with the error refinement, not the derivative one");
+        if self.budget.is_some() && self.refine != Refine::Error {
+            return bad("budget", "works with the error refinement only");
         }
         if !(0.0..=180.0).contains(&self.crease_angle) {
             return bad("crease-angle", "must be between 0 and 180 degrees");
@@ -188,6 +191,7 @@ impl Options {
     pub fn tolerance_for(&self, texel_size: f64) -> f32 {
         self.tolerance.unwrap_or(match (self.refine, self.budget) {
             (Refine::Derivative, _) => 1.0,
+            (Refine::Uniform, _) => 0.0,
             (Refine::Error, Some(_)) => 0.0,
             (Refine::Error, None) => (self.strength.abs() / 256.0).max(texel_size as f32 * 1e-3),
         })
@@ -289,6 +293,11 @@ fn decide_splits(
     clock: &mut Clock,
 ) -> Result<(Vec<refine::Tree>, Option<f32>, Option<f32>)> {
     let tolerance = options.tolerance_for(texel_size);
+    if options.refine == Refine::Uniform {
+        let max_level = options.max_level.min(lattice::MAX_LEVEL);
+        let criterion = refine::Criterion::Uniform { max_level, width: map.width, height: map.height };
+        return Ok((refine::refine(base, &criterion, options.max_triangles)?, None, None));
+    }
     if options.refine == Refine::Derivative {
         let scale = options.height_scale.unwrap_or_else(|| derivative::height_scale(options.strength, texel_size));
         let der = derivative::DerivativeMap::new(map, scale);

@@ -160,6 +160,8 @@ pub enum Criterion<'a> {
     Derivative(SplitTest<'a>),
     /// Estimated world-space deviation above `tolerance`.
     Error(ErrorTest<'a>),
+    /// Every triangle down to this level: uniform subdivision, the baseline.
+    Uniform { max_level: u32, width: usize, height: usize },
 }
 
 /// The error-driven test with its per-base-triangle curvature terms.
@@ -238,6 +240,7 @@ pub fn refine(mesh: &Mesh, criterion: &Criterion, max_triangles: u64) -> Result<
     let (w, h) = match criterion {
         Criterion::Derivative(test) => (test.map.width, test.map.height),
         Criterion::Error(test) => (test.deviation.width(), test.deviation.height_texels()),
+        Criterion::Uniform { width, height, .. } => (*width, *height),
     };
     let scale = Vec2::new(w as f32, h as f32);
     mesh.triangles
@@ -253,6 +256,7 @@ pub fn refine(mesh: &Mesh, criterion: &Criterion, max_triangles: u64) -> Result<
                         node.level < test.max_level && test.splits(node.uv, area / 4f64.powi(node.level as i32))
                     })
                 }
+                Criterion::Uniform { max_level, .. } => build_tree(uv, &budget, |node| node.level < *max_level),
                 Criterion::Error(test) => {
                     let mut worst = 0.0f32;
                     let mut tree = build_tree(uv, &budget, |node| {
