@@ -181,6 +181,8 @@ enum MidpointArg {
     Linear,
     /// PN triangles: cubic patches from corner positions and normals.
     Pn,
+    /// The modified Butterfly scheme (interpolating; its stencil reaches the neighbours).
+    Butterfly,
 }
 
 impl WrapArg {
@@ -228,6 +230,7 @@ impl Settings {
                 MidpointArg::Hermite => MidpointRule::Hermite,
                 MidpointArg::Linear => MidpointRule::Linear,
                 MidpointArg::Pn => MidpointRule::Pn,
+                MidpointArg::Butterfly => MidpointRule::Butterfly,
             },
             crease_angle: self.crease_angle,
             height_scale: None,

@@ -47,7 +47,7 @@ fn a_smaller_tolerance_refines_more() {
 fn closed_cases_stay_watertight_across_seams_and_poles() {
     let dir = tempfile::tempdir().unwrap();
     for case in ["sphere_bumps", "torus_noise"] {
-        for midpoint in ["hermite", "linear"] {
+        for midpoint in ["hermite", "linear", "pn", "butterfly"] {
             let mesh = displace_case(case, &dir.path().join("o.obj"), &["--midpoint", midpoint]);
             assert!(mesh.triangles.len() > 1300, "{case}: {}", mesh.triangles.len());
             assert_sound(&mesh, true);
@@ -64,6 +64,41 @@ fn cube_creases_stay_closed_whether_averaged_or_fixed() {
         assert_sound(&mesh, true);
         // Output normals split at the creases: the 8 corners have 3 each.
         assert!(mesh.normals.len() > mesh.positions.len());
+    }
+}
+
+#[test]
+fn butterfly_vertices_do_not_depend_on_the_refinement_pattern() {
+    // Undisplaced (strength 0), every vertex of a uniform level-1 sphere is
+    // also, bit for bit, a vertex of level 2 and of an adaptive refinement:
+    // Butterfly places each vertex as uniform subdivision would.
+    let dir = tempfile::tempdir().unwrap();
+    let case = data("cases/sphere_bumps");
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let (base, map) = (case.join("base.obj"), case.join("map.png"));
+        let args = ["displace", base.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", out.to_str().unwrap()];
+        relief_ok(args.iter().chain(&["-q", "--strength", "0", "--midpoint", "butterfly"]).chain(extra));
+        let mesh = relief::io::obj::read(&out).unwrap();
+        assert_sound(&mesh, true);
+        mesh.positions.iter().map(|p| p.to_array().map(f32::to_bits)).collect::<std::collections::HashSet<_>>()
+    };
+    let level1 = run("l1.obj", &["--refine", "uniform", "--max-level", "1"]);
+    let level2 = run("l2.obj", &["--refine", "uniform", "--max-level", "2"]);
+    let adaptive = run("a.obj", &["--tolerance", "1e-5", "--max-level", "3"]);
+    assert!(level1.len() > 1000);
+    assert!(level1.is_subset(&level2));
+    assert!(level1.is_subset(&adaptive), "{} of {}", level1.intersection(&adaptive).count(), level1.len());
+}
+
+#[test]
+fn butterfly_keeps_a_plane_flat_and_displaces_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = displace_case("plane_bumps", &dir.path().join("b.obj"), &["--midpoint", "butterfly"]);
+    assert_sound(&mesh, false);
+    let map = HeightMap::load(&data("cases/plane_bumps/map.png"), Wrap::Repeat).unwrap();
+    for p in &mesh.positions {
+        assert!((p.z - 0.1 * (map.sample(Vec2::new(p.x, p.y)) - 0.5)).abs() < 1e-6);
     }
 }
 

@@ -267,6 +267,9 @@ pub fn curvature_term(rule: MidpointRule, f: [Frame; 3], smooth: [bool; 3]) -> f
     for k in 0..3 {
         if smooth[k] {
             let (a, b) = (f[k], f[(k + 1) % 3]);
+            // Butterfly's bulge is estimated by Hermite's: both follow the
+            // normals' turn to second order.
+            let rule = if rule == MidpointRule::Butterfly { MidpointRule::Hermite } else { rule };
             let bulge = midpoint::split(rule, true, a, b).position - (a.position + b.position) * 0.5;
             worst = worst.max(bulge.length());
         }

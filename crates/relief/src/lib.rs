@@ -38,6 +38,7 @@
 
 pub mod balance;
 pub mod budget;
+pub mod butterfly;
 pub mod check;
 pub mod derivative;
 pub mod deviation;

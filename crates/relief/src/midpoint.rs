@@ -26,6 +26,10 @@ pub enum MidpointRule {
     /// normals; a smooth edge's curve depends only on its two ends, so
     /// neighbours agree on it. Crease and boundary sides stay straight.
     Pn,
+    /// The modified Butterfly scheme ([`crate::butterfly`]): interpolating
+    /// subdivision whose stencil reaches the edge's neighbours; vertices
+    /// land where uniform Butterfly subdivision would put them.
+    Butterfly,
 }
 
 /// A vertex's position and unit normal.

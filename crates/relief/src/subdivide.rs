@@ -24,6 +24,7 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 use rustc_hash::{FxHashMap, FxHashSet};
 
+use crate::butterfly::{Butterfly, Memo};
 use crate::edges::{EdgeKind, EdgeTable};
 use crate::error::{Error, Result};
 use crate::lattice::{self, Key};
@@ -63,12 +64,18 @@ pub fn subdivide(mesh: &Mesh, edges: &EdgeTable, trees: &[Tree], settings: &Sett
     let max_triangles = settings.max_triangles;
     let base = BaseSlots::new(mesh);
     let points = edge_points(edges, trees);
-    let edge_verts: Vec<EdgeVertices> =
-        (0..edges.len()).into_par_iter().map(|e| EdgeVertices::new(mesh, edges, e, &points[e], rule)).collect();
+    let butterfly = (rule == MidpointRule::Butterfly).then(|| Butterfly::new(mesh, edges));
+    let butterfly = butterfly.as_ref();
+    let edge_verts: Vec<EdgeVertices> = (0..edges.len())
+        .into_par_iter()
+        .map(|e| EdgeVertices::new(mesh, edges, e, &points[e], rule, butterfly))
+        .collect();
     let layout = Layout::new(mesh, &base, &edge_verts, trees);
     let parts: Vec<TrianglePart> = (0..trees.len())
         .into_par_iter()
-        .map(|t| TrianglePart::new(mesh, edges, &base, &points, &edge_verts, &layout, t, &trees[t], settings))
+        .map(|t| {
+            TrianglePart::new(mesh, edges, &base, &points, &edge_verts, &layout, t, &trees[t], settings, butterfly)
+        })
         .collect();
     let total: u64 = parts.iter().map(|p| p.triangles.len() as u64).sum();
     if total > max_triangles {
@@ -215,7 +222,7 @@ struct EdgeVertices {
 }
 
 impl EdgeVertices {
-    fn new(mesh: &Mesh, edges: &EdgeTable, e: usize, ts: &[u32], rule: MidpointRule) -> Self {
+    fn new(mesh: &Mesh, edges: &EdgeTable, e: usize, ts: &[u32], rule: MidpointRule, bf: Option<&Butterfly>) -> Self {
         let uv_classes = edges.uv_classes[e] as usize;
         let normal_classes = edges.normal_classes[e] as usize;
         let ends = |(t, k): (u32, u8)| {
@@ -230,7 +237,14 @@ impl EdgeVertices {
         let uv_side = |c: usize| ends(edges.uv_class_sides[edges.uv_class_first[e] as usize + c]);
         let n_side = |c: usize| ends(edges.normal_class_sides[edges.normal_class_first[e] as usize + c]);
         let [lo, hi] = edges.ends[e].map(|p| mesh.positions[p as usize]);
-        let positions = if edges.kinds[e] == EdgeKind::Smooth {
+        let positions = if let Some(bf) = bf {
+            let (t, k) = edges.uv_class_sides[edges.uv_class_first[e] as usize];
+            let side = edges.sides[t as usize][k as usize];
+            let mut memo = Memo::default();
+            ts.iter()
+                .map(|&c| bf.position(&mut memo, t as usize, lattice::on_side(k as usize, side_distance(side, c))))
+                .collect()
+        } else if edges.kinds[e] == EdgeKind::Smooth {
             let (a, b) = n_side(0);
             let frame = |c: Corner, p| Frame { position: p, normal: mesh.normals[c.normal as usize] };
             let (fa, fb) = (frame(a, lo), frame(b, hi));
@@ -344,8 +358,10 @@ impl TrianglePart {
         t: usize,
         tree: &Tree,
         settings: &Settings,
+        butterfly: Option<&Butterfly>,
     ) -> Self {
         let rule = settings.midpoint;
+        let mut memo = Memo::default();
         let mut local = Local::default();
         for (k, &key) in lattice::CORNERS.iter().enumerate() {
             let c = mesh.triangles[t][k];
@@ -380,9 +396,13 @@ impl TrianglePart {
             let (va, vb) = (local.get(a), local.get(b));
             let l = l as u32;
             let corner = Corner::new(layout.tri_position[t] + l, layout.tri_uv[t] + l, layout.tri_normal[t] + l);
-            let frame = match &patch {
-                Some(patch) => patch.eval(lattice::weights(m)),
-                None => midpoint::split(rule, true, va.frame, vb.frame),
+            let frame = match (&patch, butterfly) {
+                (Some(patch), _) => patch.eval(lattice::weights(m)),
+                (None, Some(bf)) => Frame {
+                    position: bf.position(&mut memo, t, m),
+                    normal: midpoint::mean_normal(va.frame.normal, vb.frame.normal),
+                },
+                (None, None) => midpoint::split(rule, true, va.frame, vb.frame),
             };
             local.add(m, Vertex { corner, frame, uv: (va.uv + vb.uv) * 0.5 });
         }
