@@ -54,6 +54,7 @@ pub mod normals;
 pub mod refine;
 pub mod repair;
 pub mod subdivide;
+pub mod verify;
 
 use std::time::Instant;
 
@@ -246,7 +247,11 @@ pub fn displace(mesh: &Mesh, map: &HeightMap, options: &Options) -> Result<Displ
     let (mut trees, max_derivative, estimated_max_error) =
         decide_splits(&base, &edges, map, options, texel_size, &mut clock)?;
     clock.lap("refine");
-    if options.repair == Repair::Balanced {
+    if options.refine == Refine::Error && options.budget.is_none() {
+        let test = error_test(&base, map, options, texel_size);
+        verify::verify(&base, &edges, &mut trees, &test, options.repair);
+        clock.lap("repair check");
+    } else if options.repair == Repair::Balanced {
         balance::balance(&edges, &mut trees);
         clock.lap("balance");
     }

@@ -433,21 +433,48 @@ impl Local {
 fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local, repair: Repair) -> Vec<[Corner; 3]> {
     let mut out = Vec::with_capacity(leaves.len());
     let mut keys: Vec<[Key; 3]> = Vec::new();
-    let mut chains: [Vec<Key>; 3] = Default::default();
+    let mut chains = Chains::default();
+    let corners: [Vec3; 3] = std::array::from_fn(|k| local.verts[k].frame.position);
+    let has = |m: Key| local.index.contains_key(&m);
     for leaf in leaves {
-        for (k, chain) in chains.iter_mut().enumerate() {
-            chain.clear();
-            side_chain(leaf[k], leaf[(k + 1) % 3], &|m| local.index.contains_key(&m), chain);
-        }
         keys.clear();
-        let sides = [&chains[0][..], &chains[1], &chains[2]];
-        match repair {
-            Repair::Balanced => repair::triangulate_balanced(sides, |k| local.get(k).frame.position, &mut keys),
-            Repair::Seed => repair::triangulate(sides, &mut keys),
-        }
+        repair_leaf(leaf, &has, &corners, repair, &mut chains, &mut keys);
         out.extend(keys.iter().map(|t| t.map(|k| local.get(k).corner)));
     }
     out
+}
+
+/// Reusable side chains of one leaf.
+#[derive(Default)]
+pub(crate) struct Chains([Vec<Key>; 3]);
+
+/// The triangles of one leaf (as keys): its side chains found through
+/// `has`, then the repair. Balanced repair chooses diagonals on the flat
+/// base triangle `corners`, so the choice does not depend on the midpoint
+/// rule and can be checked before any vertex is placed.
+pub(crate) fn repair_leaf(
+    leaf: &[Key; 3],
+    has: &impl Fn(Key) -> bool,
+    corners: &[Vec3; 3],
+    repair: Repair,
+    chains: &mut Chains,
+    out: &mut Vec<[Key; 3]>,
+) {
+    for (k, chain) in chains.0.iter_mut().enumerate() {
+        chain.clear();
+        side_chain(leaf[k], leaf[(k + 1) % 3], has, chain);
+    }
+    let sides = [&chains.0[0][..], &chains.0[1], &chains.0[2]];
+    match repair {
+        Repair::Balanced => repair::triangulate_balanced(sides, |k| flat_position(corners, k), out),
+        Repair::Seed => repair::triangulate(sides, out),
+    }
+}
+
+/// A key's point on the flat base triangle.
+pub(crate) fn flat_position(corners: &[Vec3; 3], k: Key) -> Vec3 {
+    let w = lattice::weights(k);
+    corners[0] * w[0] + corners[1] * w[1] + corners[2] * w[2]
 }
 
 /// The vertices on the segment `a`-`b`, ends included, in order; `has`

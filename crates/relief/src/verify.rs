@@ -1,0 +1,108 @@
+//! Checking the repaired triangles against the tolerance (error mode).
+//!
+//! Input: the error test, the edge table and the balanced trees. Output:
+//! the trees, refined until every triangle the repair will make — not just
+//! every leaf — is within the tolerance.
+//!
+//! Why: a leaf next to finer neighbours is not drawn as one flat triangle;
+//! the repair cuts it at the neighbours' vertices, and the cut pieces
+//! interpolate the map differently from the leaf (the new vertex is exact,
+//! the lines to it are not). Measured on the scorer's noise plane, leaving
+//! this unchecked let the true maximum reach 1.17x the tolerance.
+//!
+//! Rounds: balance (when the repair balances), then in parallel per base
+//! triangle re-triangulate each leaf as the repair will, and split it when a
+//! piece exceeds the tolerance; repeat until nothing splits.
+
+use glam::{Vec2, Vec3};
+use rayon::prelude::*;
+
+use crate::balance;
+use crate::edges::EdgeTable;
+use crate::lattice::{self, Key};
+use crate::mesh::Mesh;
+use crate::refine::{ErrorTest, Node, Tree};
+use crate::repair::Repair;
+use crate::subdivide::{self, Chains};
+
+/// Refines `trees` until the repaired triangles meet `test`'s tolerance.
+pub fn verify(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTest, repair: Repair) {
+    let scale = Vec2::new(test.deviation.width() as f32, test.deviation.height_texels() as f32);
+    loop {
+        if repair == Repair::Balanced {
+            balance::balance(edges, trees);
+        }
+        let points = subdivide::edge_points(edges, trees);
+        let changed: Vec<bool> = trees
+            .par_iter_mut()
+            .enumerate()
+            .map(|(t, tree)| {
+                let tri = &mesh.triangles[t];
+                let corners: [Vec3; 3] = tri.map(|c| mesh.positions[c.position as usize]);
+                let uv: [Vec2; 3] = tri.map(|c| mesh.uvs[c.uv as usize] * scale);
+                let keys = subdivide::vertex_keys(edges, &points, t, tree);
+                verify_tree(
+                    tree,
+                    keys,
+                    |k| texel_point(&uv, k),
+                    &corners,
+                    |n| test.estimate(t, n, true) > test.tolerance,
+                    test.max_level,
+                    repair,
+                )
+            })
+            .collect();
+        if !changed.contains(&true) {
+            return;
+        }
+    }
+}
+
+/// A key's texel-space point.
+fn texel_point(uv: &[Vec2; 3], k: Key) -> Vec2 {
+    let w = lattice::weights(k);
+    uv[0] * w[0] + uv[1] * w[1] + uv[2] * w[2]
+}
+
+/// One pass over a tree's leaves; true when any leaf split.
+fn verify_tree(
+    tree: &mut Tree,
+    mut keys: rustc_hash::FxHashSet<Key>,
+    texel: impl Fn(Key) -> Vec2,
+    corners: &[Vec3; 3],
+    too_far: impl Fn(&Node) -> bool,
+    max_level: u32,
+    repair: Repair,
+) -> bool {
+    let mut seen: rustc_hash::FxHashSet<Key> = tree.interior.iter().map(|v| v[0]).collect();
+    let (mut chains, mut pieces) = (Chains::default(), Vec::new());
+    let mut next = Vec::with_capacity(tree.leaves.len());
+    let mut changed = false;
+    for leaf in std::mem::take(&mut tree.leaves) {
+        let level = level_of(&leaf);
+        pieces.clear();
+        subdivide::repair_leaf(&leaf, &|m| keys.contains(&m), corners, repair, &mut chains, &mut pieces);
+        // Every leaf, not only those with vertices on their sides: leaves
+        // that balancing made were never tested, and a child can stray
+        // further from the map than its parent did.
+        let split = level < max_level && pieces.iter().any(|p| too_far(&Node { keys: *p, uv: p.map(&texel), level }));
+        if !split {
+            next.push(leaf);
+            continue;
+        }
+        changed = true;
+        let (children, mid) = Node { keys: leaf, uv: Default::default(), level }.children();
+        tree.register_split(&mut seen, leaf, mid);
+        keys.extend(mid);
+        next.extend(children.iter().map(|c| c.keys));
+    }
+    tree.leaves = next;
+    changed
+}
+
+/// A leaf's level, from the lattice length of its first side.
+fn level_of(leaf: &[Key; 3]) -> u32 {
+    let ((a0, b0), (a1, b1)) = (lattice::coords(leaf[0]), lattice::coords(leaf[1]));
+    let h = a0.abs_diff(a1).max(b0.abs_diff(b1)).max(1);
+    lattice::MAX_LEVEL - h.ilog2()
+}
