@@ -103,7 +103,7 @@ fn sweep(case: &Case) -> Result<Vec<Point>> {
         out.push(measure(case, "budget", format!("budget {n}"), &o)?);
     }
     if case.sphere {
-        for rule in [MidpointRule::Pn, MidpointRule::Linear] {
+        for rule in [MidpointRule::Pn, MidpointRule::Butterfly, MidpointRule::Linear] {
             for tol in [2e-3, 1e-3, 5e-4] {
                 let o = Options { tolerance: Some(tol), midpoint: rule, ..base.clone() };
                 out.push(measure(case, &format!("error+{rule:?}").to_lowercase(), format!("tolerance {tol:e}"), &o)?);
@@ -342,7 +342,9 @@ fn plot(points: &[Point]) -> String {
     let (pw, ph, m) = (460.0, 340.0, 60.0);
     let width = pw * 2.0;
     let height = ph * cases.len().div_ceil(2) as f64;
-    let colours = ["#444", "#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e"];
+    let colours = ["#444", "#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b"];
+    // Plot area inside a panel, with a legend column on its right.
+    let (plot_w, plot_h) = (pw - 1.2 * m - 100.0, ph - 1.7 * m);
     let mut s = format!("<svg xmlns='http://www.w3.org/2000/svg' width='{width}' height='{height}' font-family='sans-serif' font-size='11'>\n<rect width='100%' height='100%' fill='white'/>\n");
     for (ci, case) in cases.iter().enumerate() {
         let (ox, oy) = ((ci % 2) as f64 * pw, (ci / 2) as f64 * ph);
@@ -356,8 +358,8 @@ fn plot(points: &[Point]) -> String {
             pts.iter().map(|p| p.max.log10()).fold(f64::MAX, f64::min).floor(),
             pts.iter().map(|p| p.max.log10()).fold(f64::MIN, f64::max).ceil(),
         );
-        let px = |v: f64| ox + m + (lx(v) - x0) / (x1 - x0).max(1e-9) * (pw - 1.5 * m);
-        let py = |e: f64| oy + ph - m + (e.log10() - y0) / (y1 - y0).max(1e-9) * -(ph - 1.7 * m);
+        let px = |v: f64| ox + m + (lx(v) - x0) / (x1 - x0).max(1e-9) * plot_w;
+        let py = |e: f64| oy + ph - m + (e.log10() - y0) / (y1 - y0).max(1e-9) * -plot_h;
         let _ = writeln!(
             s,
             "<text x='{}' y='{}' font-size='13' font-weight='bold'>{case}: max error vs triangles</text>",
@@ -369,8 +371,8 @@ fn plot(points: &[Point]) -> String {
             "<rect x='{}' y='{}' width='{}' height='{}' fill='none' stroke='#999'/>",
             ox + m,
             oy + 0.7 * m,
-            pw - 1.5 * m,
-            ph - 1.7 * m
+            plot_w,
+            plot_h
         );
         for d in x0 as i32..=x1 as i32 {
             let x = px(10f64.powi(d));
@@ -405,7 +407,7 @@ fn plot(points: &[Point]) -> String {
             let _ = writeln!(
                 s,
                 "<text x='{}' y='{}' fill='{colour}'>{mode}</text>",
-                ox + pw - 1.4 * m,
+                ox + m + plot_w + 8.0,
                 oy + 0.7 * m + 14.0 * (mi + 1) as f64
             );
         }

@@ -290,7 +290,7 @@ fn example() -> Result<()> {
 
 impl Settings {
     /// The example's settings: the defaults, with a strength that suits the
-    /// cow's size.
+    /// cow's size (about one unit long) and a tolerance of 5% of it.
     fn parse_example() -> Settings {
         #[derive(Parser)]
         struct Only {
@@ -299,6 +299,7 @@ impl Settings {
         }
         let mut s = Only::parse_from(["relief"]).settings;
         s.strength = 0.02;
+        s.tolerance = Some(1e-3);
         s
     }
 }

@@ -139,6 +139,8 @@ fn output_bytes_do_not_depend_on_the_thread_count() {
             out.to_str().unwrap(),
             "--strength",
             "0.02",
+            "--tolerance",
+            "1e-3",
             "-q",
         ];
         relief_ok(args);
@@ -160,7 +162,7 @@ fn real_meshes_come_out_sound() {
     for (mesh, map, closed) in cases {
         let out = dir.path().join("real.obj");
         let args = ["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", out.to_str().unwrap()];
-        relief_ok(args.iter().chain(&["--strength", "0.01", "-q"]));
+        relief_ok(args.iter().chain(&["--strength", "0.01", "--tolerance", "5e-4", "-q"]));
         let result = relief::io::obj::read(&out).unwrap();
         assert_sound(&result, closed);
     }

@@ -38,9 +38,13 @@ fn bench(c: &mut Criterion) {
     group.bench_function("refine", |b| b.iter(|| refine::refine(&base, &criterion, u64::MAX).unwrap()));
     let mut trees = refine::refine(&base, &criterion, u64::MAX).unwrap();
     group.bench_function("balance", |b| {
-        b.iter_batched(|| trees.clone(), |mut t| balance::balance(&table, &mut t), criterion::BatchSize::LargeInput)
+        b.iter_batched(
+            || trees.clone(),
+            |mut t| balance::balance(&base, &table, &mut t),
+            criterion::BatchSize::LargeInput,
+        )
     });
-    balance::balance(&table, &mut trees);
+    balance::balance(&base, &table, &mut trees);
     let settings = subdivide::Settings { max_triangles: u64::MAX, ..Default::default() };
     group.bench_function("subdivide", |b| b.iter(|| subdivide::subdivide(&base, &table, &trees, &settings).unwrap()));
     let refined = subdivide::subdivide(&base, &table, &trees, &settings).unwrap();

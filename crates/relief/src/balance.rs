@@ -11,22 +11,29 @@
 //! its own (in parallel), repeat until no side point changes. Splits only
 //! ever follow from finer neighbours, so this ends within `MAX_LEVEL` rounds.
 
+use glam::Vec3;
 use rayon::prelude::*;
 use rustc_hash::FxHashSet;
 
 use crate::edges::EdgeTable;
 use crate::lattice::{self, Key};
+use crate::mesh::Mesh;
+use crate::normals::face_normal_and_angles;
 use crate::refine::{Node, Tree};
-use crate::subdivide;
+use crate::repair::Repair;
+use crate::subdivide::{self, Chains};
 
 /// Balances `trees` in place.
-pub fn balance(edges: &EdgeTable, trees: &mut [Tree]) {
+pub fn balance(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree]) {
     loop {
         let points = subdivide::edge_points(edges, trees);
         let changed: Vec<bool> = trees
             .par_iter_mut()
             .enumerate()
-            .map(|(t, tree)| balance_tree(tree, subdivide::vertex_keys(edges, &points, t, tree)))
+            .map(|(t, tree)| {
+                let corners = mesh.triangles[t].map(|c| mesh.positions[c.position as usize]);
+                balance_tree(tree, subdivide::vertex_keys(edges, &points, t, tree), &corners)
+            })
             .collect();
         if !changed.contains(&true) {
             return;
@@ -34,16 +41,18 @@ pub fn balance(edges: &EdgeTable, trees: &mut [Tree]) {
     }
 }
 
-/// Splits leaves of one tree until each side holds at most its midpoint;
-/// `keys` are all the vertices the tree can see. True if anything split.
-fn balance_tree(tree: &mut Tree, mut keys: FxHashSet<Key>) -> bool {
+/// Splits leaves of one tree until none repairs into a sliver; `keys` are
+/// all the vertices the tree can see, `corners` the flat base triangle.
+/// True if anything split.
+fn balance_tree(tree: &mut Tree, mut keys: FxHashSet<Key>, corners: &[Vec3; 3]) -> bool {
     let mut seen: FxHashSet<Key> = tree.interior.iter().map(|v| v[0]).collect();
     let mut changed = false;
     loop {
         let mut split_any = false;
         let mut next = Vec::with_capacity(tree.leaves.len());
+        let (mut chains, mut pieces) = (Chains::default(), Vec::new());
         for leaf in std::mem::take(&mut tree.leaves) {
-            if !needs_split(&leaf, &keys) {
+            if !needs_split(&leaf, &keys, corners, &mut chains, &mut pieces) {
                 next.push(leaf);
                 continue;
             }
@@ -62,11 +71,34 @@ fn balance_tree(tree: &mut Tree, mut keys: FxHashSet<Key>) -> bool {
     }
 }
 
-/// True when a side of `leaf` holds a vertex besides its midpoint.
-fn needs_split(leaf: &[Key; 3], keys: &FxHashSet<Key>) -> bool {
+/// Smallest angle (radians) a repaired leaf may have before it is split
+/// instead: a leaf whose sides hold only their midpoints never needs it
+/// (the red-green patterns keep at least ~18 degrees on right triangles),
+/// and a leaf next to much finer neighbours is split only where the seed's
+/// zigzag would really make a sliver.
+const MIN_ANGLE: f32 = 15.0 * std::f32::consts::PI / 180.0;
+
+/// True when `leaf`, repaired over `keys`, would have an angle under
+/// [`MIN_ANGLE`] on the flat base triangle (and holds more than midpoints).
+fn needs_split(
+    leaf: &[Key; 3],
+    keys: &FxHashSet<Key>,
+    corners: &[Vec3; 3],
+    chains: &mut Chains,
+    pieces: &mut Vec<[Key; 3]>,
+) -> bool {
     let has = |a: Key, b: Key| lattice::midpoint(a, b).filter(|m| keys.contains(m));
-    (0..3).any(|k| {
+    let crowded = (0..3).any(|k| {
         let (a, b) = (leaf[k], leaf[(k + 1) % 3]);
         has(a, b).is_some_and(|m| has(a, m).is_some() || has(m, b).is_some())
+    });
+    if !crowded {
+        return false;
+    }
+    pieces.clear();
+    subdivide::repair_leaf(leaf, &|m| keys.contains(&m), corners, Repair::Balanced, chains, pieces);
+    pieces.iter().any(|p| {
+        let (_, angles) = face_normal_and_angles(p.map(|k| subdivide::flat_position(corners, k)));
+        angles.iter().any(|&a| a < MIN_ANGLE)
     })
 }

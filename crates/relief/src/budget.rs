@@ -75,7 +75,7 @@ pub fn refine(
     let build = |k: usize| -> Result<Vec<Tree>> {
         let mut trees = trees_from(&roots, &splits[..k])?;
         if repair == Repair::Balanced {
-            balance::balance(edges, &mut trees);
+            balance::balance(mesh, edges, &mut trees);
         }
         Ok(trees)
     };

@@ -252,7 +252,7 @@ pub fn displace(mesh: &Mesh, map: &HeightMap, options: &Options) -> Result<Displ
         verify::verify(&base, &edges, &mut trees, &test, options.repair);
         clock.lap("repair check");
     } else if options.repair == Repair::Balanced {
-        balance::balance(&edges, &mut trees);
+        balance::balance(&base, &edges, &mut trees);
         clock.lap("balance");
     }
     let leaves = trees.iter().map(|t| t.leaves.len()).sum();

@@ -16,6 +16,7 @@
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
+use rustc_hash::FxHashSet;
 
 use crate::balance;
 use crate::edges::EdgeTable;
@@ -28,28 +29,26 @@ use crate::subdivide::{self, Chains};
 /// Refines `trees` until the repaired triangles meet `test`'s tolerance.
 pub fn verify(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTest, repair: Repair) {
     let scale = Vec2::new(test.deviation.width() as f32, test.deviation.height_texels() as f32);
+    // Leaves known to be within the tolerance when drawn whole: refinement
+    // tested every one of its leaves, so only new leaves and leaves cut by
+    // the repair need a look.
+    let mut clean: Vec<FxHashSet<[Key; 3]>> = trees.iter().map(|t| t.leaves.iter().copied().collect()).collect();
     loop {
         if repair == Repair::Balanced {
-            balance::balance(edges, trees);
+            balance::balance(mesh, edges, trees);
         }
         let points = subdivide::edge_points(edges, trees);
         let changed: Vec<bool> = trees
             .par_iter_mut()
+            .zip(clean.par_iter_mut())
             .enumerate()
-            .map(|(t, tree)| {
+            .map(|(t, (tree, clean))| {
                 let tri = &mesh.triangles[t];
                 let corners: [Vec3; 3] = tri.map(|c| mesh.positions[c.position as usize]);
                 let uv: [Vec2; 3] = tri.map(|c| mesh.uvs[c.uv as usize] * scale);
                 let keys = subdivide::vertex_keys(edges, &points, t, tree);
-                verify_tree(
-                    tree,
-                    keys,
-                    |k| texel_point(&uv, k),
-                    &corners,
-                    |n| test.estimate(t, n, true) > test.tolerance,
-                    test.max_level,
-                    repair,
-                )
+                let too_far = |n: &Node| test.estimate(t, n, true) > test.tolerance;
+                verify_tree(tree, clean, keys, |k| texel_point(&uv, k), &corners, too_far, test.max_level, repair)
             })
             .collect();
         if !changed.contains(&true) {
@@ -65,16 +64,18 @@ fn texel_point(uv: &[Vec2; 3], k: Key) -> Vec2 {
 }
 
 /// One pass over a tree's leaves; true when any leaf split.
+#[allow(clippy::too_many_arguments)]
 fn verify_tree(
     tree: &mut Tree,
-    mut keys: rustc_hash::FxHashSet<Key>,
+    clean: &mut FxHashSet<[Key; 3]>,
+    mut keys: FxHashSet<Key>,
     texel: impl Fn(Key) -> Vec2,
     corners: &[Vec3; 3],
     too_far: impl Fn(&Node) -> bool,
     max_level: u32,
     repair: Repair,
 ) -> bool {
-    let mut seen: rustc_hash::FxHashSet<Key> = tree.interior.iter().map(|v| v[0]).collect();
+    let mut seen: FxHashSet<Key> = tree.interior.iter().map(|v| v[0]).collect();
     let (mut chains, mut pieces) = (Chains::default(), Vec::new());
     let mut next = Vec::with_capacity(tree.leaves.len());
     let mut changed = false;
@@ -82,11 +83,19 @@ fn verify_tree(
         let level = level_of(&leaf);
         pieces.clear();
         subdivide::repair_leaf(&leaf, &|m| keys.contains(&m), corners, repair, &mut chains, &mut pieces);
-        // Every leaf, not only those with vertices on their sides: leaves
-        // that balancing made were never tested, and a child can stray
-        // further from the map than its parent did.
+        let whole = pieces.len() == 1;
+        if whole && clean.contains(&leaf) {
+            next.push(leaf);
+            continue;
+        }
+        // Not only leaves the repair cuts: leaves that balancing made were
+        // never tested, and a child can stray further from the map than
+        // its parent did.
         let split = level < max_level && pieces.iter().any(|p| too_far(&Node { keys: *p, uv: p.map(&texel), level }));
         if !split {
+            if whole {
+                clean.insert(leaf);
+            }
             next.push(leaf);
             continue;
         }
