@@ -45,6 +45,16 @@ fn bench(c: &mut Criterion) {
         )
     });
     balance::balance(&base, &table, &mut trees);
+    let mut checked = trees.clone();
+    group.bench_function("repair_check", |b| {
+        b.iter_batched(
+            || checked.clone(),
+            |mut t| relief::verify::verify(&base, &table, &mut t, &test(), options.repair),
+            criterion::BatchSize::LargeInput,
+        )
+    });
+    relief::verify::verify(&base, &table, &mut checked, &test(), options.repair);
+    let trees = checked;
     let settings = subdivide::Settings { max_triangles: u64::MAX, ..Default::default() };
     group.bench_function("subdivide", |b| b.iter(|| subdivide::subdivide(&base, &table, &trees, &settings).unwrap()));
     let refined = subdivide::subdivide(&base, &table, &trees, &settings).unwrap();

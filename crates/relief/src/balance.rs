@@ -25,20 +25,59 @@ use crate::subdivide::{self, Chains};
 
 /// Balances `trees` in place.
 pub fn balance(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree]) {
+    balance_from(mesh, edges, trees, vec![true; trees.len()]);
+}
+
+/// Balances `trees`, starting with the base triangles flagged in `dirty`;
+/// returns which base triangles changed. After the first round only the
+/// neighbours of triangles that changed are looked at again.
+pub fn balance_from(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], mut dirty: Vec<bool>) -> Vec<bool> {
+    let neighbours = neighbours(edges);
+    let mut changed_any = vec![false; trees.len()];
     loop {
         let points = subdivide::edge_points(edges, trees);
         let changed: Vec<bool> = trees
             .par_iter_mut()
             .enumerate()
             .map(|(t, tree)| {
+                if !dirty[t] {
+                    return false;
+                }
                 let corners = mesh.triangles[t].map(|c| mesh.positions[c.position as usize]);
                 balance_tree(tree, subdivide::vertex_keys(edges, &points, t, tree), &corners)
             })
             .collect();
         if !changed.contains(&true) {
-            return;
+            return changed_any;
         }
+        dirty = spread(&changed, &neighbours);
+        changed_any.iter_mut().zip(&changed).for_each(|(a, c)| *a |= c);
     }
+}
+
+/// Per base triangle, the triangles sharing an edge with it.
+pub fn neighbours(edges: &EdgeTable) -> Vec<Vec<u32>> {
+    let mut faces: Vec<Vec<u32>> = vec![Vec::new(); edges.len()];
+    for (t, sides) in edges.sides.iter().enumerate() {
+        sides.iter().for_each(|s| faces[s.id()].push(t as u32));
+    }
+    edges
+        .sides
+        .iter()
+        .enumerate()
+        .map(|(t, sides)| {
+            sides.iter().flat_map(|s| faces[s.id()].iter().copied()).filter(|&u| u as usize != t).collect()
+        })
+        .collect()
+}
+
+/// The triangles flagged in `changed` and their neighbours.
+pub fn spread(changed: &[bool], neighbours: &[Vec<u32>]) -> Vec<bool> {
+    let mut out = changed.to_vec();
+    for (t, _) in changed.iter().enumerate().filter(|(_, c)| **c) {
+        neighbours[t].iter().for_each(|&u| out[u as usize] = true);
+    }
+    out
 }
 
 /// Splits leaves of one tree until none repairs into a sliver; `keys` are

@@ -33,9 +33,12 @@ pub fn verify(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTe
     // tested every one of its leaves, so only new leaves and leaves cut by
     // the repair need a look.
     let mut clean: Vec<FxHashSet<[Key; 3]>> = trees.iter().map(|t| t.leaves.iter().copied().collect()).collect();
+    let neighbours = balance::neighbours(edges);
+    let mut dirty = vec![true; trees.len()];
     loop {
         if repair == Repair::Balanced {
-            balance::balance(mesh, edges, trees);
+            let balanced = balance::balance_from(mesh, edges, trees, dirty.clone());
+            dirty.iter_mut().zip(&balanced).for_each(|(d, b)| *d |= b);
         }
         let points = subdivide::edge_points(edges, trees);
         let changed: Vec<bool> = trees
@@ -43,6 +46,9 @@ pub fn verify(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTe
             .zip(clean.par_iter_mut())
             .enumerate()
             .map(|(t, (tree, clean))| {
+                if !dirty[t] {
+                    return false;
+                }
                 let tri = &mesh.triangles[t];
                 let corners: [Vec3; 3] = tri.map(|c| mesh.positions[c.position as usize]);
                 let uv: [Vec2; 3] = tri.map(|c| mesh.uvs[c.uv as usize] * scale);
@@ -54,6 +60,7 @@ pub fn verify(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTe
         if !changed.contains(&true) {
             return;
         }
+        dirty = balance::spread(&changed, &neighbours);
     }
 }
 
