@@ -140,3 +140,21 @@ fn curved_midpoints_beat_the_straight_one_on_a_sphere() {
         assert!(e < 0.6 * linear, "{rule}: {e} against linear {linear}");
     }
 }
+
+#[test]
+fn budget_and_butterfly_outputs_do_not_depend_on_the_thread_count() {
+    let dir = tempfile::tempdir().unwrap();
+    let case = data("cases/sphere_bumps");
+    let (base, map) = (case.join("base.obj"), case.join("map.png"));
+    for extra in
+        [&["--budget", "20000"][..], &["--midpoint", "butterfly", "--tolerance", "1e-3"], &["--midpoint", "pn"]]
+    {
+        let run = |threads: &str| {
+            let out = dir.path().join(format!("t{threads}.obj"));
+            let args = ["--threads", threads, "displace", base.to_str().unwrap(), "--map", map.to_str().unwrap()];
+            relief_ok(args.iter().chain(&["-o", out.to_str().unwrap(), "-q", "--strength", "0.2"]).chain(extra));
+            std::fs::read(out).unwrap()
+        };
+        assert!(run("1") == run("2"), "{extra:?}: outputs differ between 1 and 2 threads");
+    }
+}
