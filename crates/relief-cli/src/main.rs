@@ -9,6 +9,13 @@ mod cli;
 use std::process::ExitCode;
 
 fn main() -> ExitCode {
+    // Ctrl-C: drop any half-written temporary file; targets are only ever
+    // replaced by a complete file, so nothing partial remains.
+    let _ = ctrlc::set_handler(|| {
+        relief::io::remove_temporary_files();
+        eprintln!("error: interrupted");
+        std::process::exit(130);
+    });
     match cli::run() {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -86,6 +86,9 @@ fn options_out_of_range_are_refused() {
     fails(&mesh, &map, &["--tolerance", "-1"], &["tolerance"]);
     fails(&mesh, &map, &["--strength", "NaN"], &["strength", "finite"]);
     fails(&mesh, &map, &["--max-level", "16"], &["max-level"]);
+    fails(&mesh, &map, &["--budget", "0"], &["budget", "at least 1"]);
+    fails(&mesh, &map, &["--budget", "1000", "--refine", "derivative"], &["budget", "error refinement"]);
+    fails(&mesh, &map, &["--budget", "100", "--max-triangles", "50"], &["budget", "max-triangles"]);
 }
 
 #[test]
@@ -115,4 +118,38 @@ fn unknown_formats_and_overwriting_the_input_are_refused() {
 fn usage_errors_exit_with_2() {
     let run = relief(["displace", "--bogus"]);
     assert_eq!(run.status.code(), Some(2));
+}
+
+#[test]
+fn an_interrupt_while_writing_leaves_no_file() {
+    let (mesh, map) = plane();
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("big.obj");
+    let args = ["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", out.to_str().unwrap()];
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_relief"))
+        .args(args.iter().chain(&["--refine", "uniform", "--max-level", "7", "-q"]))
+        .spawn()
+        .unwrap();
+    // Wait for the temporary file, then interrupt the write.
+    let started = std::time::Instant::now();
+    let temporary = || {
+        std::fs::read_dir(dir.path())
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .any(|e| e.file_name().to_string_lossy().contains("relief-tmp"))
+    };
+    while !temporary() && started.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(1));
+    }
+    assert!(temporary(), "the write should have started");
+    std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    let status = child.wait().unwrap();
+    if status.code() == Some(0) {
+        // The write won the race: then the file is complete.
+        assert!(relief::io::obj::read(&out).is_ok());
+        return;
+    }
+    assert_eq!(status.code(), Some(130));
+    assert!(!out.exists());
+    assert!(!temporary(), "the temporary file is removed");
 }

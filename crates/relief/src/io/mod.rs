@@ -8,13 +8,31 @@ pub mod obj;
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use crate::error::{Error, Result};
+
+/// Temporary files being written right now, so that an interrupted
+/// program can remove them ([`remove_temporary_files`]).
+static IN_PROGRESS: Mutex<Vec<PathBuf>> = Mutex::new(Vec::new());
+
+/// Removes the temporary files of writes in progress (for a Ctrl-C
+/// handler: targets are only ever replaced by complete files, so after this
+/// nothing partial is left).
+pub fn remove_temporary_files() {
+    let files = IN_PROGRESS.lock().map(|f| f.clone()).unwrap_or_default();
+    for f in files {
+        let _ = std::fs::remove_file(f);
+    }
+}
 
 /// Writes `path` through `body`, atomically: on any error the target is left
 /// untouched and the temporary file is removed.
 pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>) -> Result<()> {
     let tmp = temporary_name(path);
+    if let Ok(mut files) = IN_PROGRESS.lock() {
+        files.push(tmp.clone());
+    }
     let result = File::create(&tmp).and_then(|file| {
         let mut writer = BufWriter::with_capacity(1 << 20, file);
         body(&mut writer)?;
@@ -22,11 +40,13 @@ pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<File>) -> 
         writer.into_inner().map_err(|e| e.into_error())?.sync_all()
     });
     let result = result.and_then(|()| std::fs::rename(&tmp, path));
-    if let Err(e) = result {
+    if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
-        return Err(Error::io(path, e));
     }
-    Ok(())
+    if let Ok(mut files) = IN_PROGRESS.lock() {
+        files.retain(|f| f != &tmp);
+    }
+    result.map_err(|e| Error::io(path, e))
 }
 
 /// `dir/.name.relief-tmp.PID`: hidden, in the same folder so that the rename
