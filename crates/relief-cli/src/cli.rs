@@ -27,6 +27,15 @@ enum Command {
     Displace(DisplaceArgs),
     /// Write the seed's derivative map of a height map as an image.
     Derivative(DerivativeArgs),
+    /// Report what the invariant checkers see in a mesh: boundary,
+    /// non-manifold and misoriented edges, T-junctions, degenerate triangles.
+    Check {
+        /// The mesh (.obj).
+        mesh: PathBuf,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -266,6 +275,7 @@ pub fn run() -> Result<()> {
         Some(Command::Displace(args)) => displace(&args),
         Some(Command::Derivative(args)) => derivative(&args),
         Some(Command::Bench(BenchCommand::Fidelity { output, quick })) => crate::bench::fidelity(&output, quick),
+        Some(Command::Check { mesh, json }) => check(&mesh, json),
         None => example(),
     }
 }
@@ -390,6 +400,35 @@ fn derivative(args: &DerivativeArgs) -> Result<()> {
             der.max(),
             scale
         );
+    }
+    Ok(())
+}
+
+/// `relief check`: the invariant checkers' report on any mesh.
+fn check(path: &Path, json: bool) -> Result<()> {
+    let mesh = read_mesh(path)?;
+    let tris: Vec<[u32; 3]> = mesh.triangles.iter().map(|t| t.map(|c| c.position)).collect();
+    let r = relief::check::check(&mesh.positions, &tris);
+    let fields = [
+        ("triangles", r.triangles),
+        ("positions", mesh.positions.len()),
+        ("boundary_edges", r.boundary_edges),
+        ("nonmanifold_edges", r.nonmanifold_edges),
+        ("misoriented_edges", r.misoriented_edges),
+        ("t_junctions", r.t_junctions),
+        ("degenerate_triangles", r.degenerate_triangles),
+        ("non_finite_positions", r.non_finite_positions),
+    ];
+    if json {
+        let mut map: serde_json::Map<String, serde_json::Value> =
+            fields.iter().map(|(k, v)| (k.to_string(), serde_json::json!(v))).collect();
+        map.insert("watertight".into(), serde_json::json!(r.watertight()));
+        println!("{}", serde_json::to_string_pretty(&map)?);
+    } else {
+        for (k, v) in fields {
+            println!("{k}: {v}");
+        }
+        println!("watertight: {}", if r.watertight() { "yes" } else { "no" });
     }
     Ok(())
 }

@@ -241,3 +241,22 @@ fn with_no_arguments_it_runs_the_bundled_example() {
     let mesh = relief::io::obj::read(std::path::Path::new(path)).unwrap();
     assert_sound(&mesh, true);
 }
+
+#[test]
+fn check_reports_what_the_invariant_checkers_see() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o.obj");
+    displace_case("sphere_bumps", &out, &[]);
+    let run = relief_ok(["check", out.to_str().unwrap(), "--json"]);
+    let json: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+    assert_eq!(json["watertight"], true);
+    assert_eq!(json["t_junctions"], 0);
+    // A square whose bottom edge is split on one side only: a T-junction.
+    let tj = dir.path().join("tj.obj");
+    let text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv 0.5 0 0\nv 0.5 -1 0\nf 1 2 3\nf 1 3 4\nf 1 6 5\nf 5 6 2\n";
+    std::fs::write(&tj, text).unwrap();
+    let run = relief_ok(["check", tj.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&run.stdout);
+    assert!(text.contains("t_junctions: 1"), "{text}");
+    assert!(text.contains("watertight: no"), "{text}");
+}

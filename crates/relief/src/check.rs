@@ -87,28 +87,52 @@ fn is_degenerate(positions: &[Vec3], t: &[u32; 3]) -> bool {
 
 /// Vertices of boundary edges lying strictly inside another boundary edge
 /// (within 1e-6 of its length): a T-junction always leaves such a pair.
+/// Boundary vertices are bucketed in a uniform grid so that each edge only
+/// tests the vertices near it.
 fn count_t_junctions(positions: &[Vec3], boundary: &[(u32, u32)]) -> usize {
     let mut verts: Vec<u32> = boundary.iter().flat_map(|&(a, b)| [a, b]).collect();
     verts.sort_unstable();
     verts.dedup();
-    // Quadratic in the boundary's size: meant for test meshes and reports,
-    // where boundaries are short.
+    if verts.is_empty() {
+        return 0;
+    }
+    let (lo, hi) = verts.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), &v| {
+        let p = positions[v as usize];
+        (lo.min(p), hi.max(p))
+    });
+    // About one vertex per cell along the boundary's extent.
+    let cell = ((hi - lo).max_element() / (verts.len() as f32).sqrt().max(1.0)).max(f32::MIN_POSITIVE);
+    let index = |p: Vec3| ((p - lo) / cell).floor().as_ivec3();
+    let mut grid: FxHashMap<glam::IVec3, Vec<u32>> = FxHashMap::default();
+    for &v in &verts {
+        grid.entry(index(positions[v as usize])).or_default().push(v);
+    }
     let mut found = 0;
     for &(a, b) in boundary {
         let (pa, pb) = (positions[a as usize], positions[b as usize]);
         let e = pb - pa;
         let len2 = e.length_squared();
-        if len2 == 0.0 {
+        if len2 == 0.0 || !len2.is_finite() {
             continue;
         }
-        for &v in &verts {
-            if v == a || v == b {
-                continue;
-            }
-            let d = positions[v as usize] - pa;
-            let t = d.dot(e) / len2;
-            if t > 1e-6 && t < 1.0 - 1e-6 && (d - e * t).length_squared() <= len2 * 1e-12 {
-                found += 1;
+        let (c0, c1) = (index(pa.min(pb)), index(pa.max(pb)));
+        if (c1 - c0).as_i64vec3().element_product().abs() > 1_000_000 {
+            continue; // a degenerate spread of positions; skip rather than hang
+        }
+        for x in c0.x..=c1.x {
+            for y in c0.y..=c1.y {
+                for z in c0.z..=c1.z {
+                    for &v in grid.get(&glam::IVec3::new(x, y, z)).map(Vec::as_slice).unwrap_or(&[]) {
+                        if v == a || v == b {
+                            continue;
+                        }
+                        let d = positions[v as usize] - pa;
+                        let t = d.dot(e) / len2;
+                        if t > 1e-6 && t < 1.0 - 1e-6 && (d - e * t).length_squared() <= len2 * 1e-12 {
+                            found += 1;
+                        }
+                    }
+                }
             }
         }
     }
