@@ -4,7 +4,9 @@
 //! forms `v`, `v/vt`, `v//vn`, `v/vt/vn`, negative (relative) indices, and
 //! smoothing groups (`s N`, `s off`, `s 0`); polygons are fan-triangulated
 //! from their first corner. Other statements (`o`, `g`, `usemtl`, `l`, `p`,
-//! ...) are skipped.
+//! ...) are skipped. Normal indices in a file with no `vn` at all are
+//! ignored (the normals are then made from smoothing groups or the crease
+//! angle).
 //!
 //! Written by hand rather than with `obj-rs` or `tobj`: errors must name the
 //! line, and none of those crates reports line numbers (CRATES.md).
@@ -106,7 +108,13 @@ impl Parser {
         let mut parts = token.split('/');
         let position = index(parts.next(), self.mesh.positions.len(), "vertex", token)?;
         let uv = index(parts.next(), self.mesh.uvs.len(), "texture coordinate", token)?;
-        let normal = index(parts.next(), self.mesh.normals.len(), "normal", token)?;
+        // Files without any `vn` (exporters that write normal indices and
+        // no normals, like OpenSubdiv's test meshes) get their normals made
+        // later; indices into normals that do exist must be valid.
+        let normal = match parts.next() {
+            Some(_) if self.mesh.normals.is_empty() => NONE,
+            field => index(field, self.mesh.normals.len(), "normal", token)?,
+        };
         if position == NONE || parts.next().is_some() {
             return Err(format!("bad face corner '{token}'"));
         }
