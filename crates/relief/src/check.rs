@@ -79,7 +79,8 @@ fn is_degenerate(positions: &[Vec3], t: &[u32; 3]) -> bool {
     if t[0] == t[1] || t[1] == t[2] || t[2] == t[0] {
         return true;
     }
-    let [a, b, c] = t.map(|i| positions[i as usize]);
+    // f64: huge or tiny coordinates neither overflow nor underflow.
+    let [a, b, c] = t.map(|i| positions[i as usize].as_dvec3());
     let cross = (b - a).cross(c - a).length();
     let scale = (b - a).length_squared().max((c - a).length_squared()).max((c - b).length_squared());
     cross.is_nan() || cross <= scale * 1e-7

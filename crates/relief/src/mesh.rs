@@ -111,15 +111,16 @@ impl Mesh {
         self.positions[self.triangles[t][k].position as usize]
     }
 
-    /// Total 3D area and total (absolute) UV area of the triangles.
+    /// Total 3D area and total (absolute) UV area of the triangles, in f64
+    /// so that coordinates near 1e-30 or 1e30 neither underflow nor overflow.
     pub fn areas(&self) -> (f64, f64) {
         let mut area = 0.0f64;
         let mut uv_area = 0.0f64;
         for tri in &self.triangles {
-            let [a, b, c] = tri.map(|k| self.positions[k.position as usize]);
-            area += 0.5 * (b - a).cross(c - a).length() as f64;
-            let [ta, tb, tc] = tri.map(|k| self.uvs[k.uv as usize]);
-            uv_area += 0.5 * (tb - ta).perp_dot(tc - ta).abs() as f64;
+            let [a, b, c] = tri.map(|k| self.positions[k.position as usize].as_dvec3());
+            area += 0.5 * (b - a).cross(c - a).length();
+            let [ta, tb, tc] = tri.map(|k| self.uvs[k.uv as usize].as_dvec2());
+            uv_area += 0.5 * (tb - ta).perp_dot(tc - ta).abs();
         }
         (area, uv_area)
     }

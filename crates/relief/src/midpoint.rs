@@ -51,10 +51,17 @@ pub fn split(rule: MidpointRule, smooth: bool, a: Frame, b: Frame) -> Frame {
 
 /// The seed's Hermite midpoint.
 pub fn hermite(a: Frame, b: Frame) -> Vec3 {
+    // Worked on the edge scaled to unit size, so that lengths of edges near
+    // 1e20 or 1e-20 neither overflow nor underflow (and both ends agree).
     let e = b.position - a.position;
-    let length = e.length();
-    let tangent = |n: Vec3| (e - n * e.dot(n)).normalize_or_zero() * length;
-    (a.position + b.position) * 0.5 + (tangent(a.normal) - tangent(b.normal)) * 0.125
+    let scale = e.abs().max_element();
+    if !(scale > 0.0 && scale.is_finite()) {
+        return (a.position + b.position) * 0.5;
+    }
+    let unit = e / scale;
+    let length = unit.length();
+    let tangent = |n: Vec3| (unit - n * unit.dot(n)).normalize_or_zero() * length;
+    (a.position + b.position) * 0.5 + (tangent(a.normal) - tangent(b.normal)) * (0.125 * scale)
 }
 
 /// The point at `t` along the PN curve of a smooth edge `a`-`b`, with its

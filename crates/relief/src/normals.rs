@@ -22,10 +22,18 @@ use crate::subdivide::Refined;
 
 /// Unit face normal and the three corner angles of a triangle.
 pub fn face_normal_and_angles(p: [Vec3; 3]) -> (Vec3, [f32; 3]) {
-    let normal = (p[1] - p[0]).cross(p[2] - p[0]).normalize_or_zero();
+    // Edges scaled to about unit size: cross products of coordinates near
+    // 1e20 would overflow, near 1e-20 underflow.
+    let (e1, e2) = (p[1] - p[0], p[2] - p[0]);
+    let scale = e1.abs().max_element().max(e2.abs().max_element());
+    if !(scale > 0.0 && scale.is_finite()) {
+        return (Vec3::ZERO, [0.0; 3]);
+    }
+    let q = [Vec3::ZERO, e1 / scale, e2 / scale];
+    let normal = q[1].cross(q[2]).normalize_or_zero();
     let angles = std::array::from_fn(|k| {
-        let a = p[(k + 1) % 3] - p[k];
-        let b = p[(k + 2) % 3] - p[k];
+        let a = q[(k + 1) % 3] - q[k];
+        let b = q[(k + 2) % 3] - q[k];
         a.cross(b).length().atan2(a.dot(b))
     });
     (normal, angles)
