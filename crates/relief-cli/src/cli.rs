@@ -407,8 +407,7 @@ fn derivative(args: &DerivativeArgs) -> Result<()> {
 /// `relief check`: the invariant checkers' report on any mesh.
 fn check(path: &Path, json: bool) -> Result<()> {
     let mesh = read_mesh(path)?;
-    let tris: Vec<[u32; 3]> = mesh.triangles.iter().map(|t| t.map(|c| c.position)).collect();
-    let r = relief::check::check(&mesh.positions, &tris);
+    let r = relief::check::check_mesh(&mesh);
     let fields = [
         ("triangles", r.triangles),
         ("positions", mesh.positions.len()),
@@ -418,6 +417,7 @@ fn check(path: &Path, json: bool) -> Result<()> {
         ("t_junctions", r.t_junctions),
         ("degenerate_triangles", r.degenerate_triangles),
         ("non_finite_positions", r.non_finite_positions),
+        ("coincident_positions", r.coincident_positions),
     ];
     if json {
         let mut map: serde_json::Map<String, serde_json::Value> =

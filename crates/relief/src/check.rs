@@ -25,13 +25,31 @@ pub struct Report {
     pub degenerate_triangles: usize,
     /// Positions with a non-finite coordinate.
     pub non_finite_positions: usize,
+    /// Used positions whose coordinates equal another used position's.
+    pub coincident_positions: usize,
 }
 
 impl Report {
+    /// Nothing lies on anything else: no coincident positions, degenerate
+    /// triangles, T-junctions or non-manifold edges. Only for such inputs
+    /// can a pipeline promise outputs without T-junctions.
+    pub fn clean(&self) -> bool {
+        self.coincident_positions == 0
+            && self.degenerate_triangles == 0
+            && self.t_junctions == 0
+            && self.nonmanifold_edges == 0
+    }
+
     /// No boundary, no non-manifold or misoriented edge, no T-junction.
     pub fn watertight(&self) -> bool {
         self.boundary_edges == 0 && self.nonmanifold_edges == 0 && self.misoriented_edges == 0 && self.t_junctions == 0
     }
+}
+
+/// Checks a mesh by its positions.
+pub fn check_mesh(mesh: &crate::Mesh) -> Report {
+    let triangles: Vec<[u32; 3]> = mesh.triangles.iter().map(|t| t.map(|c| c.position)).collect();
+    check(&mesh.positions, &triangles)
 }
 
 /// Checks `triangles` (position indices) over `positions`.
@@ -39,6 +57,7 @@ pub fn check(positions: &[Vec3], triangles: &[[u32; 3]]) -> Report {
     let mut report = Report {
         triangles: triangles.len(),
         non_finite_positions: positions.iter().filter(|p| !p.is_finite()).count(),
+        coincident_positions: coincident(positions, triangles),
         ..Report::default()
     };
     // (lo, hi) -> (uses lo->hi, uses hi->lo)
@@ -73,6 +92,17 @@ pub fn check(positions: &[Vec3], triangles: &[[u32; 3]]) -> Report {
     }
     report.t_junctions = count_t_junctions(positions, &boundary);
     report
+}
+
+/// Used positions that share their coordinates with another used one.
+fn coincident(positions: &[Vec3], triangles: &[[u32; 3]]) -> usize {
+    let mut used: Vec<u32> = triangles.iter().flatten().copied().collect();
+    used.sort_unstable();
+    used.dedup();
+    let mut coords: Vec<[u32; 3]> = used.iter().map(|&p| positions[p as usize].to_array().map(f32::to_bits)).collect();
+    coords.sort_unstable();
+    let distinct = coords.windows(2).filter(|w| w[0] != w[1]).count() + usize::from(!coords.is_empty());
+    used.len() - distinct
 }
 
 fn is_degenerate(positions: &[Vec3], t: &[u32; 3]) -> bool {

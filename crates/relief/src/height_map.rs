@@ -62,6 +62,15 @@ impl HeightMap {
         Ok(map)
     }
 
+    /// Decodes an image (not EXR) from memory; for fuzzing and for callers
+    /// that hold the bytes. The error says what was wrong.
+    pub fn from_image_bytes(bytes: Vec<u8>, wrap: Wrap) -> std::result::Result<Self, String> {
+        let (width, height, top_down) = decode_image_bytes(bytes)?;
+        let map = from_top_down(width, height, top_down, wrap).ok_or("the image is empty")?;
+        map.check_finite()?;
+        Ok(map)
+    }
+
     /// Height of texel `(i, j)`, wrapped.
     #[inline]
     pub fn texel(&self, i: i64, j: i64) -> f32 {
@@ -108,14 +117,17 @@ fn from_top_down(width: usize, height: usize, top_down: Vec<f32>, wrap: Wrap) ->
 
 /// Decodes with `image`, keeping the first channel at its native depth.
 fn decode_image(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
-    let fail = |message: String| Error::Image { path: path.to_path_buf(), message };
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    decode_image_bytes(bytes).map_err(|message| Error::Image { path: path.to_path_buf(), message })
+}
+
+fn decode_image_bytes(bytes: Vec<u8>) -> std::result::Result<(usize, usize, Vec<f32>), String> {
     // Told by content, not by name: a misnamed file still reads, and a
     // file that is no image says so.
     let format = image::guess_format(&bytes)
-        .map_err(|_| fail("not an image in a format Relief reads (PNG, JPEG, TIFF, EXR)".into()))?;
+        .map_err(|_| "not an image in a format Relief reads (PNG, JPEG, TIFF, EXR)".to_string())?;
     let reader = image::ImageReader::with_format(std::io::Cursor::new(bytes), format);
-    let image = reader.decode().map_err(|e| fail(format!("cannot decode the image: {e}")))?;
+    let image = reader.decode().map_err(|e| format!("cannot decode the image: {e}"))?;
     let (w, h) = (image.width() as usize, image.height() as usize);
     Ok((w, h, first_channel(&image)))
 }

@@ -2,8 +2,9 @@
 //! positions, degenerate and zero-area triangles, flipped faces, UVs far
 //! outside [0, 1], coordinates near 1e-30 and 1e30 — and random maps and
 //! options through the whole pipeline. It never panics; it either fails
-//! with an error or returns a mesh with no NaN, no T-junction, and, where
-//! the input was closed and consistently wound, watertight.
+//! with an error or returns a mesh with no NaN; with no T-junction where
+//! the input had none; and, where the input was closed and consistently
+//! wound, watertight.
 
 use glam::{Vec2, Vec3};
 use proptest::prelude::*;
@@ -108,11 +109,14 @@ proptest! {
             .collect();
         let mesh = Mesh { positions, uvs: uv, normals: vec![], triangles, smoothing: None };
         let m = map(seed, 8, Wrap::Repeat);
+        let clean = relief::check::check_mesh(&mesh).clean();
         match relief::displace(&mesh, &m, &options(mode, midpoint, seed_repair, tolerance)) {
             Ok(out) => {
                 let r = check::check(&out.mesh.positions, &position_triangles(&out.mesh));
                 prop_assert_eq!(r.non_finite_positions, 0);
-                prop_assert_eq!(r.t_junctions, 0, "{:?}", r);
+                if clean {
+                    prop_assert_eq!(r.t_junctions, 0, "{:?}", r);
+                }
             }
             Err(e) => prop_assert!(!e.to_string().is_empty()),
         }

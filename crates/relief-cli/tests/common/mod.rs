@@ -56,8 +56,7 @@ pub fn displace_case(case: &str, out: &Path, extra: &[&str]) -> Mesh {
 
 /// The invariant checkers' view of a mesh.
 pub fn check(mesh: &Mesh) -> Report {
-    let tris: Vec<[u32; 3]> = mesh.triangles.iter().map(|t| t.map(|c| c.position)).collect();
-    relief::check::check(&mesh.positions, &tris)
+    relief::check::check_mesh(mesh)
 }
 
 /// Asserts the invariants every output holds: no T-junction, consistent
