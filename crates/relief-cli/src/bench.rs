@@ -12,6 +12,7 @@
 
 use std::f32::consts::{PI, TAU};
 use std::fmt::Write as _;
+use std::io::Write as _;
 use std::path::Path;
 
 use anyhow::Result;
@@ -54,8 +55,6 @@ pub fn fidelity(dir: &Path, quick: bool) -> Result<()> {
     println!("wrote {} and {}", dir.join("fidelity.md").display(), dir.join("fidelity.svg").display());
     Ok(())
 }
-
-use std::io::Write as _;
 
 fn cases(quick: bool) -> Vec<Case> {
     let res = if quick { 128 } else { 512 };

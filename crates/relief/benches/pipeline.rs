@@ -33,7 +33,8 @@ fn bench(c: &mut Criterion) {
     let texel = relief::derivative::texel_size(&base, &map).unwrap();
     let table = edges::EdgeTable::new(&base);
     let test = || relief::error_test(&base, &map, &options, texel);
-    let criterion = refine::Criterion::Error(test());
+    let error_test = test();
+    let criterion = refine::Criterion::Error(&error_test);
     group.bench_function("error_bounds", |b| b.iter(test));
     group.bench_function("refine", |b| b.iter(|| refine::refine(&base, &criterion, u64::MAX).unwrap()));
     let mut trees = refine::refine(&base, &criterion, u64::MAX).unwrap();

@@ -244,12 +244,13 @@ pub fn displace(mesh: &Mesh, map: &HeightMap, options: &Options) -> Result<Displ
     let tolerance = options.tolerance_for(texel_size);
     let edges = edges::EdgeTable::new(&base);
     clock.lap("edges");
+    let test = (options.refine == Refine::Error).then(|| error_test(&base, map, options, texel_size));
+    clock.lap("error bounds");
     let (mut trees, max_derivative, estimated_max_error) =
-        decide_splits(&base, &edges, map, options, texel_size, &mut clock)?;
+        decide_splits(&base, &edges, map, options, texel_size, test.as_ref(), &mut clock)?;
     clock.lap("refine");
-    if options.refine == Refine::Error && options.budget.is_none() {
-        let test = error_test(&base, map, options, texel_size);
-        verify::verify(&base, &edges, &mut trees, &test, options.repair);
+    if let (Some(test), None) = (&test, options.budget) {
+        verify::verify(&base, &edges, &mut trees, test, options.repair);
         clock.lap("repair check");
     } else if options.repair == Repair::Balanced {
         balance::balance(&base, &edges, &mut trees);
@@ -296,6 +297,7 @@ fn decide_splits(
     map: &HeightMap,
     options: &Options,
     texel_size: f64,
+    error_test: Option<&refine::ErrorTest>,
     clock: &mut Clock,
 ) -> Result<(Vec<refine::Tree>, Option<f32>, Option<f32>)> {
     let tolerance = options.tolerance_for(texel_size);
@@ -312,10 +314,9 @@ fn decide_splits(
         let trees = refine::refine(base, &refine::Criterion::Derivative(test), options.max_triangles)?;
         return Ok((trees, Some(der.max()), None));
     }
-    let test = error_test(base, map, options, texel_size);
-    clock.lap("error bounds");
+    let test = error_test.expect("the error mode builds its test");
     if let Some(target) = options.budget {
-        let (trees, left) = budget::refine(base, edges, &test, target, options.repair)?;
+        let (trees, left) = budget::refine(base, edges, test, target, options.repair)?;
         return Ok((trees, None, Some(left)));
     }
     let trees = refine::refine(base, &refine::Criterion::Error(test), options.max_triangles)?;

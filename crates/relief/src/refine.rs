@@ -159,7 +159,7 @@ pub enum Criterion<'a> {
     /// The seed's test: `area * max_derivative > tolerance`.
     Derivative(SplitTest<'a>),
     /// Estimated world-space deviation above `tolerance`.
-    Error(ErrorTest<'a>),
+    Error(&'a ErrorTest<'a>),
     /// Every triangle down to this level: uniform subdivision, the baseline.
     Uniform { max_level: u32, width: usize, height: usize },
 }
