@@ -6,15 +6,17 @@
 //! ("Displacement Mapping", Rhythm & Hues); the conventions are DESIGN.md's.
 //!
 //! ```text
-//!  mesh ──► prepare ──► edges ──────────────┐
-//!  map ───► derivative ──► refine ──► subdivide ──► displace ──► normals ──► mesh
+//!  mesh ──► prepare ──► edges ────────────────────────────────┐
+//!  map ───► error test (or derivative map) ──► refine ──► repair check / balance
+//!      ──► subdivide ──► displace ──► normals ──► mesh
 //! ```
 //!
-//! [`displace`] runs every stage; each stage is also public
-//! ([`normals::complete`], [`derivative::DerivativeMap`],
-//! [`edges::EdgeTable`], [`refine::refine`], [`subdivide::subdivide`],
-//! [`displace::displace`], [`normals::angle_weighted`]) for people who want
-//! them one by one.
+//! [`displace()`](fn@displace) runs every stage; each stage is also public
+//! ([`prepare`], [`error_test`], [`derivative::DerivativeMap`],
+//! [`edges::EdgeTable`], [`refine::refine`] or [`budget::refine`],
+//! [`verify::verify`], [`balance::balance`], [`subdivide::subdivide`],
+//! [`displace::displace`], [`normals::angle_weighted`] or
+//! [`normals::analytic`]) for people who want them one by one.
 //!
 //! ```
 //! use relief::{HeightMap, Mesh, Options, Wrap};
@@ -91,7 +93,7 @@ pub enum Normals {
     Analytic,
 }
 
-/// Everything [`displace`] can be told. Defaults follow Blender's Displace
+/// Everything [`displace()`](fn@displace) can be told. Defaults follow Blender's Displace
 /// modifier where it has a word for the setting.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Options {
@@ -207,7 +209,7 @@ pub struct Stage {
     pub seconds: f64,
 }
 
-/// The result of [`displace`]: the output mesh and what it took.
+/// The result of [`displace()`](fn@displace): the output mesh and what it took.
 #[derive(Clone, Debug)]
 pub struct Displaced {
     /// The displaced mesh: shared positions, per-corner UVs and normals.
