@@ -315,7 +315,7 @@ impl Settings {
 }
 
 fn displace(args: &DisplaceArgs) -> Result<()> {
-    refuse_overwriting_inputs(&args.output, &[&args.mesh, &args.map])?;
+    check_output(&args.output, &[&args.mesh, &args.map])?;
     let options = args.settings.options();
     options.validate()?;
     let started = Instant::now();
@@ -377,7 +377,7 @@ fn derivative(args: &DerivativeArgs) -> Result<()> {
     if !args.strength.is_finite() {
         bail!("invalid strength: must be a finite number");
     }
-    refuse_overwriting_inputs(&args.output, &[&args.map])?;
+    check_output(&args.output, &[&args.map])?;
     let map = HeightMap::load(&args.map, args.wrap.wrap())?;
     let texel_size = match &args.mesh {
         Some(path) => {
@@ -459,8 +459,20 @@ fn with_mesh_name(e: relief::Error, path: &Path) -> anyhow::Error {
     }
 }
 
-/// An output that names an input would destroy it: refuse.
-fn refuse_overwriting_inputs(output: &Path, inputs: &[&Path]) -> Result<()> {
+/// Before any work: the output's folder must exist, an existing output
+/// must be a regular file (never a device like /dev/full), and the output
+/// must not be an input (that would destroy it).
+fn check_output(output: &Path, inputs: &[&Path]) -> Result<()> {
+    let folder = match output.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !folder.is_dir() {
+        bail!("{}: the output folder {} does not exist", output.display(), folder.display());
+    }
+    if output.exists() && !output.metadata().map(|m| m.is_file()).unwrap_or(false) {
+        bail!("{}: the output exists and is not a regular file", output.display());
+    }
     for input in inputs {
         let same = match (output.canonicalize(), input.canonicalize()) {
             (Ok(a), Ok(b)) => a == b,

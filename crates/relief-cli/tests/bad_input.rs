@@ -153,3 +153,87 @@ fn an_interrupt_while_writing_leaves_no_file() {
     assert!(!out.exists());
     assert!(!temporary(), "the temporary file is removed");
 }
+
+#[test]
+fn a_missing_or_unwritable_output_place_fails_before_any_work() {
+    let (mesh, map) = plane();
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("no/such/folder/out.obj");
+    let run =
+        relief(["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", missing.to_str().unwrap()]);
+    assert_fails_cleanly(&run, &["out.obj", "does not exist"], &dir.path().join("out.obj"));
+    // A device is never replaced by a file.
+    let run = relief(["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", "/dev/null"]);
+    assert_eq!(run.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&run.stderr).contains("not a regular file"));
+    assert!(!std::fs::metadata("/dev/null").unwrap().is_file(), "/dev/null is still a device");
+    // A folder is not an output either.
+    let run = relief([
+        "displace",
+        mesh.to_str().unwrap(),
+        "--map",
+        map.to_str().unwrap(),
+        "-o",
+        dir.path().to_str().unwrap(),
+    ]);
+    assert_eq!(run.status.code(), Some(1));
+}
+
+#[test]
+fn a_read_only_folder_gives_a_clear_error_and_no_file() {
+    use std::os::unix::fs::PermissionsExt;
+    let (mesh, map) = plane();
+    let dir = tempfile::tempdir().unwrap();
+    let locked = dir.path().join("locked");
+    std::fs::create_dir(&locked).unwrap();
+    std::fs::set_permissions(&locked, std::fs::Permissions::from_mode(0o555)).unwrap();
+    let out = locked.join("out.obj");
+    // Root ignores permissions; then there is nothing to test.
+    if std::fs::File::create(locked.join("probe")).is_ok() {
+        return;
+    }
+    let run = relief(["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    assert_fails_cleanly(&run, &["out.obj", "ermission denied"], &out);
+}
+
+#[test]
+fn an_image_claiming_a_huge_size_is_refused_not_allocated() {
+    // A valid PNG header for 100000 x 100000 pixels and no data: the
+    // decoder's limits refuse it before allocating 10 GB.
+    let dir = tempfile::tempdir().unwrap();
+    let bomb = dir.path().join("bomb.png");
+    let mut png = vec![0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
+    let mut ihdr = b"IHDR".to_vec();
+    ihdr.extend_from_slice(&100_000u32.to_be_bytes());
+    ihdr.extend_from_slice(&100_000u32.to_be_bytes());
+    ihdr.extend_from_slice(&[8, 0, 0, 0, 0]);
+    png.extend_from_slice(&13u32.to_be_bytes());
+    png.extend_from_slice(&ihdr);
+    png.extend_from_slice(&crc32(&ihdr).to_be_bytes());
+    // A tiny IDAT (a stored zlib block of zeros) and IEND: a complete file
+    // whose data would inflate to 10 GB.
+    let mut idat = b"IDAT".to_vec();
+    idat.extend_from_slice(&[0x78, 0x01, 0x01, 0x04, 0x00, 0xfb, 0xff, 0, 0, 0, 0]);
+    png.extend_from_slice(&(idat.len() as u32 - 4).to_be_bytes());
+    png.extend_from_slice(&idat);
+    png.extend_from_slice(&crc32(&idat).to_be_bytes());
+    png.extend_from_slice(&0u32.to_be_bytes());
+    png.extend_from_slice(b"IEND");
+    png.extend_from_slice(&crc32(b"IEND").to_be_bytes());
+    std::fs::write(&bomb, &png).unwrap();
+    let started = std::time::Instant::now();
+    fails(&plane().0, &bomb, &[], &["bomb.png", "cannot decode", "limit"]);
+    assert!(started.elapsed().as_secs() < 10);
+}
+
+/// PNG's CRC-32.
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut c = 0xffff_ffffu32;
+    for &b in bytes {
+        c ^= b as u32;
+        for _ in 0..8 {
+            c = if c & 1 != 0 { 0xedb8_8320 ^ (c >> 1) } else { c >> 1 };
+        }
+    }
+    !c
+}

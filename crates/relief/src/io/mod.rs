@@ -29,6 +29,11 @@ pub fn remove_temporary_files() {
 /// Writes `path` through `body`, atomically: on any error the target is left
 /// untouched and the temporary file is removed.
 pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>) -> Result<()> {
+    // Renaming over a device or a folder would replace it: refuse.
+    if path.exists() && !path.metadata().map(|m| m.is_file()).unwrap_or(false) {
+        let e = std::io::Error::other("exists and is not a regular file");
+        return Err(Error::io(path, e));
+    }
     let tmp = temporary_name(path);
     if let Ok(mut files) = IN_PROGRESS.lock() {
         files.push(tmp.clone());
