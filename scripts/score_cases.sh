@@ -11,7 +11,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cases=${1:-../shared/eval/cases}; shift || true
-eval_dir=$(cd "$cases/.." && pwd)
+eval_dir=${EVAL:-../shared/eval}
 py=${PY:-$PWD/.venv-eval/bin/python}
 out=$(mktemp -d)
 cargo build --release -q
