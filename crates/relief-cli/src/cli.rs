@@ -103,6 +103,9 @@ struct Settings {
     /// How UVs outside [0,1] sample the map.
     #[arg(long, value_enum, default_value_t = WrapArg::Repeat, value_name = "W")]
     wrap: WrapArg,
+    /// Replace NaN and infinite texels by this height (they are an error otherwise).
+    #[arg(long, value_name = "VALUE", allow_negative_numbers = true)]
+    nan: Option<f32>,
     /// How positions with several normals (creases, corners) move.
     #[arg(long, value_enum, default_value_t = CreaseArg::Average, value_name = "C")]
     crease: CreaseArg,
@@ -261,6 +264,7 @@ impl Settings {
             "repair": format!("{:?}", self.repair).to_lowercase(),
             "normals": format!("{:?}", self.normals).to_lowercase(),
             "crease_angle": self.crease_angle,
+            "nan": self.nan,
         })
     }
 }
@@ -321,7 +325,7 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
     let started = Instant::now();
     let mesh = read_mesh(&args.mesh)?;
     let load_mesh = started.elapsed().as_secs_f64();
-    let map = HeightMap::load(&args.map, args.settings.wrap.wrap())?;
+    let map = HeightMap::load_replacing(&args.map, args.settings.wrap.wrap(), args.settings.nan)?;
     let load_map = started.elapsed().as_secs_f64() - load_mesh;
     let done = relief::displace(&mesh, &map, &options).map_err(|e| with_mesh_name(e, &args.mesh))?;
     let write_started = Instant::now();

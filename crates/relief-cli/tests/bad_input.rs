@@ -237,3 +237,22 @@ fn crc32(bytes: &[u8]) -> u32 {
     }
     !c
 }
+
+#[test]
+fn non_finite_texels_fail_unless_nan_replaces_them() {
+    use tiff::encoder::{colortype::Gray32Float, TiffEncoder};
+    let dir = tempfile::tempdir().unwrap();
+    let map = dir.path().join("holes.tif");
+    let mut texels = vec![0.5f32; 64 * 64];
+    texels[100] = f32::NAN;
+    TiffEncoder::new(std::fs::File::create(&map).unwrap())
+        .unwrap()
+        .write_image::<Gray32Float>(64, 64, &texels)
+        .unwrap();
+    let mesh = plane().0;
+    fails(&mesh, &map, &[], &["holes.tif", "heights must be finite", "--nan"]);
+    let out = dir.path().join("ok.obj");
+    let args = ["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", out.to_str().unwrap()];
+    relief_ok(args.iter().chain(&["--nan", "0.5", "-q"]));
+    assert!(out.exists());
+}

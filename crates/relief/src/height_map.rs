@@ -1,7 +1,8 @@
 //! Height maps: decoding to `f32`, wrap modes and bilinear sampling.
 //!
-//! Input: PNG (8/16-bit), JPEG, TIFF (8/16-bit) through `image`; OpenEXR
-//! through `exr` (which, unlike `image`, reads single-channel files).
+//! Input: PNG (8/16-bit), JPEG, TIFF (8/16-bit) through `image`; 32-bit
+//! float TIFF through `tiff`; OpenEXR through `exr` (which, unlike `image`,
+//! reads single-channel files).
 //! Output: a [`HeightMap`] of heights in the units DESIGN.md fixes — 8-bit
 //! value/255, 16-bit value/65535, float as stored — from the first channel.
 //!
@@ -53,9 +54,25 @@ impl HeightMap {
     }
 
     /// Reads an image file; the kind is told by its content, EXR by name.
+    /// Non-finite texels are an error.
     pub fn load(path: &Path, wrap: Wrap) -> Result<Self> {
-        let (width, height, top_down) =
-            if crate::io::extension(path) == "exr" { decode_exr(path)? } else { decode_image(path)? };
+        Self::load_replacing(path, wrap, None)
+    }
+
+    /// Like [`HeightMap::load`], but NaN and infinite texels become `nan`
+    /// when it is given (an error otherwise).
+    pub fn load_replacing(path: &Path, wrap: Wrap, nan: Option<f32>) -> Result<Self> {
+        let ext = crate::io::extension(path);
+        let (width, height, mut top_down) = if ext == "exr" {
+            decode_exr(path)?
+        } else if let Some(float) = (ext == "tif" || ext == "tiff").then(|| decode_float_tiff(path)).flatten() {
+            float
+        } else {
+            decode_image(path)?
+        };
+        if let Some(value) = nan {
+            top_down.iter_mut().filter(|h| !h.is_finite()).for_each(|h| *h = value);
+        }
         let map = from_top_down(width, height, top_down, wrap)
             .ok_or_else(|| Error::Image { path: path.to_path_buf(), message: "the image is empty".into() })?;
         map.check_finite().map_err(|message| Error::Image { path: path.to_path_buf(), message })?;
@@ -98,7 +115,7 @@ impl HeightMap {
             Some(k) => {
                 let (i, j) = (k % self.width, k / self.width);
                 Err(format!(
-                    "texel at column {i}, row {} (from the top) is {} (heights must be finite)",
+                    "texel at column {i}, row {} (from the top) is {} (heights must be finite; --nan VALUE replaces them)",
                     self.height - 1 - j,
                     self.texels[k]
                 ))
@@ -153,6 +170,25 @@ fn first_channel(image: &image::DynamicImage) -> Vec<f32> {
         D::ImageRgba32F(b) => take(b.as_raw(), n, |v| v),
         other => take(other.to_rgb32f().as_raw(), 3, |v| v),
     }
+}
+
+/// Decodes a floating-point TIFF with the `tiff` crate (which `image`
+/// cannot: it refuses 32-bit float grey), first channel as stored; `None`
+/// for integer TIFFs, which `image` reads with the contract's scaling.
+fn decode_float_tiff(path: &Path) -> Option<(usize, usize, Vec<f32>)> {
+    use tiff::decoder::{Decoder, DecodingResult};
+    let file = std::io::BufReader::new(std::fs::File::open(path).ok()?);
+    let mut decoder = Decoder::new(file).ok()?;
+    let (w, h) = decoder.dimensions().ok()?;
+    let (w, h) = (w as usize, h as usize);
+    let values: Vec<f32> = match decoder.read_image().ok()? {
+        DecodingResult::F32(v) => v,
+        DecodingResult::F64(v) => v.into_iter().map(|x| x as f32).collect(),
+        DecodingResult::F16(v) => v.into_iter().map(f32::from).collect(),
+        _ => return None,
+    };
+    let channels = values.len() / (w * h).max(1);
+    (channels > 0).then(|| (w, h, values.chunks_exact(channels).map(|px| px[0]).collect()))
 }
 
 /// Decodes the first flat layer of an EXR: channel `R` if present, else `Y`,

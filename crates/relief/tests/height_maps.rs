@@ -60,3 +60,33 @@ fn png_tiff_and_jpeg_decode_to_the_contract_units() {
     let jpeg = round_trip(dir.path(), "flat.jpg", flat.into());
     assert!(jpeg.texels.iter().all(|&v| (v - 128.0 / 255.0).abs() < 2.0 / 255.0));
 }
+
+#[test]
+fn a_float_tiff_keeps_its_values() {
+    let raw = HeightMap::load(&fixture("dem_jacksboro_raw_f32.tif"), Wrap::Clamp).unwrap();
+    let norm = HeightMap::load(&fixture("dem_jacksboro_norm_f32_Y.exr"), Wrap::Clamp).unwrap();
+    assert_eq!((raw.width, raw.height), (403, 344));
+    // Raw elevations, not scaled: 236..1076 m, and (e - 236) / 840 = the EXR.
+    let (lo, hi) = raw.texels.iter().fold((f32::MAX, f32::MIN), |(a, b), &x| (a.min(x), b.max(x)));
+    assert_eq!((lo, hi), (236.0, 1076.0));
+    for (e, n) in raw.texels.iter().zip(&norm.texels) {
+        assert!(((e - 236.0) / 840.0 - n).abs() < 1e-5);
+    }
+}
+
+#[test]
+fn non_finite_texels_are_refused_or_replaced() {
+    use tiff::encoder::{colortype::Gray32Float, TiffEncoder};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("holes.tif");
+    let mut texels = vec![0.25f32; 16];
+    texels[5] = f32::NAN;
+    texels[6] = f32::INFINITY;
+    let file = std::fs::File::create(&path).unwrap();
+    TiffEncoder::new(file).unwrap().write_image::<Gray32Float>(4, 4, &texels).unwrap();
+    let err = HeightMap::load(&path, Wrap::Repeat).unwrap_err().to_string();
+    assert!(err.contains("holes.tif") && err.contains("column 1, row 1") && err.contains("--nan"), "{err}");
+    let filled = HeightMap::load_replacing(&path, Wrap::Repeat, Some(0.5)).unwrap();
+    assert_eq!(filled.texels.iter().filter(|&&h| h == 0.5).count(), 2);
+    assert_eq!(filled.texels.iter().filter(|&&h| h == 0.25).count(), 14);
+}
