@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
-use clap::{Args, Parser, Subcommand, ValueEnum};
+use clap::{Args, CommandFactory, Parser, Subcommand, ValueEnum};
 use relief::{Crease, HeightMap, MidpointRule, Normals, Options, Refine, Repair, Wrap};
 
 /// Adaptive displacement mapping: subdivide a mesh only where its height map
@@ -39,6 +39,13 @@ enum Command {
     /// Benchmarks.
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Print a shell completion script (bash, zsh, fish, elvish, powershell).
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
+    /// Print the man page (roff), e.g. `relief man > relief.1`.
+    Man,
 }
 
 #[derive(Subcommand, Debug)]
@@ -280,6 +287,11 @@ pub fn run() -> Result<()> {
         Some(Command::Derivative(args)) => derivative(&args),
         Some(Command::Bench(BenchCommand::Fidelity { output, quick })) => crate::bench::fidelity(&output, quick),
         Some(Command::Check { mesh, json }) => check(&mesh, json),
+        Some(Command::Completions { shell }) => {
+            clap_complete::generate(shell, &mut Cli::command(), "relief", &mut std::io::stdout());
+            Ok(())
+        }
+        Some(Command::Man) => Ok(clap_mangen::Man::new(Cli::command()).render(&mut std::io::stdout())?),
         None => example(),
     }
 }

@@ -260,3 +260,15 @@ fn check_reports_what_the_invariant_checkers_see() {
     assert!(text.contains("t_junctions: 1"), "{text}");
     assert!(text.contains("watertight: no"), "{text}");
 }
+
+#[test]
+fn version_completions_and_man_page_are_printed() {
+    let version = relief_ok(["--version"]);
+    assert!(String::from_utf8_lossy(&version.stdout).starts_with("relief 0."));
+    let bash = relief_ok(["completions", "bash"]);
+    let text = String::from_utf8_lossy(&bash.stdout);
+    assert!(text.contains("_relief()") && text.contains("--midpoint"), "{}", &text[..200.min(text.len())]);
+    let man = relief_ok(["man"]);
+    let text = String::from_utf8_lossy(&man.stdout);
+    assert!(text.contains(".TH relief 1") && text.contains("displace"));
+}
