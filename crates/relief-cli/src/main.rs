@@ -18,6 +18,14 @@ fn main() -> ExitCode {
     });
     match cli::run() {
         Ok(()) => ExitCode::SUCCESS,
+        // A closed pipe (`relief man | head`) is the reader's choice, not a failure.
+        Err(e)
+            if e.chain().any(|c| {
+                c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            }) =>
+        {
+            ExitCode::SUCCESS
+        }
         Err(e) => {
             // `{:#}` prints the context chain on one line, never a backtrace.
             eprintln!("error: {e:#}");
