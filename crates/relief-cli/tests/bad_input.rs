@@ -7,15 +7,25 @@ use std::path::Path;
 
 use common::*;
 
+/// The arguments of `relief displace MESH --map MAP -o OUT EXTRA...`.
+fn displace_args(mesh: &Path, map: &Path, out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut args: Vec<String> = vec!["displace".into(), mesh.display().to_string(), "--map".into()];
+    args.extend([map.display().to_string(), "-o".into(), out.display().to_string()]);
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
+/// Runs `relief displace` and returns what it did.
+fn run_displace(mesh: &Path, map: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    relief(displace_args(mesh, map, out, extra))
+}
+
 /// Runs `displace` on `mesh` and `map` with `extra` flags into a fresh
 /// folder and checks the failure.
 fn fails(mesh: &Path, map: &Path, extra: &[&str], needles: &[&str]) {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out.obj");
-    let mut args =
-        vec!["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", out.to_str().unwrap()];
-    args.extend_from_slice(extra);
-    assert_fails_cleanly(&relief(&args), needles, &out);
+    assert_fails_cleanly(&run_displace(mesh, map, &out, extra), needles, &out);
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
@@ -102,13 +112,12 @@ fn unknown_formats_and_overwriting_the_input_are_refused() {
     let (mesh, map) = plane();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out.stl");
-    let run = relief(["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    let run = run_displace(&mesh, &map, &out, &[]);
     assert_fails_cleanly(&run, &["out.stl", "unsupported output format"], &out);
     let copy = dir.path().join("in.obj");
     std::fs::copy(&mesh, &copy).unwrap();
     let before = std::fs::read(&copy).unwrap();
-    let run =
-        relief(["displace", copy.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", copy.to_str().unwrap()]);
+    let run = run_displace(&copy, &map, &copy, &[]);
     assert_eq!(run.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&run.stderr).contains("overwrite an input"));
     assert_eq!(std::fs::read(&copy).unwrap(), before, "the input is untouched");
@@ -125,9 +134,8 @@ fn an_interrupt_while_writing_leaves_no_file() {
     let (mesh, map) = plane();
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("big.obj");
-    let args = ["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", out.to_str().unwrap()];
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_relief"))
-        .args(args.iter().chain(&["--refine", "uniform", "--max-level", "7", "-q"]))
+        .args(displace_args(&mesh, &map, &out, &["--refine", "uniform", "--max-level", "7", "-q"]))
         .spawn()
         .unwrap();
     // Wait for the temporary file, then interrupt the write.
@@ -159,23 +167,15 @@ fn a_missing_or_unwritable_output_place_fails_before_any_work() {
     let (mesh, map) = plane();
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("no/such/folder/out.obj");
-    let run =
-        relief(["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", missing.to_str().unwrap()]);
+    let run = run_displace(&mesh, &map, &missing, &[]);
     assert_fails_cleanly(&run, &["out.obj", "does not exist"], &dir.path().join("out.obj"));
     // A device is never replaced by a file.
-    let run = relief(["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", "/dev/null"]);
+    let run = run_displace(&mesh, &map, Path::new("/dev/null"), &[]);
     assert_eq!(run.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&run.stderr).contains("not a regular file"));
     assert!(!std::fs::metadata("/dev/null").unwrap().is_file(), "/dev/null is still a device");
     // A folder is not an output either.
-    let run = relief([
-        "displace",
-        mesh.to_str().unwrap(),
-        "--map",
-        map.to_str().unwrap(),
-        "-o",
-        dir.path().to_str().unwrap(),
-    ]);
+    let run = run_displace(&mesh, &map, dir.path(), &[]);
     assert_eq!(run.status.code(), Some(1));
 }
 
@@ -192,7 +192,7 @@ fn a_read_only_folder_gives_a_clear_error_and_no_file() {
     if std::fs::File::create(locked.join("probe")).is_ok() {
         return;
     }
-    let run = relief(["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", out.to_str().unwrap()]);
+    let run = run_displace(&mesh, &map, &out, &[]);
     assert_fails_cleanly(&run, &["out.obj", "ermission denied"], &out);
 }
 
@@ -252,7 +252,6 @@ fn non_finite_texels_fail_unless_nan_replaces_them() {
     let mesh = plane().0;
     fails(&mesh, &map, &[], &["holes.tif", "heights must be finite", "--nan"]);
     let out = dir.path().join("ok.obj");
-    let args = ["displace", mesh.to_str().unwrap(), "--map", map.to_str().unwrap(), "-o", out.to_str().unwrap()];
-    relief_ok(args.iter().chain(&["--nan", "0.5", "-q"]));
+    relief_ok(displace_args(&mesh, &map, &out, &["--nan", "0.5", "-q"]));
     assert!(out.exists());
 }

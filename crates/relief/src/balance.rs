@@ -25,14 +25,19 @@ use crate::subdivide::{self, Chains};
 
 /// Balances `trees` in place.
 pub fn balance(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree]) {
-    balance_from(mesh, edges, trees, vec![true; trees.len()]);
+    balance_from(mesh, edges, trees, &neighbours(edges), vec![true; trees.len()]);
 }
 
 /// Balances `trees`, starting with the base triangles flagged in `dirty`;
 /// returns which base triangles changed. After the first round only the
 /// neighbours of triangles that changed are looked at again.
-pub fn balance_from(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], mut dirty: Vec<bool>) -> Vec<bool> {
-    let neighbours = neighbours(edges);
+pub fn balance_from(
+    mesh: &Mesh,
+    edges: &EdgeTable,
+    trees: &mut [Tree],
+    neighbours: &[Vec<u32>],
+    mut dirty: Vec<bool>,
+) -> Vec<bool> {
     let mut changed_any = vec![false; trees.len()];
     loop {
         let points = subdivide::edge_points(edges, trees);
@@ -50,25 +55,15 @@ pub fn balance_from(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], mut dirt
         if !changed.contains(&true) {
             return changed_any;
         }
-        dirty = spread(&changed, &neighbours);
+        dirty = spread(&changed, neighbours);
         changed_any.iter_mut().zip(&changed).for_each(|(a, c)| *a |= c);
     }
 }
 
 /// Per base triangle, the triangles sharing an edge with it.
 pub fn neighbours(edges: &EdgeTable) -> Vec<Vec<u32>> {
-    let mut faces: Vec<Vec<u32>> = vec![Vec::new(); edges.len()];
-    for (t, sides) in edges.sides.iter().enumerate() {
-        sides.iter().for_each(|s| faces[s.id()].push(t as u32));
-    }
-    edges
-        .sides
-        .iter()
-        .enumerate()
-        .map(|(t, sides)| {
-            sides.iter().flat_map(|s| faces[s.id()].iter().copied()).filter(|&u| u as usize != t).collect()
-        })
-        .collect()
+    let others = |t: usize, e: usize| edges.faces(e).iter().map(|f| f.0).filter(move |&u| u as usize != t);
+    edges.sides.iter().enumerate().map(|(t, sides)| sides.iter().flat_map(|s| others(t, s.id())).collect()).collect()
 }
 
 /// The triangles flagged in `changed` and their neighbours.

@@ -51,17 +51,11 @@ pub type Memo = FxHashMap<u64, Vec3>;
 impl<'a> Butterfly<'a> {
     /// Prepares the scheme for `mesh`.
     pub fn new(mesh: &'a Mesh, edges: &'a EdgeTable) -> Self {
-        let mut sides_of: Vec<Vec<(u32, u8)>> = vec![Vec::new(); edges.len()];
-        for (t, s) in edges.sides.iter().enumerate() {
-            for (k, e) in s.iter().enumerate() {
-                sides_of[e.id()].push((t as u32, k as u8));
-            }
-        }
         let across = (0..mesh.triangles.len())
             .map(|t| {
                 std::array::from_fn(|k| {
                     let e = edges.sides[t][k];
-                    let faces = &sides_of[e.id()];
+                    let faces = edges.faces(e.id());
                     if edges.kinds[e.id()] != EdgeKind::Smooth || faces.len() != 2 {
                         return None;
                     }
@@ -70,7 +64,7 @@ impl<'a> Butterfly<'a> {
                 })
             })
             .collect();
-        let owner = sides_of.iter().map(|f| f[0]).collect();
+        let owner = (0..edges.len()).map(|e| edges.faces(e)[0]).collect();
         let mut b = Butterfly { mesh, edges, across, owner, rings: Vec::new() };
         b.rings = b.build_rings();
         b

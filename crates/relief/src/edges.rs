@@ -61,6 +61,10 @@ pub struct EdgeTable {
     pub uv_class: Vec<[u32; 3]>,
     /// Per triangle side, its normal class on its edge.
     pub normal_class: Vec<[u32; 3]>,
+    /// Every edge's triangle sides `(triangle, side)`, in triangle order:
+    /// edge `e`'s are `face_sides[face_first[e]..face_first[e + 1]]`.
+    pub face_sides: Vec<(u32, u8)>,
+    pub face_first: Vec<u32>,
     /// Per edge, how many UV classes and normal classes it has.
     pub uv_classes: Vec<u32>,
     pub normal_classes: Vec<u32>,
@@ -102,21 +106,40 @@ impl EdgeTable {
         self.ends.is_empty()
     }
 
-    /// Groups each edge's sides into UV and normal classes and sets its kind.
-    fn classify(&mut self, mesh: &Mesh) {
-        let edges = self.len();
-        let mut incident: Vec<Vec<(u32, u8)>> = vec![Vec::new(); edges];
+    /// The triangle sides `(triangle, side)` on edge `e`.
+    pub fn faces(&self, e: usize) -> &[(u32, u8)] {
+        &self.face_sides[self.face_first[e] as usize..self.face_first[e + 1] as usize]
+    }
+
+    /// Lists each edge's sides, by a counting sort (stable: triangle order).
+    fn gather_faces(&mut self) {
+        let mut count = vec![0u32; self.len() + 1];
+        self.sides.iter().flatten().for_each(|s| count[s.id() + 1] += 1);
+        for e in 0..self.len() {
+            count[e + 1] += count[e];
+        }
+        self.face_first = count.clone();
+        self.face_sides = vec![(0, 0); self.sides.len() * 3];
         for (t, sides) in self.sides.iter().enumerate() {
             for (k, s) in sides.iter().enumerate() {
-                incident[s.id()].push((t as u32, k as u8));
+                self.face_sides[count[s.id()] as usize] = (t as u32, k as u8);
+                count[s.id()] += 1;
             }
         }
+    }
+
+    /// Groups each edge's sides into UV and normal classes and sets its kind.
+    fn classify(&mut self, mesh: &Mesh) {
+        self.gather_faces();
         let triangles = self.sides.len();
         self.uv_class = vec![[0; 3]; triangles];
         self.normal_class = vec![[0; 3]; triangles];
         self.uv_class_first.push(0);
         self.normal_class_first.push(0);
-        for faces in &incident {
+        // Moved out for the loop, which writes the per-side classes.
+        let face_sides = std::mem::take(&mut self.face_sides);
+        for e in 0..self.len() {
+            let faces = &face_sides[self.face_first[e] as usize..self.face_first[e + 1] as usize];
             let uv_key = |&(t, k): &(u32, u8)| self.canonical_pair(mesh, t, k, |c| mesh.uvs[c.uv as usize].extend(0.0));
             let n_key = |&(t, k): &(u32, u8)| self.canonical_pair(mesh, t, k, |c| mesh.normals[c.normal as usize]);
             let uv = group(faces, uv_key);
@@ -137,6 +160,7 @@ impl EdgeTable {
             self.uv_class_first.push(self.uv_class_sides.len() as u32);
             self.normal_class_first.push(self.normal_class_sides.len() as u32);
         }
+        self.face_sides = face_sides;
     }
 
     /// An attribute at the side's `lo` and `hi` ends, as bit patterns.

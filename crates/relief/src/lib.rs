@@ -249,7 +249,7 @@ pub fn displace(mesh: &Mesh, map: &HeightMap, options: &Options) -> Result<Displ
     let test = (options.refine == Refine::Error).then(|| error_test(&base, map, options, texel_size));
     clock.lap("error bounds");
     let (mut trees, max_derivative, estimated_max_error) =
-        decide_splits(&base, &edges, map, options, texel_size, test.as_ref(), &mut clock)?;
+        decide_splits(&base, &edges, map, options, (texel_size, height_scale), test.as_ref(), &mut clock)?;
     clock.lap("refine");
     if let (Some(test), None) = (&test, options.budget) {
         verify::verify(&base, &edges, &mut trees, test, options.repair);
@@ -298,7 +298,7 @@ fn decide_splits(
     edges: &edges::EdgeTable,
     map: &HeightMap,
     options: &Options,
-    texel_size: f64,
+    (texel_size, height_scale): (f64, f32),
     error_test: Option<&refine::ErrorTest>,
     clock: &mut Clock,
 ) -> Result<(Vec<refine::Tree>, Option<f32>, Option<f32>)> {
@@ -309,8 +309,7 @@ fn decide_splits(
         return Ok((refine::refine(base, &criterion, options.max_triangles)?, None, None));
     }
     if options.refine == Refine::Derivative {
-        let scale = options.height_scale.unwrap_or_else(|| derivative::height_scale(options.strength, texel_size));
-        let der = derivative::DerivativeMap::new(map, scale);
+        let der = derivative::DerivativeMap::new(map, height_scale);
         clock.lap("derivative");
         let test = refine::SplitTest::new(&der, tolerance as f64, texel_size, options.max_level);
         let trees = refine::refine(base, &refine::Criterion::Derivative(test), options.max_triangles)?;

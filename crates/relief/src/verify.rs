@@ -37,7 +37,7 @@ pub fn verify(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTe
     let mut dirty = vec![true; trees.len()];
     loop {
         if repair == Repair::Balanced {
-            let balanced = balance::balance_from(mesh, edges, trees, dirty.clone());
+            let balanced = balance::balance_from(mesh, edges, trees, &neighbours, dirty.clone());
             dirty.iter_mut().zip(&balanced).for_each(|(d, b)| *d |= b);
         }
         let points = subdivide::edge_points(edges, trees);
