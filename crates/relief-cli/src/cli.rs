@@ -30,11 +30,25 @@ enum Command {
     /// Report what the invariant checkers see in a mesh: boundary,
     /// non-manifold and misoriented edges, T-junctions, degenerate triangles.
     Check {
-        /// The mesh (.obj).
+        /// The mesh (.obj, .ply, .gltf, .glb).
         mesh: PathBuf,
         /// Print the report as JSON.
         #[arg(long)]
         json: bool,
+    },
+    /// Convert a mesh between formats (.obj, .ply, .gltf, .glb), keeping
+    /// positions, UVs, normals and materials.
+    Convert {
+        /// The input mesh.
+        input: PathBuf,
+        /// The output mesh, its format told by the extension.
+        output: PathBuf,
+        /// glTF input: which TEXCOORD_n to keep as the UVs.
+        #[arg(long, default_value_t = 0, value_name = "N")]
+        uv_set: u32,
+        /// PLY output: ASCII instead of binary.
+        #[arg(long)]
+        ascii: bool,
     },
     /// Benchmarks.
     #[command(subcommand)]
@@ -64,14 +78,20 @@ enum BenchCommand {
 
 #[derive(Args, Debug)]
 struct DisplaceArgs {
-    /// Input mesh (.obj) with UVs.
+    /// Input mesh with UVs: .obj, .ply, .gltf or .glb.
     mesh: PathBuf,
-    /// Height map: PNG (8/16-bit), JPEG, TIFF (8/16-bit) or OpenEXR.
+    /// Height map: PNG (8/16-bit), JPEG, TIFF (8/16-bit, 32-bit float) or OpenEXR.
     #[arg(long, value_name = "MAP")]
     map: PathBuf,
-    /// Output mesh (.obj).
+    /// Output mesh: .obj, .ply (binary), .gltf (+ .bin) or .glb, told by the extension.
     #[arg(short, long, value_name = "OUT")]
     output: PathBuf,
+    /// glTF input: which TEXCOORD_n places the map.
+    #[arg(long, default_value_t = 0, value_name = "N")]
+    uv_set: u32,
+    /// PLY output: ASCII instead of binary.
+    #[arg(long)]
+    ascii: bool,
     #[command(flatten)]
     settings: Settings,
     /// Write a JSON report of the run (counts, seconds per stage, settings).
@@ -287,6 +307,7 @@ pub fn run() -> Result<()> {
         Some(Command::Derivative(args)) => derivative(&args),
         Some(Command::Bench(BenchCommand::Fidelity { output, quick })) => crate::bench::fidelity(&output, quick),
         Some(Command::Check { mesh, json }) => check(&mesh, json),
+        Some(Command::Convert { input, output, uv_set, ascii }) => convert(&input, &output, uv_set, ascii),
         Some(Command::Completions { shell }) => {
             clap_complete::generate(shell, &mut Cli::command(), "relief", &mut std::io::stdout());
             Ok(())
@@ -305,6 +326,8 @@ fn example() -> Result<()> {
         mesh: root.join("spot_quadrangulated.obj"),
         map: root.join("bricks.png"),
         output: output.clone(),
+        uv_set: 0,
+        ascii: false,
         settings: Settings::parse_example(),
         report: None,
         quiet: false,
@@ -332,16 +355,25 @@ impl Settings {
 
 fn displace(args: &DisplaceArgs) -> Result<()> {
     check_output(&args.output, &[&args.mesh, &args.map])?;
+    relief::io::check_writable(&args.output)?;
     let options = args.settings.options();
     options.validate()?;
     let started = Instant::now();
-    let mesh = read_mesh(&args.mesh)?;
+    let document = relief::io::read(&args.mesh, &relief::io::ReadOptions { uv_set: args.uv_set })?;
+    if !args.quiet {
+        document.notes.iter().for_each(|n| eprintln!("note: {}: {n}", args.mesh.display()));
+    }
+    let mesh = &document.mesh;
     let load_mesh = started.elapsed().as_secs_f64();
     let map = HeightMap::load_replacing(&args.map, args.settings.wrap.wrap(), args.settings.nan)?;
     let load_map = started.elapsed().as_secs_f64() - load_mesh;
-    let done = relief::displace(&mesh, &map, &options).map_err(|e| with_mesh_name(e, &args.mesh))?;
+    let mut done = relief::displace(mesh, &map, &options).map_err(|e| with_mesh_name(e, &args.mesh))?;
     let write_started = Instant::now();
-    write_mesh(&args.output, &done.mesh)?;
+    // The displaced mesh moves into the output document and back.
+    let output = document.with_mesh(std::mem::take(&mut done.mesh));
+    relief::io::write(&args.output, &output, &relief::io::WriteOptions { ascii: args.ascii })?;
+    let unchanged = output.unchanged.triangles.len();
+    done.mesh = output.mesh;
     let write = write_started.elapsed().as_secs_f64();
     let mut stages = vec![("read mesh", load_mesh), ("read map", load_map)];
     stages.extend(done.stages.iter().map(|s| (s.name, s.seconds)));
@@ -354,6 +386,7 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
         "input_triangles": done.input_triangles,
         "degenerate_triangles_removed": done.degenerate_removed,
         "output_triangles": done.mesh.triangles.len(),
+        "unchanged_triangles": unchanged,
         "leaves": done.leaves,
         "output_vertices": done.mesh.positions.len(),
         "map_size": [map.width, map.height],
@@ -371,12 +404,12 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
         relief::io::write_atomically(path, |w| std::io::Write::write_all(w, text.as_bytes()))?;
     }
     if !args.quiet {
-        print_summary(&done, &stages, total);
+        print_summary(&done, unchanged, &stages, total);
     }
     Ok(())
 }
 
-fn print_summary(done: &relief::Displaced, stages: &[(&str, f64)], total: f64) {
+fn print_summary(done: &relief::Displaced, unchanged: usize, stages: &[(&str, f64)], total: f64) {
     println!(
         "{} triangles in, {} triangles and {} vertices out ({:.1}x) in {:.3} s",
         done.input_triangles,
@@ -385,6 +418,9 @@ fn print_summary(done: &relief::Displaced, stages: &[(&str, f64)], total: f64) {
         done.mesh.triangles.len() as f64 / done.input_triangles.max(1) as f64,
         total
     );
+    if unchanged > 0 {
+        println!("{unchanged} triangles without UVs written unchanged");
+    }
     let line: Vec<String> = stages.iter().map(|(n, s)| format!("{n} {s:.3}")).collect();
     println!("stages (s): {}", line.join(", "));
 }
@@ -420,6 +456,16 @@ fn derivative(args: &DerivativeArgs) -> Result<()> {
     Ok(())
 }
 
+/// `relief convert`: read one format, write another.
+fn convert(input: &Path, output: &Path, uv_set: u32, ascii: bool) -> Result<()> {
+    check_output(output, &[input])?;
+    relief::io::check_writable(output)?;
+    let document = relief::io::read(input, &relief::io::ReadOptions { uv_set })?;
+    document.notes.iter().for_each(|n| eprintln!("note: {}: {n}", input.display()));
+    relief::io::write(output, &document, &relief::io::WriteOptions { ascii })?;
+    Ok(())
+}
+
 /// `relief check`: the invariant checkers' report on any mesh.
 fn check(path: &Path, json: bool) -> Result<()> {
     let mesh = read_mesh(path)?;
@@ -449,20 +495,11 @@ fn check(path: &Path, json: bool) -> Result<()> {
     Ok(())
 }
 
-/// Reads a mesh, its format told by the extension.
+/// Reads a mesh (and the triangles it keeps unchanged), its format told by
+/// the extension.
 fn read_mesh(path: &Path) -> Result<relief::Mesh> {
-    match relief::io::extension(path).as_str() {
-        "obj" => Ok(relief::io::obj::read(path)?),
-        other => bail!("{}: unsupported mesh format '.{other}' (Relief reads .obj)", path.display()),
-    }
-}
-
-/// Writes a mesh, its format told by the extension.
-fn write_mesh(path: &Path, mesh: &relief::Mesh) -> Result<()> {
-    match relief::io::extension(path).as_str() {
-        "obj" => Ok(relief::io::obj::write(path, mesh)?),
-        other => bail!("{}: unsupported output format '.{other}' (Relief writes .obj)", path.display()),
-    }
+    let document = relief::io::read(path, &relief::io::ReadOptions::default())?;
+    Ok(document.combined().into_owned())
 }
 
 /// Library errors about "mesh" name the input file instead.

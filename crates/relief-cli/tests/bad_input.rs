@@ -7,14 +7,6 @@ use std::path::Path;
 
 use common::*;
 
-/// The arguments of `relief displace MESH --map MAP -o OUT EXTRA...`.
-fn displace_args(mesh: &Path, map: &Path, out: &Path, extra: &[&str]) -> Vec<String> {
-    let mut args: Vec<String> = vec!["displace".into(), mesh.display().to_string(), "--map".into()];
-    args.extend([map.display().to_string(), "-o".into(), out.display().to_string()]);
-    args.extend(extra.iter().map(|s| s.to_string()));
-    args
-}
-
 /// Runs `relief displace` and returns what it did.
 fn run_displace(mesh: &Path, map: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
     relief(displace_args(mesh, map, out, extra))
@@ -113,7 +105,7 @@ fn unknown_formats_and_overwriting_the_input_are_refused() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out.stl");
     let run = run_displace(&mesh, &map, &out, &[]);
-    assert_fails_cleanly(&run, &["out.stl", "unsupported output format"], &out);
+    assert_fails_cleanly(&run, &["out.stl", "unsupported mesh format"], &out);
     let copy = dir.path().join("in.obj");
     std::fs::copy(&mesh, &copy).unwrap();
     let before = std::fs::read(&copy).unwrap();

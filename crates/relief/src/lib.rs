@@ -30,6 +30,7 @@
 //!     normals: vec![Vec3::Z],
 //!     triangles: vec![[Corner::new(0, 0, 0), Corner::new(1, 1, 0), Corner::new(2, 2, 0)]],
 //!     smoothing: None,
+//!     material: None,
 //! };
 //! let texels = (0..256).map(|i| if i == 3 * 16 + 3 { 1.0 } else { 0.5 }).collect();
 //! let map = HeightMap::new(16, 16, texels, Wrap::Clamp).unwrap();
@@ -276,7 +277,9 @@ pub fn displace(mesh: &Mesh, map: &HeightMap, options: &Options) -> Result<Displ
         Normals::Analytic => normals::analytic(&base, &refined, map, options.strength),
     };
     clock.lap("normals");
-    let mesh_out = Mesh { positions, uvs: refined.uvs, normals, triangles: refined.triangles, smoothing: None };
+    let material = base.material.as_ref().map(|m| refined.base_triangle.iter().map(|&t| m[t as usize]).collect());
+    let mesh_out =
+        Mesh { positions, uvs: refined.uvs, normals, triangles: refined.triangles, smoothing: None, material };
     Ok(Displaced {
         mesh: mesh_out,
         input_triangles: mesh.triangles.len(),

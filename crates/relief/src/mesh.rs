@@ -40,6 +40,10 @@ pub struct Mesh {
     /// Smoothing group of each triangle (0 = off: flat), when the source
     /// said anything about smoothing (OBJ `s` lines); `None` otherwise.
     pub smoothing: Option<Vec<u32>>,
+    /// Material of each triangle (an index into the file's material list),
+    /// when the source named any; `None` otherwise. Carried to the output
+    /// triangles each base triangle makes.
+    pub material: Option<Vec<u32>>,
 }
 
 impl Mesh {
@@ -60,10 +64,11 @@ impl Mesh {
         for (t, tri) in self.triangles.iter().enumerate() {
             self.check_triangle(what, t, tri)?;
         }
-        if let Some(groups) = &self.smoothing {
-            if groups.len() != self.triangles.len() {
-                return Err(Error::mesh(what, "smoothing groups do not match the triangles"));
-            }
+        if self.smoothing.as_ref().is_some_and(|g| g.len() != self.triangles.len()) {
+            return Err(Error::mesh(what, "smoothing groups do not match the triangles"));
+        }
+        if self.material.as_ref().is_some_and(|m| m.len() != self.triangles.len()) {
+            return Err(Error::mesh(what, "materials do not match the triangles"));
         }
         Ok(())
     }
@@ -98,12 +103,36 @@ impl Mesh {
         if removed > 0 {
             let mut it = keep.iter();
             self.triangles.retain(|_| *it.next().unwrap());
-            if let Some(groups) = &mut self.smoothing {
+            for per_triangle in [&mut self.smoothing, &mut self.material].into_iter().flatten() {
                 let mut it = keep.iter();
-                groups.retain(|_| *it.next().unwrap());
+                per_triangle.retain(|_| *it.next().unwrap());
             }
         }
         removed
+    }
+
+    /// Appends `other`'s triangles and attributes (indices shifted). Per-
+    /// triangle lists are kept when either mesh has them (0 = off / the
+    /// first material for the side that had none).
+    pub fn append(&mut self, other: &Mesh) {
+        let base = [self.positions.len(), self.uvs.len(), self.normals.len()].map(|n| n as u32);
+        let shift = |i: u32, by: u32| if i == NONE { NONE } else { i + by };
+        let (before, added) = (self.triangles.len(), other.triangles.len());
+        self.triangles.extend(other.triangles.iter().map(|t| {
+            t.map(|c| Corner::new(shift(c.position, base[0]), shift(c.uv, base[1]), shift(c.normal, base[2])))
+        }));
+        self.positions.extend_from_slice(&other.positions);
+        self.uvs.extend_from_slice(&other.uvs);
+        self.normals.extend_from_slice(&other.normals);
+        for (mine, theirs) in [(&mut self.smoothing, &other.smoothing), (&mut self.material, &other.material)] {
+            if mine.is_some() || theirs.is_some() {
+                let list = mine.get_or_insert_with(|| vec![0; before]);
+                match theirs {
+                    Some(t) => list.extend_from_slice(t),
+                    None => list.resize(before + added, 0),
+                }
+            }
+        }
     }
 
     /// Position of corner `k` of triangle `t`.

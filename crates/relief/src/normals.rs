@@ -193,6 +193,7 @@ mod tests {
             normals: vec![],
             triangles: vec![[0, 1, 2].map(|p| Corner::new(p, 0, NONE)), [1, 0, 3].map(|p| Corner::new(p, 0, NONE))],
             smoothing,
+            material: None,
         }
     }
 

@@ -611,6 +611,7 @@ mod tests {
             normals: vec![Vec3::Z],
             triangles: vec![[0, 1, 3].map(|p| Corner::new(p, p, 0)), [1, 2, 3].map(|p| Corner::new(p, p, 0))],
             smoothing: None,
+            material: None,
         };
         for options in variants() {
             let out = displace(&mesh, &bump_map(), &options).unwrap();

@@ -107,7 +107,7 @@ proptest! {
             .iter()
             .map(|&(a, b, c)| [a % n, b % n, c % n].map(|p| Corner::new(p, p % uv.len() as u32, relief::mesh::NONE)))
             .collect();
-        let mesh = Mesh { positions, uvs: uv, normals: vec![], triangles, smoothing: None };
+        let mesh = Mesh { positions, uvs: uv, normals: vec![], triangles, smoothing: None, material: None };
         let m = map(seed, 8, Wrap::Repeat);
         let clean = relief::check::check_mesh(&mesh).clean();
         match relief::displace(&mesh, &m, &options(mode, midpoint, seed_repair, tolerance)) {

@@ -39,6 +39,14 @@ where
     out
 }
 
+/// The arguments of `relief displace MESH --map MAP -o OUT EXTRA...`.
+pub fn displace_args(mesh: &Path, map: &Path, out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut args: Vec<String> = vec!["displace".into(), mesh.display().to_string(), "--map".into()];
+    args.extend([map.display().to_string(), "-o".into(), out.display().to_string()]);
+    args.extend(extra.iter().map(|s| s.to_string()));
+    args
+}
+
 /// Runs `relief displace` on a generated case folder with its S and M.
 pub fn displace_case(case: &str, out: &Path, extra: &[&str]) -> Mesh {
     let dir = data(&format!("cases/{case}"));

@@ -2,8 +2,10 @@
 //!
 //! Reads `v` (an optional `w` is ignored), `vt`, `vn`, `f` with the corner
 //! forms `v`, `v/vt`, `v//vn`, `v/vt/vn`, negative (relative) indices, and
-//! smoothing groups (`s N`, `s off`, `s 0`); polygons are fan-triangulated
-//! from their first corner. Other statements (`o`, `g`, `usemtl`, `l`, `p`,
+//! smoothing groups (`s N`, `s off`, `s 0`), materials (`usemtl`, and the
+//! `mtllib` names, which an OBJ output repeats); polygons are fan-triangulated
+//! from their first corner. Faces before any `usemtl` of a file that has
+//! some get the material "default". Other statements (`o`, `g`, `l`, `p`,
 //! ...) are skipped. Normal indices in a file with no `vn` at all are
 //! ignored (the normals are then made from smoothing groups or the crease
 //! angle).
@@ -11,8 +13,9 @@
 //! Written by hand rather than with `obj-rs` or `tobj`: errors must name the
 //! line, and none of those crates reports line numbers (CRATES.md).
 //!
-//! Output: `v`, `vt`, `vn` and `f p/t/n`, numbers in the shortest form that
-//! reads back to the same `f32` (ryu).
+//! Output: `mtllib`, `v`, `vt`, `vn`, `usemtl` where the material changes,
+//! and `f p/t/n`, numbers in the shortest form that reads back to the same
+//! `f32` (ryu).
 
 use std::io::Write;
 use std::path::Path;
@@ -20,14 +23,20 @@ use std::path::Path;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
+use super::Document;
 use crate::error::{Error, Result};
 use crate::mesh::{Corner, Mesh, NONE};
 
-/// Reads an OBJ file.
+/// Reads an OBJ file's mesh.
 pub fn read(path: &Path) -> Result<Mesh> {
+    read_document(path).map(|d| d.mesh)
+}
+
+/// Reads an OBJ file with its material names and libraries.
+pub fn read_document(path: &Path) -> Result<Document> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     let text = String::from_utf8_lossy(&bytes);
-    parse(&text).map_err(|(line, message)| Error::Parse { path: path.to_path_buf(), line, message })
+    parse_document(&text).map_err(|(line, message)| Error::Parse { path: path.to_path_buf(), line, message })
 }
 
 /// A parse failure: the 1-based line and what was wrong.
@@ -35,6 +44,11 @@ type ParseError = (usize, String);
 
 /// Parses OBJ text.
 pub fn parse(text: &str) -> Result<Mesh, ParseError> {
+    parse_document(text).map(|d| d.mesh)
+}
+
+/// Parses OBJ text with its material names and libraries.
+pub fn parse_document(text: &str) -> Result<Document, ParseError> {
     let mut parser = Parser::default();
     for (i, line) in text.lines().enumerate() {
         parser.line(line).map_err(|message| (i + 1, message))?;
@@ -46,16 +60,44 @@ pub fn parse(text: &str) -> Result<Mesh, ParseError> {
     if parser.saw_smoothing {
         mesh.smoothing = Some(parser.groups);
     }
-    Ok(mesh)
+    let mut materials = parser.material_names;
+    if !materials.is_empty() {
+        // Faces before the first `usemtl`.
+        let default = materials.len() as u32;
+        if parser.materials.contains(&NONE) {
+            materials.push("default".to_string());
+        }
+        mesh.material = Some(parser.materials.iter().map(|&m| if m == NONE { default } else { m }).collect());
+    }
+    Ok(Document { mesh, materials, material_libraries: parser.libraries, ..Document::default() })
 }
 
-#[derive(Default)]
 struct Parser {
     mesh: Mesh,
     groups: Vec<u32>,
     group: u32,
     saw_smoothing: bool,
+    materials: Vec<u32>,
+    material: u32,
+    material_names: Vec<String>,
+    libraries: Vec<String>,
     polygon: Vec<Corner>,
+}
+
+impl Default for Parser {
+    fn default() -> Self {
+        Parser {
+            mesh: Mesh::default(),
+            groups: Vec::new(),
+            group: 0,
+            saw_smoothing: false,
+            materials: Vec::new(),
+            material: NONE,
+            material_names: Vec::new(),
+            libraries: Vec::new(),
+            polygon: Vec::new(),
+        }
+    }
 }
 
 impl Parser {
@@ -83,6 +125,17 @@ impl Parser {
                     Some(g) => g.parse().map_err(|_| format!("bad smoothing group '{g}'"))?,
                 };
             }
+            Some("usemtl") => {
+                let name = rest_of_line(line, "usemtl");
+                self.material = match self.material_names.iter().position(|n| n == name) {
+                    Some(m) => m as u32,
+                    None => {
+                        self.material_names.push(name.to_string());
+                        self.material_names.len() as u32 - 1
+                    }
+                };
+            }
+            Some("mtllib") => self.libraries.push(rest_of_line(line, "mtllib").to_string()),
             _ => {}
         }
         Ok(())
@@ -100,6 +153,7 @@ impl Parser {
         for k in 1..self.polygon.len() - 1 {
             self.mesh.triangles.push([self.polygon[0], self.polygon[k], self.polygon[k + 1]]);
             self.groups.push(self.group);
+            self.materials.push(self.material);
         }
         Ok(())
     }
@@ -120,6 +174,12 @@ impl Parser {
         }
         Ok(Corner::new(position, uv, normal))
     }
+}
+
+/// What follows the statement `tag` on `line` (names may hold spaces).
+fn rest_of_line<'a>(line: &'a str, tag: &str) -> &'a str {
+    let line = line.trim_start();
+    line.strip_prefix(tag).unwrap_or(line).trim()
 }
 
 /// The line before a `#` that starts a word: MSVC writes NaN as `1.#IND`,
@@ -171,20 +231,50 @@ fn index(field: Option<&str>, count: usize, what: &str, token: &str) -> Result<u
     Ok(resolved as u32)
 }
 
-/// Writes `mesh` as OBJ to `path` (atomically). Every corner must have a UV
-/// and a normal.
+/// Writes `mesh` as OBJ to `path` (atomically).
 pub fn write(path: &Path, mesh: &Mesh) -> Result<()> {
     super::write_atomically(path, |w| write_to(w, mesh))
 }
 
-/// Writes `mesh` as OBJ text to `w`. Lines are formatted in parallel, in
-/// chunks written in order, so the bytes do not depend on the thread count.
+/// Writes a document as OBJ to `path` (atomically): its material libraries
+/// and names, and the displaced and unchanged triangles.
+pub fn write_document(path: &Path, document: &Document) -> Result<()> {
+    let mesh = document.combined();
+    super::write_atomically(path, |w| write_parts(w, &mesh, &document.materials, &document.material_libraries))
+}
+
+/// Writes `mesh` as OBJ text to `w`.
 pub fn write_to(w: &mut impl Write, mesh: &Mesh) -> std::io::Result<()> {
+    write_parts(w, mesh, &[], &[])
+}
+
+/// Writes a mesh, with material names and libraries, as OBJ text to `w`.
+/// Lines are formatted in parallel, in chunks written in order, so the
+/// bytes do not depend on the thread count.
+fn write_parts(w: &mut impl Write, mesh: &Mesh, names: &[String], libraries: &[String]) -> std::io::Result<()> {
     writeln!(w, "# written by relief {}", env!("CARGO_PKG_VERSION"))?;
+    for library in libraries {
+        writeln!(w, "mtllib {library}")?;
+    }
     write_parallel(w, &mesh.positions, |out, f, _, p| put_numbers(out, f, "v", &p.to_array()))?;
     write_parallel(w, &mesh.uvs, |out, f, _, t| put_numbers(out, f, "vt", &t.to_array()))?;
     write_parallel(w, &mesh.normals, |out, f, _, n| put_numbers(out, f, "vn", &n.to_array()))?;
-    write_parallel(w, &mesh.triangles, |out, _, i, tri| face(out, i, tri))
+    match &mesh.material {
+        None => write_parallel(w, &mesh.triangles, |out, _, i, tri| face(out, i, tri)),
+        Some(materials) => {
+            // One run of faces per stretch of equal material.
+            let mut start = 0;
+            while start < materials.len() {
+                let m = materials[start];
+                let end = materials[start..].iter().position(|&x| x != m).map_or(materials.len(), |n| start + n);
+                let name = names.get(m as usize).map_or("default", String::as_str);
+                writeln!(w, "usemtl {name}")?;
+                write_parallel(w, &mesh.triangles[start..end], |out, _, i, tri| face(out, i, tri))?;
+                start = end;
+            }
+            Ok(())
+        }
+    }
 }
 
 /// Formats `items` with `line` in parallel chunks and writes them in order.

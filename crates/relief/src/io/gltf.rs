@@ -1,0 +1,501 @@
+//! glTF 2.0 (`.gltf` with its buffers, and `.glb`): reading through `gltf`,
+//! writing through `gltf-json`.
+//!
+//! Reading: every triangle primitive (triangles, strips, fans) of every mesh
+//! in the default scene (or, without one, every scene), with `TEXCOORD_n`
+//! (`uv_set`), `NORMAL` and its material. Node transforms are applied, so
+//! positions are in world space, where `--strength` is meant (normals by the
+//! inverse transpose, winding flipped under a mirroring transform).
+//! Vertices are welded at equal world positions across primitives, so
+//! neither UV seams nor material borders crack. glTF's UV origin is the top
+//! left, Relief's the bottom left: `v` becomes `1 - v` (and back on
+//! output). Primitives without the UV set are kept unchanged
+//! ([`Document::unchanged`]); points and lines are dropped, with a note.
+//!
+//! Writing: one node (identity transform, as positions are in world space)
+//! with one mesh, one primitive per material; `POSITION` (with min/max),
+//! `NORMAL`, `TEXCOORD_0` and `u32` indices in one buffer (the `.glb`'s
+//! binary chunk, or `NAME.bin` beside a `.gltf`). A glTF input's materials,
+//! textures and samplers are copied, and its images are embedded in the
+//! buffer so the output does not depend on files beside the input.
+
+use std::path::Path;
+
+use base64::Engine;
+use glam::{Mat3, Mat4, Vec2, Vec3};
+use gltf_json as json;
+use json::validation::{Checked::Valid, USize64};
+
+use super::{split_vertices, weld, Document};
+use crate::error::{Error, Result};
+use crate::mesh::{Corner, Mesh, NONE};
+
+/// A glTF input's materials and what they refer to.
+#[derive(Clone, Debug, Default)]
+pub struct Materials {
+    pub materials: Vec<json::Material>,
+    pub textures: Vec<json::Texture>,
+    pub samplers: Vec<json::texture::Sampler>,
+    pub images: Vec<Image>,
+    pub extensions_used: Vec<String>,
+    pub extensions_required: Vec<String>,
+}
+
+/// One image's encoded bytes (PNG or JPEG).
+#[derive(Clone, Debug)]
+pub struct Image {
+    pub name: Option<String>,
+    pub mime_type: String,
+    pub bytes: Vec<u8>,
+}
+
+/// Extensions about geometry encoding: the output's geometry is plain, so
+/// they are not passed on.
+const GEOMETRY_EXTENSIONS: [&str; 3] =
+    ["KHR_draco_mesh_compression", "EXT_meshopt_compression", "KHR_mesh_quantization"];
+
+/// Reads a `.gltf` or `.glb` file, placing the map by `TEXCOORD_<uv_set>`.
+pub fn read(path: &Path, uv_set: u32) -> Result<Document> {
+    let name = path.display().to_string();
+    let fail = |message: String| Error::mesh(&name, message);
+    let gltf = gltf::Gltf::open(path).map_err(|e| fail(format!("not a readable glTF file: {e}")))?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let buffers = gltf::import_buffers(&gltf.document, Some(base), gltf.blob.clone())
+        .map_err(|e| fail(format!("cannot load its buffers: {e}")))?;
+    let mut reader = Reader { uv_set, buffers: &buffers, parts: Vec::new(), notes: Vec::new() };
+    let scenes: Vec<gltf::Scene> = match gltf.document.default_scene() {
+        Some(scene) => vec![scene],
+        None => gltf.document.scenes().collect(),
+    };
+    for scene in &scenes {
+        for node in scene.nodes() {
+            reader.node(&node, Mat4::IDENTITY).map_err(fail)?;
+        }
+    }
+    let materials = materials(&gltf, &buffers, base).map_err(fail)?;
+    let mut names: Vec<String> = gltf
+        .document
+        .materials()
+        .map(|m| m.name().map_or_else(|| format!("material_{}", m.index().unwrap_or(0)), str::to_string))
+        .collect();
+    names.push("default".to_string());
+    let (mesh, mut unchanged) = reader.assemble(names.len() as u32 - 1);
+    if mesh.triangles.is_empty() {
+        let why = if unchanged.triangles.is_empty() { "no triangles" } else { "no triangles with UVs" };
+        return Err(fail(format!("the scene has {why} (TEXCOORD_{uv_set})")));
+    }
+    crate::normals::complete(&mut unchanged, 30f32.to_radians());
+    if !unchanged.triangles.is_empty() {
+        let n = unchanged.triangles.len();
+        reader.notes.push(format!("{n} triangles have no TEXCOORD_{uv_set}: they are written unchanged"));
+    }
+    Ok(Document {
+        mesh,
+        materials: names,
+        unchanged,
+        gltf: Some(materials),
+        notes: reader.notes,
+        ..Document::default()
+    })
+}
+
+/// The triangles of one primitive in world space, before welding.
+struct Part {
+    positions: Vec<Vec3>,
+    normals: Vec<Vec3>,
+    uvs: Vec<Vec2>,
+    triangles: Vec<[u32; 3]>,
+    material: u32,
+}
+
+struct Reader<'a> {
+    uv_set: u32,
+    buffers: &'a [gltf::buffer::Data],
+    parts: Vec<Part>,
+    notes: Vec<String>,
+}
+
+impl Reader<'_> {
+    fn node(&mut self, node: &gltf::Node, parent: Mat4) -> Result<(), String> {
+        let world = parent * Mat4::from_cols_array_2d(&node.transform().matrix());
+        if let Some(mesh) = node.mesh() {
+            for primitive in mesh.primitives() {
+                let what = format!(
+                    "mesh {} primitive {}",
+                    mesh.name().unwrap_or(&mesh.index().to_string()),
+                    primitive.index()
+                );
+                self.primitive(&primitive, world).map_err(|e| format!("{what}: {e}"))?;
+            }
+        }
+        for child in node.children() {
+            self.node(&child, world)?;
+        }
+        Ok(())
+    }
+
+    fn primitive(&mut self, primitive: &gltf::Primitive, world: Mat4) -> Result<(), String> {
+        use gltf::mesh::Mode;
+        let reader = primitive.reader(|b| self.buffers.get(b.index()).map(|d| d.0.as_slice()));
+        let positions: Vec<Vec3> = reader.read_positions().ok_or("it has no POSITION")?.map(Vec3::from).collect();
+        let indices: Vec<u32> = match reader.read_indices() {
+            Some(i) => i.into_u32().collect(),
+            None => (0..positions.len() as u32).collect(),
+        };
+        if let Some(&bad) = indices.iter().find(|&&i| i as usize >= positions.len()) {
+            return Err(format!("index {bad} is out of range (there are {} vertices)", positions.len()));
+        }
+        let mut triangles = match primitive.mode() {
+            Mode::Triangles => indices.chunks_exact(3).map(|t| [t[0], t[1], t[2]]).collect(),
+            Mode::TriangleStrip => strip(&indices),
+            Mode::TriangleFan => {
+                (1..indices.len().saturating_sub(1)).map(|k| [indices[0], indices[k], indices[k + 1]]).collect()
+            }
+            other => {
+                self.notes.push(format!("skipped a primitive of {other:?}: only triangles are displaced"));
+                return Ok(());
+            }
+        };
+        let normal_matrix = Mat3::from_mat4(world).inverse().transpose();
+        if world.determinant() < 0.0 {
+            triangles.iter_mut().for_each(|t| t.swap(1, 2));
+        }
+        let normals = reader
+            .read_normals()
+            .map(|n| n.map(|n| (normal_matrix * Vec3::from(n)).normalize_or_zero()).collect())
+            .unwrap_or_default();
+        let uvs = match reader.read_tex_coords(self.uv_set) {
+            Some(t) => t.into_f32().map(|[u, v]| Vec2::new(u, 1.0 - v)).collect(),
+            None => Vec::new(),
+        };
+        let positions = positions.iter().map(|&p| world.transform_point3(p)).collect();
+        let material = primitive.material().index().map_or(NONE, |m| m as u32);
+        self.parts.push(Part { positions, normals, uvs, triangles, material });
+        Ok(())
+    }
+
+    /// The parts with UVs as one welded mesh, and those without as another.
+    fn assemble(&self, default_material: u32) -> (Mesh, Mesh) {
+        let (with, without): (Vec<&Part>, Vec<&Part>) = self.parts.iter().partition(|p| !p.uvs.is_empty());
+        (merge(&with, default_material), merge(&without, default_material))
+    }
+}
+
+/// A triangle strip's triangles, every other one turned to keep the winding.
+fn strip(indices: &[u32]) -> Vec<[u32; 3]> {
+    (0..indices.len().saturating_sub(2))
+        .map(|k| {
+            let [a, b, c] = [indices[k], indices[k + 1], indices[k + 2]];
+            if k % 2 == 0 {
+                [a, b, c]
+            } else {
+                [b, a, c]
+            }
+        })
+        .collect()
+}
+
+/// Parts joined into one mesh, positions welded; UVs and normals stay per
+/// glTF vertex.
+fn merge(parts: &[&Part], default_material: u32) -> Mesh {
+    let raw: Vec<Vec3> = parts.iter().flat_map(|p| p.positions.iter().copied()).collect();
+    let (positions, remap) = weld(&raw);
+    let mut mesh = Mesh { positions, material: Some(Vec::new()), ..Mesh::default() };
+    let mut first = 0u32;
+    for part in parts {
+        let (uv0, n0) = (mesh.uvs.len() as u32, mesh.normals.len() as u32);
+        mesh.uvs.extend_from_slice(&part.uvs);
+        mesh.normals.extend_from_slice(&part.normals);
+        let has_normals = part.normals.len() == part.positions.len();
+        for t in &part.triangles {
+            let corner = |i: u32| {
+                let uv = if part.uvs.is_empty() { NONE } else { uv0 + i };
+                Corner::new(remap[(first + i) as usize], uv, if has_normals { n0 + i } else { NONE })
+            };
+            mesh.triangles.push(t.map(corner));
+        }
+        let material = if part.material == NONE { default_material } else { part.material };
+        mesh.material.as_mut().unwrap().resize(mesh.triangles.len(), material);
+        first += part.positions.len() as u32;
+    }
+    mesh
+}
+
+/// The input's materials, textures, samplers and image bytes.
+fn materials(gltf: &gltf::Gltf, buffers: &[gltf::buffer::Data], base: &Path) -> Result<Materials, String> {
+    let root = gltf.document.clone().into_json();
+    let keep = |list: &[String]| list.iter().filter(|e| !GEOMETRY_EXTENSIONS.contains(&e.as_str())).cloned().collect();
+    let mut images = Vec::new();
+    for image in gltf.document.images() {
+        let (bytes, mime) = match image.source() {
+            gltf::image::Source::View { view, mime_type } => {
+                let data = &buffers[view.buffer().index()].0;
+                (data[view.offset()..view.offset() + view.length()].to_vec(), mime_type.to_string())
+            }
+            gltf::image::Source::Uri { uri, mime_type } => {
+                let bytes = uri_bytes(uri, base).map_err(|e| format!("image {}: {e}", image.index()))?;
+                (bytes, mime_type.map_or_else(|| guess_mime(uri), str::to_string))
+            }
+        };
+        images.push(Image { name: image.name().map(str::to_string), mime_type: mime, bytes });
+    }
+    Ok(Materials {
+        materials: root.materials,
+        textures: root.textures,
+        samplers: root.samplers,
+        images,
+        extensions_used: keep(&root.extensions_used),
+        extensions_required: keep(&root.extensions_required),
+    })
+}
+
+/// The bytes a URI names: a `data:` URI's payload, or a file beside the input.
+fn uri_bytes(uri: &str, base: &Path) -> Result<Vec<u8>, String> {
+    if let Some(rest) = uri.strip_prefix("data:") {
+        let (_, payload) = rest.split_once(";base64,").ok_or("a data URI that is not base64")?;
+        return base64::engine::general_purpose::STANDARD.decode(payload).map_err(|e| e.to_string());
+    }
+    let relative = urlencoding::decode(uri).map_err(|e| e.to_string())?;
+    let path = base.join(relative.as_ref());
+    std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))
+}
+
+fn guess_mime(uri: &str) -> String {
+    let lower = uri.to_ascii_lowercase();
+    if lower.ends_with(".jpg") || lower.ends_with(".jpeg") { "image/jpeg" } else { "image/png" }.to_string()
+}
+
+/// Writes a document as `.gltf` (+ `.bin`) or `.glb`, atomically.
+pub fn write(path: &Path, document: &Document) -> Result<()> {
+    let mesh = document.combined();
+    let binary = super::extension(path) == "glb";
+    let bin_name = path.with_extension("bin");
+    let bin_uri = bin_name.file_name().map(|n| n.to_string_lossy().into_owned());
+    let (root, buffer) = build(&mesh, document, if binary { None } else { bin_uri })?;
+    let json = json::serialize::to_vec(&root).map_err(|e| Error::io(path, std::io::Error::other(e)))?;
+    if binary {
+        let length = 12 + 8 + pad4(json.len()) + 8 + buffer.len();
+        let length = u32::try_from(length)
+            .map_err(|_| Error::io(path, std::io::Error::other("the output exceeds GLB's 4 GiB limit")))?;
+        let glb = gltf::binary::Glb {
+            header: gltf::binary::Header { magic: *b"glTF", version: 2, length },
+            json: std::borrow::Cow::Owned(json),
+            bin: Some(std::borrow::Cow::Owned(buffer)),
+        };
+        super::write_atomically(path, |w| glb.to_writer(w).map_err(std::io::Error::other))
+    } else {
+        super::write_atomically(&bin_name, |w| std::io::Write::write_all(w, &buffer))?;
+        super::write_atomically(path, |w| std::io::Write::write_all(w, &json))
+    }
+}
+
+fn pad4(n: usize) -> usize {
+    n.div_ceil(4) * 4
+}
+
+/// Builds the output's JSON and its one buffer.
+fn build(mesh: &Mesh, document: &Document, bin_uri: Option<String>) -> Result<(json::Root, Vec<u8>)> {
+    let (vertices, triangles) = split_vertices(mesh);
+    let mut out = Builder::default();
+    let attribute = |c: &Corner| {
+        let p = mesh.positions[c.position as usize];
+        let n = mesh.normals.get(c.normal as usize).copied().filter(|n| n.length_squared() > 0.0).unwrap_or(Vec3::Z);
+        let t = mesh.uvs.get(c.uv as usize).copied().unwrap_or(Vec2::ZERO);
+        (p, n.normalize(), Vec2::new(t.x, 1.0 - t.y))
+    };
+    let values: Vec<(Vec3, Vec3, Vec2)> = vertices.iter().map(attribute).collect();
+    let positions =
+        out.floats(values.iter().flat_map(|v| v.0.to_array()), vertices.len(), json::accessor::Type::Vec3, true);
+    let normals =
+        out.floats(values.iter().flat_map(|v| v.1.to_array()), vertices.len(), json::accessor::Type::Vec3, false);
+    let uvs = out.floats(values.iter().flat_map(|v| v.2.to_array()), vertices.len(), json::accessor::Type::Vec2, false);
+    let gltf_materials = document.gltf.clone().unwrap_or_default();
+    let primitives = by_material(mesh, &triangles)
+        .into_iter()
+        .map(|(material, tris)| {
+            let indices = out.indices(&tris);
+            let material = material_index(material, document, &gltf_materials, &mut out.root);
+            let mut attributes = std::collections::BTreeMap::new();
+            attributes.insert(Valid(json::mesh::Semantic::Positions), positions);
+            attributes.insert(Valid(json::mesh::Semantic::Normals), normals);
+            attributes.insert(Valid(json::mesh::Semantic::TexCoords(0)), uvs);
+            json::mesh::Primitive {
+                attributes,
+                extensions: None,
+                extras: Default::default(),
+                indices: Some(indices),
+                material,
+                mode: Valid(json::mesh::Mode::Triangles),
+                targets: None,
+            }
+        })
+        .collect();
+    out.copy_materials(&gltf_materials);
+    Ok(out.finish(primitives, bin_uri))
+}
+
+/// The triangles (as vertex index triples) of each material, in material
+/// order, each in mesh order.
+fn by_material(mesh: &Mesh, triangles: &[[u32; 3]]) -> Vec<(u32, Vec<[u32; 3]>)> {
+    let Some(materials) = &mesh.material else {
+        return vec![(NONE, triangles.to_vec())];
+    };
+    let mut groups: std::collections::BTreeMap<u32, Vec<[u32; 3]>> = Default::default();
+    for (t, &m) in triangles.iter().zip(materials) {
+        groups.entry(m).or_default().push(*t);
+    }
+    groups.into_iter().collect()
+}
+
+/// The output material of a document material: the glTF input's own, a
+/// plain named one for other inputs' names, none for the default.
+fn material_index(
+    material: u32,
+    document: &Document,
+    gltf: &Materials,
+    root: &mut json::Root,
+) -> Option<json::Index<json::Material>> {
+    if (material as usize) < gltf.materials.len() {
+        return Some(json::Index::new(material));
+    }
+    if document.gltf.is_some() {
+        return None;
+    }
+    let name = document.materials.get(material as usize)?;
+    if let Some(i) = root.materials.iter().position(|m| m.name.as_deref() == Some(name.as_str())) {
+        return Some(json::Index::new(i as u32));
+    }
+    Some(root.push(json::Material { name: Some(name.clone()), ..Default::default() }))
+}
+
+#[derive(Default)]
+struct Builder {
+    root: json::Root,
+    buffer: Vec<u8>,
+}
+
+impl Builder {
+    /// Appends bytes as a buffer view (4-byte aligned).
+    fn view(&mut self, bytes: &[u8], target: Option<json::buffer::Target>) -> json::Index<json::buffer::View> {
+        let offset = self.buffer.len();
+        self.buffer.extend_from_slice(bytes);
+        self.buffer.resize(pad4(self.buffer.len()), 0);
+        self.root.push(json::buffer::View {
+            buffer: json::Index::new(0),
+            byte_length: USize64::from(bytes.len()),
+            byte_offset: Some(USize64::from(offset)),
+            byte_stride: None,
+            extensions: None,
+            extras: Default::default(),
+            name: None,
+            target: target.map(Valid),
+        })
+    }
+
+    fn floats(
+        &mut self,
+        values: impl Iterator<Item = f32>,
+        count: usize,
+        kind: json::accessor::Type,
+        bounds: bool,
+    ) -> json::Index<json::Accessor> {
+        let values: Vec<f32> = values.collect();
+        let width = values.len() / count.max(1);
+        let (min, max) = match bounds {
+            true => {
+                let mut min = vec![f32::INFINITY; width];
+                let mut max = vec![f32::NEG_INFINITY; width];
+                for v in values.chunks_exact(width.max(1)) {
+                    for k in 0..width {
+                        min[k] = min[k].min(v[k]);
+                        max[k] = max[k].max(v[k]);
+                    }
+                }
+                (Some(json::Value::from(min)), Some(json::Value::from(max)))
+            }
+            false => (None, None),
+        };
+        let bytes: Vec<u8> = values.iter().flat_map(|x| x.to_le_bytes()).collect();
+        let view = self.view(&bytes, Some(json::buffer::Target::ArrayBuffer));
+        self.accessor(view, count, json::accessor::ComponentType::F32, kind, min, max)
+    }
+
+    fn indices(&mut self, triangles: &[[u32; 3]]) -> json::Index<json::Accessor> {
+        let bytes: Vec<u8> = triangles.iter().flatten().flat_map(|i| i.to_le_bytes()).collect();
+        let view = self.view(&bytes, Some(json::buffer::Target::ElementArrayBuffer));
+        let scalar = json::accessor::Type::Scalar;
+        self.accessor(view, triangles.len() * 3, json::accessor::ComponentType::U32, scalar, None, None)
+    }
+
+    fn accessor(
+        &mut self,
+        view: json::Index<json::buffer::View>,
+        count: usize,
+        component: json::accessor::ComponentType,
+        kind: json::accessor::Type,
+        min: Option<json::Value>,
+        max: Option<json::Value>,
+    ) -> json::Index<json::Accessor> {
+        self.root.push(json::Accessor {
+            buffer_view: Some(view),
+            byte_offset: None,
+            count: USize64::from(count),
+            component_type: Valid(json::accessor::GenericComponentType(component)),
+            extensions: None,
+            extras: Default::default(),
+            type_: Valid(kind),
+            min,
+            max,
+            name: None,
+            normalized: false,
+            sparse: None,
+        })
+    }
+
+    /// The input's materials, textures and samplers as they were; its
+    /// images embedded in the buffer.
+    fn copy_materials(&mut self, materials: &Materials) {
+        if materials.materials.is_empty() {
+            return;
+        }
+        self.root.materials = materials.materials.clone();
+        self.root.textures = materials.textures.clone();
+        self.root.samplers = materials.samplers.clone();
+        for image in &materials.images {
+            let view = self.view(&image.bytes, None);
+            self.root.push(json::Image {
+                buffer_view: Some(view),
+                mime_type: Some(json::image::MimeType(image.mime_type.clone())),
+                name: image.name.clone(),
+                uri: None,
+                extensions: None,
+                extras: Default::default(),
+            });
+        }
+        self.root.extensions_used = materials.extensions_used.clone();
+        self.root.extensions_required = materials.extensions_required.clone();
+    }
+
+    fn finish(mut self, primitives: Vec<json::mesh::Primitive>, bin_uri: Option<String>) -> (json::Root, Vec<u8>) {
+        self.root.push(json::Buffer {
+            byte_length: USize64::from(self.buffer.len()),
+            extensions: None,
+            extras: Default::default(),
+            name: None,
+            uri: bin_uri,
+        });
+        let mesh = self.root.push(json::Mesh {
+            extensions: None,
+            extras: Default::default(),
+            name: Some("relief".to_string()),
+            primitives,
+            weights: None,
+        });
+        let node = self.root.push(json::Node { mesh: Some(mesh), ..Default::default() });
+        let scene =
+            self.root.push(json::Scene { extensions: None, extras: Default::default(), name: None, nodes: vec![node] });
+        self.root.scene = Some(scene);
+        self.root.asset.generator = Some(format!("relief {}", env!("CARGO_PKG_VERSION")));
+        (self.root, self.buffer)
+    }
+}
