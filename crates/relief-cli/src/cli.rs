@@ -80,9 +80,14 @@ enum BenchCommand {
 struct DisplaceArgs {
     /// Input mesh with UVs: .obj, .ply, .gltf or .glb.
     mesh: PathBuf,
-    /// Height map: PNG (8/16-bit), JPEG, TIFF (8/16-bit, 32-bit float) or OpenEXR.
+    /// Height map: PNG (8/16-bit), JPEG, TIFF (8/16-bit, 32-bit float) or OpenEXR;
+    /// a UDIM tile set when the name holds <UDIM> (e.g. 'height.<UDIM>.exr').
     #[arg(long, value_name = "MAP")]
     map: PathBuf,
+    /// Grey image in the same UVs that scales the displacement (1 = full, 0 = none),
+    /// like Blender's vertex group; a UDIM set when the map is one.
+    #[arg(long, value_name = "MASK")]
+    mask: Option<PathBuf>,
     /// Output mesh: .obj, .ply (binary), .gltf (+ .bin) or .glb, told by the extension.
     #[arg(short, long, value_name = "OUT")]
     output: PathBuf,
@@ -325,6 +330,7 @@ fn example() -> Result<()> {
     let args = DisplaceArgs {
         mesh: root.join("spot_quadrangulated.obj"),
         map: root.join("bricks.png"),
+        mask: None,
         output: output.clone(),
         uv_set: 0,
         ascii: false,
@@ -363,11 +369,19 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
     if !args.quiet {
         document.notes.iter().for_each(|n| eprintln!("note: {}: {n}", args.mesh.display()));
     }
-    let mesh = &document.mesh;
     let load_mesh = started.elapsed().as_secs_f64();
-    let map = HeightMap::load_replacing(&args.map, args.settings.wrap.wrap(), args.settings.nan)?;
+    let (map, tiles) = load_maps(args)?;
     let load_map = started.elapsed().as_secs_f64() - load_mesh;
-    let mut done = relief::displace(mesh, &map, &options).map_err(|e| with_mesh_name(e, &args.mesh))?;
+    let mesh = match &tiles {
+        Some(tiles) => {
+            std::borrow::Cow::Owned(tiles.to_atlas(&document.mesh).map_err(|e| with_mesh_name(e, &args.mesh))?)
+        }
+        None => std::borrow::Cow::Borrowed(&document.mesh),
+    };
+    let mut done = relief::displace(&mesh, &map, &options).map_err(|e| with_mesh_name(e, &args.mesh))?;
+    if let Some(tiles) = &tiles {
+        done.mesh = tiles.from_atlas(std::mem::take(&mut done.mesh));
+    }
     let write_started = Instant::now();
     // The displaced mesh moves into the output document and back.
     let output = document.with_mesh(std::mem::take(&mut done.mesh));
@@ -382,6 +396,7 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
     let report = serde_json::json!({
         "input": args.mesh.display().to_string(),
         "map": args.map.display().to_string(),
+        "mask": args.mask.as_ref().map(|m| m.display().to_string()),
         "output": args.output.display().to_string(),
         "input_triangles": done.input_triangles,
         "degenerate_triangles_removed": done.degenerate_removed,
@@ -407,6 +422,27 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
         print_summary(&done, unchanged, &stages, total);
     }
     Ok(())
+}
+
+/// The height map (a UDIM set's atlas and layout, when it is one), with
+/// the mask applied.
+fn load_maps(args: &DisplaceArgs) -> Result<(HeightMap, Option<relief::udim::Tiles>)> {
+    let load = |path: &Path| -> Result<(HeightMap, Option<relief::udim::Tiles>)> {
+        Ok(match relief::udim::is_pattern(path) {
+            true => relief::udim::load(path, args.settings.nan).map(|(m, t)| (m, Some(t)))?,
+            false => (HeightMap::load_replacing(path, args.settings.wrap.wrap(), args.settings.nan)?, None),
+        })
+    };
+    let (map, tiles) = load(&args.map)?;
+    let Some(mask_path) = &args.mask else {
+        return Ok((map, tiles));
+    };
+    let (mask, mask_tiles) = load(mask_path)?;
+    let layout = |t: &Option<relief::udim::Tiles>| t.as_ref().map(|t| (t.cols, t.rows));
+    if layout(&tiles) != layout(&mask_tiles) {
+        bail!("{}: a mask must be a UDIM set exactly when the map is one, with the same tiles", mask_path.display());
+    }
+    Ok((map.masked(&mask, args.settings.midlevel), tiles))
 }
 
 fn print_summary(done: &relief::Displaced, unchanged: usize, stages: &[(&str, f64)], total: f64) {

@@ -109,6 +109,23 @@ impl HeightMap {
         bottom * (1.0 - fy) + top * fy
     }
 
+    /// This map with its displacement scaled by `mask` (Blender's vertex
+    /// group): each texel becomes `midlevel + m * (h - midlevel)`, `m` the
+    /// mask sampled bilinearly at the texel's centre (the mask may have
+    /// another size; it is placed in the same UVs). So the split tests see
+    /// the masked heights too and refine nothing where the mask is black.
+    pub fn masked(&self, mask: &HeightMap, midlevel: f32) -> HeightMap {
+        let (w, h) = (self.width, self.height);
+        let texels = (0..w * h)
+            .map(|k| {
+                let (i, j) = (k % w, k / w);
+                let uv = Vec2::new((i as f32 + 0.5) / w as f32, (j as f32 + 0.5) / h as f32);
+                midlevel + mask.sample(uv) * (self.texels[k] - midlevel)
+            })
+            .collect();
+        HeightMap { width: w, height: h, texels, wrap: self.wrap }
+    }
+
     fn check_finite(&self) -> std::result::Result<(), String> {
         match self.texels.iter().position(|h| !h.is_finite()) {
             None => Ok(()),
@@ -232,5 +249,13 @@ mod tests {
         assert_eq!(repeat.sample(Vec2::new(0.0, 0.25)), 0.5);
         assert_eq!(clamp.sample(Vec2::new(0.0, 0.25)), 0.0);
         assert_eq!(repeat.sample(Vec2::new(3.25, -0.75)), 0.0);
+    }
+
+    #[test]
+    fn a_mask_scales_the_displacement_about_the_midlevel() {
+        let heights = map(2, 1, &[1.0, 0.0], Wrap::Clamp);
+        let mask = map(2, 1, &[0.0, 0.5], Wrap::Clamp);
+        let masked = heights.masked(&mask, 0.5);
+        assert_eq!(masked.texels, vec![0.5, 0.25]);
     }
 }

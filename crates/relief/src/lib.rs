@@ -57,6 +57,7 @@ pub mod normals;
 pub mod refine;
 pub mod repair;
 pub mod subdivide;
+pub mod udim;
 pub mod verify;
 
 use std::time::Instant;
