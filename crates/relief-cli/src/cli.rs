@@ -378,14 +378,22 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
         }
         None => std::borrow::Cow::Borrowed(&document.mesh),
     };
-    let mut done = relief::displace(&mesh, &map, &options).map_err(|e| with_mesh_name(e, &args.mesh))?;
+    let bars = (!args.quiet).then(crate::progress::Bars::new);
+    let sink: &dyn relief::progress::Progress = match &bars {
+        Some(bars) => bars,
+        None => &relief::progress::Silent,
+    };
+    let mut done =
+        relief::displace_with_progress(&mesh, &map, &options, sink).map_err(|e| with_mesh_name(e, &args.mesh))?;
     if let Some(tiles) = &tiles {
         done.mesh = tiles.from_atlas(std::mem::take(&mut done.mesh));
     }
     let write_started = Instant::now();
     // The displaced mesh moves into the output document and back.
     let output = document.with_mesh(std::mem::take(&mut done.mesh));
+    sink.stage("write", 0);
     relief::io::write(&args.output, &output, &relief::io::WriteOptions { ascii: args.ascii })?;
+    drop(bars);
     let unchanged = output.unchanged.triangles.len();
     done.mesh = output.mesh;
     let write = write_started.elapsed().as_secs_f64();

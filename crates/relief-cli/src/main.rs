@@ -5,6 +5,7 @@
 
 mod bench;
 mod cli;
+mod progress;
 
 use std::process::ExitCode;
 

@@ -54,6 +54,7 @@ pub mod lattice;
 pub mod mesh;
 pub mod midpoint;
 pub mod normals;
+pub mod progress;
 pub mod refine;
 pub mod repair;
 pub mod subdivide;
@@ -238,8 +239,19 @@ pub struct Displaced {
 /// Runs the whole pipeline: subdivides `mesh` where `map` has detail and
 /// displaces it. The map's own [`Wrap`] mode applies.
 pub fn displace(mesh: &Mesh, map: &HeightMap, options: &Options) -> Result<Displaced> {
+    displace_with_progress(mesh, map, options, &progress::Silent)
+}
+
+/// [`displace`], telling `progress` as stages begin and base triangles
+/// finish. The result does not depend on it.
+pub fn displace_with_progress(
+    mesh: &Mesh,
+    map: &HeightMap,
+    options: &Options,
+    progress: &dyn progress::Progress,
+) -> Result<Displaced> {
     options.validate()?;
-    let mut clock = Clock::default();
+    let mut clock = Clock::new(progress);
     let (base, degenerate_removed) = prepare(mesh, options)?;
     clock.lap("prepare");
     let texel_size = derivative::texel_size(&base, map)
@@ -248,15 +260,17 @@ pub fn displace(mesh: &Mesh, map: &HeightMap, options: &Options) -> Result<Displ
     let tolerance = options.tolerance_for(texel_size);
     let edges = edges::EdgeTable::new(&base);
     clock.lap("edges");
+    progress.stage("error bounds", 0);
     let test = (options.refine == Refine::Error).then(|| error_test(&base, map, options, texel_size));
     clock.lap("error bounds");
     let (mut trees, max_derivative, estimated_max_error) =
         decide_splits(&base, &edges, map, options, (texel_size, height_scale), test.as_ref(), &mut clock)?;
     clock.lap("refine");
     if let (Some(test), None) = (&test, options.budget) {
-        verify::verify(&base, &edges, &mut trees, test, options.repair);
+        verify::verify_with(&base, &edges, &mut trees, test, options.repair, progress);
         clock.lap("repair check");
     } else if options.repair == Repair::Balanced {
+        progress.stage("balance", 0);
         balance::balance(&base, &edges, &mut trees);
         clock.lap("balance");
     }
@@ -266,13 +280,15 @@ pub fn displace(mesh: &Mesh, map: &HeightMap, options: &Options) -> Result<Displ
         repair: options.repair,
         max_triangles: options.max_triangles,
     };
-    let refined = subdivide::subdivide(&base, &edges, &trees, &settings)?;
+    let refined = subdivide::subdivide_with(&base, &edges, &trees, &settings, progress)?;
     drop(trees);
     clock.lap("subdivide");
     let params =
         displace::Displacement { strength: options.strength, midlevel: options.midlevel, crease: options.crease };
+    progress.stage("displace", 0);
     let positions = displace::displace(&refined, map, &params);
     clock.lap("displace");
+    progress.stage("normals", 0);
     let normals = match options.normals {
         Normals::Angle => normals::angle_weighted(&positions, &refined.triangles, refined.normals.len()),
         Normals::Analytic => normals::analytic(&base, &refined, map, options.strength),
@@ -304,27 +320,29 @@ fn decide_splits(
     options: &Options,
     (texel_size, height_scale): (f64, f32),
     error_test: Option<&refine::ErrorTest>,
-    clock: &mut Clock,
+    clock: &mut Clock<'_>,
 ) -> Result<(Vec<refine::Tree>, Option<f32>, Option<f32>)> {
     let tolerance = options.tolerance_for(texel_size);
     if options.refine == Refine::Uniform {
         let max_level = options.max_level.min(lattice::MAX_LEVEL);
         let criterion = refine::Criterion::Uniform { max_level, width: map.width, height: map.height };
-        return Ok((refine::refine(base, &criterion, options.max_triangles)?, None, None));
+        return Ok((refine::refine_with(base, &criterion, options.max_triangles, clock.progress)?, None, None));
     }
     if options.refine == Refine::Derivative {
         let der = derivative::DerivativeMap::new(map, height_scale);
         clock.lap("derivative");
         let test = refine::SplitTest::new(&der, tolerance as f64, texel_size, options.max_level);
-        let trees = refine::refine(base, &refine::Criterion::Derivative(test), options.max_triangles)?;
+        let criterion = refine::Criterion::Derivative(test);
+        let trees = refine::refine_with(base, &criterion, options.max_triangles, clock.progress)?;
         return Ok((trees, Some(der.max()), None));
     }
     let test = error_test.expect("the error mode builds its test");
     if let Some(target) = options.budget {
+        clock.progress.stage("refine", 0);
         let (trees, left) = budget::refine(base, edges, test, target, options.repair)?;
         return Ok((trees, None, Some(left)));
     }
-    let trees = refine::refine(base, &refine::Criterion::Error(test), options.max_triangles)?;
+    let trees = refine::refine_with(base, &refine::Criterion::Error(test), options.max_triangles, clock.progress)?;
     let worst = trees.iter().map(|t| t.max_error).fold(0.0f32, f32::max);
     Ok((trees, None, Some(worst)))
 }
@@ -368,19 +386,18 @@ pub fn prepare(mesh: &Mesh, options: &Options) -> Result<(Mesh, usize)> {
     Ok((base, removed))
 }
 
-/// Times consecutive stages.
-struct Clock {
+/// Times consecutive stages, and carries the progress sink to them.
+struct Clock<'a> {
     last: Instant,
     stages: Vec<Stage>,
+    progress: &'a dyn progress::Progress,
 }
 
-impl Default for Clock {
-    fn default() -> Self {
-        Clock { last: Instant::now(), stages: Vec::new() }
+impl<'a> Clock<'a> {
+    fn new(progress: &'a dyn progress::Progress) -> Self {
+        Clock { last: Instant::now(), stages: Vec::new(), progress }
     }
-}
 
-impl Clock {
     fn lap(&mut self, name: &'static str) {
         let now = Instant::now();
         self.stages.push(Stage { name, seconds: (now - self.last).as_secs_f64() });

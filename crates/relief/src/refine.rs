@@ -236,6 +236,17 @@ impl Node {
 /// Refines every base triangle of `mesh` by `criterion` (in parallel;
 /// deterministic).
 pub fn refine(mesh: &Mesh, criterion: &Criterion, max_triangles: u64) -> Result<Vec<Tree>> {
+    refine_with(mesh, criterion, max_triangles, &crate::progress::Silent)
+}
+
+/// [`refine`], reporting each finished base triangle to `progress`.
+pub fn refine_with(
+    mesh: &Mesh,
+    criterion: &Criterion,
+    max_triangles: u64,
+    progress: &dyn crate::progress::Progress,
+) -> Result<Vec<Tree>> {
+    progress.stage("refine", mesh.triangles.len() as u64);
     let budget = Budget::new(max_triangles);
     let (w, h) = match criterion {
         Criterion::Derivative(test) => (test.map.width, test.map.height),
@@ -273,6 +284,7 @@ pub fn refine(mesh: &Mesh, criterion: &Criterion, max_triangles: u64) -> Result<
                 }
             }
         })
+        .inspect(|_| progress.advance(1))
         .collect()
 }
 

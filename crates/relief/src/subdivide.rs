@@ -60,6 +60,18 @@ pub struct Settings {
 
 /// Builds the refined mesh; fails if it would exceed the triangle cap.
 pub fn subdivide(mesh: &Mesh, edges: &EdgeTable, trees: &[Tree], settings: &Settings) -> Result<Refined> {
+    subdivide_with(mesh, edges, trees, settings, &crate::progress::Silent)
+}
+
+/// [`subdivide`], reporting each finished base triangle to `progress`.
+pub fn subdivide_with(
+    mesh: &Mesh,
+    edges: &EdgeTable,
+    trees: &[Tree],
+    settings: &Settings,
+    progress: &dyn crate::progress::Progress,
+) -> Result<Refined> {
+    progress.stage("subdivide", trees.len() as u64);
     let rule = settings.midpoint;
     let max_triangles = settings.max_triangles;
     let base = BaseSlots::new(mesh);
@@ -76,6 +88,7 @@ pub fn subdivide(mesh: &Mesh, edges: &EdgeTable, trees: &[Tree], settings: &Sett
         .map(|t| {
             TrianglePart::new(mesh, edges, &base, &points, &edge_verts, &layout, t, &trees[t], settings, butterfly)
         })
+        .inspect(|_| progress.advance(1))
         .collect();
     let total: u64 = parts.iter().map(|p| p.triangles.len() as u64).sum();
     if total > max_triangles {

@@ -28,6 +28,18 @@ use crate::subdivide::{self, Chains};
 
 /// Refines `trees` until the repaired triangles meet `test`'s tolerance.
 pub fn verify(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTest, repair: Repair) {
+    verify_with(mesh, edges, trees, test, repair, &crate::progress::Silent)
+}
+
+/// [`verify`], reporting each pass's checked base triangles to `progress`.
+pub fn verify_with(
+    mesh: &Mesh,
+    edges: &EdgeTable,
+    trees: &mut [Tree],
+    test: &ErrorTest,
+    repair: Repair,
+    progress: &dyn crate::progress::Progress,
+) {
     let scale = Vec2::new(test.deviation.width() as f32, test.deviation.height_texels() as f32);
     // Leaves known to be within the tolerance when drawn whole: refinement
     // tested every one of its leaves, so only new leaves and leaves cut by
@@ -41,6 +53,7 @@ pub fn verify(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTe
             dirty.iter_mut().zip(&balanced).for_each(|(d, b)| *d |= b);
         }
         let points = subdivide::edge_points(edges, trees);
+        progress.stage("repair check", dirty.iter().filter(|d| **d).count() as u64);
         let changed: Vec<bool> = trees
             .par_iter_mut()
             .zip(clean.par_iter_mut())
@@ -54,7 +67,10 @@ pub fn verify(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTe
                 let uv: [Vec2; 3] = tri.map(|c| mesh.uvs[c.uv as usize] * scale);
                 let keys = subdivide::vertex_keys(edges, &points, t, tree);
                 let too_far = |n: &Node| test.estimate(t, n, true) > test.tolerance;
-                verify_tree(tree, clean, keys, |k| texel_point(&uv, k), &corners, too_far, test.max_level, repair)
+                let changed =
+                    verify_tree(tree, clean, keys, |k| texel_point(&uv, k), &corners, too_far, test.max_level, repair);
+                progress.advance(1);
+                changed
             })
             .collect();
         if !changed.contains(&true) {
