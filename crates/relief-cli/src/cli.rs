@@ -36,6 +36,20 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Draw a mesh to a PNG image (a CPU z-buffer renderer: shaded, with an
+    /// optional wireframe).
+    Render {
+        /// The mesh (.obj, .ply, .gltf, .glb).
+        mesh: PathBuf,
+        /// The image (.png).
+        #[arg(short, long, value_name = "VIEW.png")]
+        output: PathBuf,
+        /// Draw every triangle's edges over the shading.
+        #[arg(long)]
+        wireframe: bool,
+        #[command(flatten)]
+        view: ViewArgs,
+    },
     /// Convert a mesh between formats (.obj, .ply, .gltf, .glb), keeping
     /// positions, UVs, normals and materials.
     Convert {
@@ -60,6 +74,38 @@ enum Command {
     },
     /// Print the man page (roff), e.g. `relief man > relief.1`.
     Man,
+}
+
+/// Where pictures are taken from, and their size.
+#[derive(Args, Debug, Clone)]
+struct ViewArgs {
+    /// Image size in pixels.
+    #[arg(long, default_value = "1024x768", value_name = "WxH", value_parser = parse_size)]
+    size: (u32, u32),
+    /// Camera azimuth around +Y and elevation, in degrees.
+    #[arg(long, default_value = "30,20", value_name = "AZIMUTH,ELEVATION", value_parser = parse_view, allow_hyphen_values = true)]
+    view: (f32, f32),
+}
+
+impl ViewArgs {
+    fn view(&self, wireframe: bool) -> relief::render::View {
+        let ((width, height), (azimuth, elevation)) = (self.size, self.view);
+        relief::render::View { width, height, azimuth, elevation, wireframe }
+    }
+}
+
+fn parse_size(text: &str) -> std::result::Result<(u32, u32), String> {
+    let bad = || format!("'{text}' is not a size like 1024x768 (1 to 8192 each way)");
+    let (w, h) = text.split_once(['x', 'X']).ok_or_else(bad)?;
+    let (w, h): (u32, u32) = (w.trim().parse().map_err(|_| bad())?, h.trim().parse().map_err(|_| bad())?);
+    ((1..=8192).contains(&w) && (1..=8192).contains(&h)).then_some((w, h)).ok_or_else(bad)
+}
+
+fn parse_view(text: &str) -> std::result::Result<(f32, f32), String> {
+    let bad = || format!("'{text}' is not AZIMUTH,ELEVATION in degrees (elevation -90..90)");
+    let (a, e) = text.split_once(',').ok_or_else(bad)?;
+    let (a, e): (f32, f32) = (a.trim().parse().map_err(|_| bad())?, e.trim().parse().map_err(|_| bad())?);
+    (a.is_finite() && (-90.0..=90.0).contains(&e)).then_some((a, e)).ok_or_else(bad)
 }
 
 #[derive(Subcommand, Debug)]
@@ -102,6 +148,12 @@ struct DisplaceArgs {
     /// Write a JSON report of the run (counts, seconds per stage, settings).
     #[arg(long, value_name = "REPORT.json")]
     report: Option<PathBuf>,
+    /// Also write before/after pictures (shaded and wireframe) and the split
+    /// level over the UV layout into this folder (--size and --view apply).
+    #[arg(long, value_name = "DIR")]
+    preview: Option<PathBuf>,
+    #[command(flatten)]
+    view: ViewArgs,
     /// Print nothing but errors.
     #[arg(short, long)]
     quiet: bool,
@@ -278,6 +330,7 @@ impl Settings {
             },
             crease_angle: self.crease_angle,
             height_scale: None,
+            levels: false,
         }
     }
 
@@ -312,6 +365,7 @@ pub fn run() -> Result<()> {
         Some(Command::Derivative(args)) => derivative(&args),
         Some(Command::Bench(BenchCommand::Fidelity { output, quick })) => crate::bench::fidelity(&output, quick),
         Some(Command::Check { mesh, json }) => check(&mesh, json),
+        Some(Command::Render { mesh, output, wireframe, view }) => render(&mesh, &output, &view.view(wireframe)),
         Some(Command::Convert { input, output, uv_set, ascii }) => convert(&input, &output, uv_set, ascii),
         Some(Command::Completions { shell }) => {
             clap_complete::generate(shell, &mut Cli::command(), "relief", &mut std::io::stdout());
@@ -336,6 +390,8 @@ fn example() -> Result<()> {
         ascii: false,
         settings: Settings::parse_example(),
         report: None,
+        preview: None,
+        view: ViewArgs { size: (1024, 768), view: (30.0, 20.0) },
         quiet: false,
     };
     displace(&args)?;
@@ -362,7 +418,12 @@ impl Settings {
 fn displace(args: &DisplaceArgs) -> Result<()> {
     check_output(&args.output, &[&args.mesh, &args.map])?;
     relief::io::check_writable(&args.output)?;
-    let options = args.settings.options();
+    if let Some(dir) = &args.preview {
+        if !dir.is_dir() {
+            bail!("{}: the preview folder does not exist", dir.display());
+        }
+    }
+    let options = Options { levels: args.preview.is_some(), ..args.settings.options() };
     options.validate()?;
     let started = Instant::now();
     let document = relief::io::read(&args.mesh, &relief::io::ReadOptions { uv_set: args.uv_set })?;
@@ -393,13 +454,22 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
     let output = document.with_mesh(std::mem::take(&mut done.mesh));
     sink.stage("write", 0);
     relief::io::write(&args.output, &output, &relief::io::WriteOptions { ascii: args.ascii })?;
+    let write = write_started.elapsed().as_secs_f64();
+    let preview_started = Instant::now();
+    if let Some(dir) = &args.preview {
+        sink.stage("preview", 0);
+        preview(dir, &document.combined(), &output.combined(), &done.levels, &args.view)?;
+    }
+    let preview_seconds = preview_started.elapsed().as_secs_f64();
     drop(bars);
     let unchanged = output.unchanged.triangles.len();
     done.mesh = output.mesh;
-    let write = write_started.elapsed().as_secs_f64();
     let mut stages = vec![("read mesh", load_mesh), ("read map", load_map)];
     stages.extend(done.stages.iter().map(|s| (s.name, s.seconds)));
     stages.push(("write", write));
+    if args.preview.is_some() {
+        stages.push(("preview", preview_seconds));
+    }
     let total = started.elapsed().as_secs_f64();
     let report = serde_json::json!({
         "input": args.mesh.display().to_string(),
@@ -497,6 +567,40 @@ fn derivative(args: &DerivativeArgs) -> Result<()> {
             scale
         );
     }
+    Ok(())
+}
+
+/// `relief render`: one picture of a mesh.
+fn render(mesh: &Path, output: &Path, view: &relief::render::View) -> Result<()> {
+    check_output(output, &[mesh])?;
+    let mesh = read_mesh(mesh)?;
+    let image = relief::render::render(&mesh, view, &relief::render::Camera::fitting(&mesh, view));
+    save_png(output, &image)
+}
+
+/// `--preview DIR`: the input and the output from one camera, shaded and
+/// wireframe, and the split levels over the UV layout.
+fn preview(dir: &Path, before: &relief::Mesh, after: &relief::Mesh, levels: &[u8], view: &ViewArgs) -> Result<()> {
+    let (plain, wired) = (view.view(false), view.view(true));
+    let (lo, hi) = relief::render::bounds(after);
+    let camera = relief::render::Camera::framing(lo, hi, &plain);
+    for (name, mesh, view) in [
+        ("before", before, plain),
+        ("before_wireframe", before, wired),
+        ("after", after, plain),
+        ("after_wireframe", after, wired),
+    ] {
+        save_png(&dir.join(format!("{name}.png")), &relief::render::render(mesh, &view, &camera))?;
+    }
+    let side = view.size.0.min(view.size.1);
+    save_png(&dir.join("levels.png"), &relief::render::level_image(after, levels, side))
+}
+
+/// Saves a PNG atomically.
+fn save_png(path: &Path, image: &image::RgbImage) -> Result<()> {
+    let mut bytes = Vec::new();
+    image.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;
+    relief::io::write_atomically(path, |w| std::io::Write::write_all(w, &bytes))?;
     Ok(())
 }
 

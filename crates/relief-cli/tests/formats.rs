@@ -206,3 +206,48 @@ fn bad_ply_and_gltf_files_fail_cleanly() {
         assert_fails_cleanly(&run, &needles, &out);
     }
 }
+
+#[test]
+fn render_draws_a_mesh_and_preview_writes_the_five_pictures() {
+    let dir = tempfile::tempdir().unwrap();
+    let picture = dir.path().join("view.png");
+    let mesh = data("gltf/monkey.glb");
+    relief_ok([
+        "render".as_ref(),
+        mesh.as_os_str(),
+        "-o".as_ref(),
+        picture.as_os_str(),
+        "--size".as_ref(),
+        "120x90".as_ref(),
+        "--view".as_ref(),
+        "-20,35".as_ref(),
+        "--wireframe".as_ref(),
+    ]);
+    let image = image::open(&picture).unwrap().to_rgb8();
+    assert_eq!(image.dimensions(), (120, 90));
+    let (corner, centre) = (image.get_pixel(0, 0), image.get_pixel(60, 45));
+    assert_ne!(corner, centre, "the mesh is in the middle of the picture");
+
+    let out = dir.path().join("out.obj");
+    let args = [
+        "--strength",
+        "0.02",
+        "--tolerance",
+        "0.004",
+        "--preview",
+        dir.path().to_str().unwrap(),
+        "--size",
+        "80x60",
+        "-q",
+    ];
+    relief_ok(displace_args(&mesh, &data("gravel.png"), &out, &args));
+    for name in ["before", "before_wireframe", "after", "after_wireframe", "levels"] {
+        let image = image::open(dir.path().join(format!("{name}.png"))).unwrap();
+        assert_eq!(image.width(), if name == "levels" { 60 } else { 80 }, "{name}");
+    }
+    let (before, after) =
+        (image::open(dir.path().join("before.png")).unwrap(), image::open(dir.path().join("after.png")).unwrap());
+    assert_ne!(before.as_bytes(), after.as_bytes(), "displacement shows");
+    let run = relief(["render", "nothing.obj", "-o", "x.png", "--size", "0x5"]);
+    assert_eq!(run.status.code(), Some(2), "a bad size is a usage error");
+}

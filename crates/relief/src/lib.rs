@@ -56,12 +56,16 @@ pub mod midpoint;
 pub mod normals;
 pub mod progress;
 pub mod refine;
+pub mod render;
 pub mod repair;
 pub mod subdivide;
 pub mod udim;
 pub mod verify;
 
 use std::time::Instant;
+
+use glam::Vec2;
+use rayon::prelude::*;
 
 pub use displace::Crease;
 pub use error::{Error, Result};
@@ -137,6 +141,9 @@ pub struct Options {
     /// Texels per unit of height for the derivative map; `None` uses
     /// DESIGN.md's `strength / texel_size`. Default value: `None`.
     pub height_scale: Option<f32>,
+    /// Also give each output triangle's split level ([`Displaced::levels`],
+    /// for pictures). Default value: false.
+    pub levels: bool,
 }
 
 impl Default for Options {
@@ -155,6 +162,7 @@ impl Default for Options {
             normals: Normals::Angle,
             crease_angle: 30.0,
             height_scale: None,
+            levels: false,
         }
     }
 }
@@ -233,6 +241,10 @@ pub struct Displaced {
     pub leaves: usize,
     /// The error and budget modes' estimate of the largest deviation left.
     pub estimated_max_error: Option<f32>,
+    /// Each output triangle's split level below its base triangle (empty
+    /// unless [`Options::levels`]): `floor(log4)` of their UV areas' ratio,
+    /// so a repair's half of a level-`L` leaf counts as `L`.
+    pub levels: Vec<u8>,
     pub stages: Vec<Stage>,
 }
 
@@ -294,6 +306,7 @@ pub fn displace_with_progress(
         Normals::Analytic => normals::analytic(&base, &refined, map, options.strength),
     };
     clock.lap("normals");
+    let levels = if options.levels { split_levels(&base, &refined) } else { Vec::new() };
     let material = base.material.as_ref().map(|m| refined.base_triangle.iter().map(|&t| m[t as usize]).collect());
     let mesh_out =
         Mesh { positions, uvs: refined.uvs, normals, triangles: refined.triangles, smoothing: None, material };
@@ -307,8 +320,27 @@ pub fn displace_with_progress(
         tolerance,
         leaves,
         estimated_max_error,
+        levels,
         stages: clock.stages,
     })
+}
+
+/// Each refined triangle's level (see [`Displaced::levels`]).
+fn split_levels(base: &Mesh, refined: &subdivide::Refined) -> Vec<u8> {
+    let uv_area = |uvs: [Vec2; 3]| (uvs[1] - uvs[0]).perp_dot(uvs[2] - uvs[0]).abs() as f64;
+    refined
+        .triangles
+        .par_iter()
+        .zip(&refined.base_triangle)
+        .map(|(tri, &b)| {
+            let whole = uv_area(base.triangles[b as usize].map(|c| base.uvs[c.uv as usize]));
+            let part = uv_area(tri.map(|c| refined.uvs[c.uv as usize]));
+            match part > 0.0 {
+                true => ((whole / part).log(4.0) + 1e-3).floor().clamp(0.0, 15.0) as u8,
+                false => 0,
+            }
+        })
+        .collect()
 }
 
 /// The split decisions of the chosen mode: trees, the largest derivative
