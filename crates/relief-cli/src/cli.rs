@@ -165,9 +165,15 @@ struct Settings {
     /// World distance of one unit of height (Blender's Strength).
     #[arg(long, default_value_t = 1.0, value_name = "S", allow_negative_numbers = true)]
     strength: f32,
-    /// Height that stays put (Blender's Midlevel); 0 for maps whose zero is black.
-    #[arg(long, default_value_t = 0.5, value_name = "M", allow_negative_numbers = true)]
-    midlevel: f32,
+    /// Height that stays put (Blender's Midlevel); 0 for maps whose zero is black
+    /// [default: 0.5; 0 with --vector, as float vector maps are signed].
+    #[arg(long, value_name = "M", allow_negative_numbers = true)]
+    midlevel: Option<f32>,
+    /// Read the map as an RGB vector displacement map: in the tangent frame
+    /// (R tangent, G normal, B bitangent: Blender, Maya, Mudbox), tangent-tbn
+    /// (R tangent, G bitangent, B normal), or object space (R, G, B = X, Y, Z).
+    #[arg(long, value_enum, value_name = "SPACE")]
+    vector: Option<VectorArg>,
     /// How to decide where to split: by estimated world-space error, or by the seed's derivative test.
     #[arg(long, value_enum, default_value_t = RefineArg::Error, value_name = "MODE")]
     refine: RefineArg,
@@ -236,6 +242,27 @@ enum WrapArg {
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug)]
+enum VectorArg {
+    /// MikkTSpace tangent frame; R tangent, G normal, B bitangent.
+    Tangent,
+    /// MikkTSpace tangent frame; R tangent, G bitangent, B normal.
+    TangentTbn,
+    /// The mesh's coordinates: R, G, B = X, Y, Z.
+    Object,
+}
+
+impl VectorArg {
+    fn space(self) -> relief::vector::Space {
+        use relief::vector::{Order, Space};
+        match self {
+            VectorArg::Tangent => Space::Tangent(Order::Tnb),
+            VectorArg::TangentTbn => Space::Tangent(Order::Tbn),
+            VectorArg::Object => Space::Object,
+        }
+    }
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug)]
 enum CreaseArg {
     /// Along the normalised sum of their normals.
     Average,
@@ -297,10 +324,14 @@ impl WrapArg {
 }
 
 impl Settings {
+    fn midlevel(&self) -> f32 {
+        self.midlevel.unwrap_or(if self.vector.is_some() { 0.0 } else { 0.5 })
+    }
+
     fn options(&self) -> Options {
         Options {
             strength: self.strength,
-            midlevel: self.midlevel,
+            midlevel: self.midlevel(),
             refine: match self.refine {
                 RefineArg::Error => Refine::Error,
                 RefineArg::Derivative => Refine::Derivative,
@@ -337,7 +368,8 @@ impl Settings {
     fn json(&self) -> serde_json::Value {
         serde_json::json!({
             "strength": self.strength,
-            "midlevel": self.midlevel,
+            "midlevel": self.midlevel(),
+            "vector": self.vector.map(|v| format!("{v:?}").to_lowercase()),
             "refine": format!("{:?}", self.refine).to_lowercase(),
             "tolerance": self.tolerance,
             "budget": self.budget,
@@ -445,7 +477,7 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
         None => &relief::progress::Silent,
     };
     let mut done =
-        relief::displace_with_progress(&mesh, &map, &options, sink).map_err(|e| with_mesh_name(e, &args.mesh))?;
+        relief::displace_field(&mesh, map.field(), &options, sink).map_err(|e| with_mesh_name(e, &args.mesh))?;
     if let Some(tiles) = &tiles {
         done.mesh = tiles.from_atlas(std::mem::take(&mut done.mesh));
     }
@@ -482,7 +514,7 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
         "unchanged_triangles": unchanged,
         "leaves": done.leaves,
         "output_vertices": done.mesh.positions.len(),
-        "map_size": [map.width, map.height],
+        "map_size": map.size(),
         "texel_size": done.texel_size,
         "height_scale": done.height_scale,
         "max_derivative": done.max_derivative,
@@ -502,25 +534,70 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
     Ok(())
 }
 
-/// The height map (a UDIM set's atlas and layout, when it is one), with
-/// the mask applied.
-fn load_maps(args: &DisplaceArgs) -> Result<(HeightMap, Option<relief::udim::Tiles>)> {
+/// The displacement's maps: a height map or a vector map's channels.
+enum Maps {
+    Height(HeightMap),
+    Vector(relief::vector::VectorMap),
+}
+
+impl Maps {
+    fn field(&self) -> relief::Field<'_> {
+        match self {
+            Maps::Height(map) => relief::Field::Height(map),
+            Maps::Vector(v) => relief::Field::Vector(v),
+        }
+    }
+
+    fn size(&self) -> (usize, usize) {
+        let map = match self {
+            Maps::Height(map) => map,
+            Maps::Vector(v) => &v.channels[0],
+        };
+        (map.width, map.height)
+    }
+}
+
+/// The map (a UDIM set's atlas and layout, when it is one), with the mask
+/// applied.
+fn load_maps(args: &DisplaceArgs) -> Result<(Maps, Option<relief::udim::Tiles>)> {
+    let (wrap, nan) = (args.settings.wrap.wrap(), args.settings.nan);
     let load = |path: &Path| -> Result<(HeightMap, Option<relief::udim::Tiles>)> {
         Ok(match relief::udim::is_pattern(path) {
-            true => relief::udim::load(path, args.settings.nan).map(|(m, t)| (m, Some(t)))?,
-            false => (HeightMap::load_replacing(path, args.settings.wrap.wrap(), args.settings.nan)?, None),
+            true => relief::udim::load(path, nan).map(|(m, t)| (m, Some(t)))?,
+            false => (HeightMap::load_replacing(path, wrap, nan)?, None),
         })
     };
-    let (map, tiles) = load(&args.map)?;
-    let Some(mask_path) = &args.mask else {
-        return Ok((map, tiles));
+    let mask = args.mask.as_ref().map(|m| load(m).map(|loaded| (m, loaded))).transpose()?;
+    let midlevel = args.settings.midlevel();
+    let apply = |map: HeightMap| match &mask {
+        Some((_, (mask, _))) => map.masked(mask, midlevel),
+        None => map,
     };
-    let (mask, mask_tiles) = load(mask_path)?;
-    let layout = |t: &Option<relief::udim::Tiles>| t.as_ref().map(|t| (t.cols, t.rows));
-    if layout(&tiles) != layout(&mask_tiles) {
-        bail!("{}: a mask must be a UDIM set exactly when the map is one, with the same tiles", mask_path.display());
+    let (maps, tiles) = match args.settings.vector {
+        Some(space) => {
+            if relief::udim::is_pattern(&args.map) {
+                bail!("{}: UDIM tile sets are height maps only (a vector map is one image)", args.map.display());
+            }
+            let channels: [HeightMap; 3] = HeightMap::load_channels(&args.map, wrap, nan, 3)?
+                .into_iter()
+                .map(apply)
+                .collect::<Vec<_>>()
+                .try_into()
+                .expect("three channels");
+            (Maps::Vector(relief::vector::VectorMap { channels, space: space.space() }), None)
+        }
+        None => {
+            let (map, tiles) = load(&args.map)?;
+            (Maps::Height(apply(map)), tiles)
+        }
+    };
+    if let Some((path, (_, mask_tiles))) = &mask {
+        let layout = |t: &Option<relief::udim::Tiles>| t.as_ref().map(|t| (t.cols, t.rows));
+        if layout(&tiles) != layout(mask_tiles) {
+            bail!("{}: a mask must be a UDIM set exactly when the map is one, with the same tiles", path.display());
+        }
     }
-    Ok((map.masked(&mask, args.settings.midlevel), tiles))
+    Ok((maps, tiles))
 }
 
 fn print_summary(done: &relief::Displaced, unchanged: usize, stages: &[(&str, f64)], total: f64) {

@@ -108,3 +108,75 @@ fn udim_tiles_are_sampled_by_uv_and_the_uvs_come_back_unchanged() {
     let run = relief(displace_args(&mesh, &pattern, &out, &args));
     assert_fails_cleanly(&run, &["two_tiles.obj", "UDIM tile 1002", "height.1002.png"], &out);
 }
+
+/// Writes a 32-bit float RGB TIFF; `f(u, v)` gives the texel whose centre is
+/// at `(u, v)` (UV origin bottom left).
+fn rgb_tiff(path: &Path, size: u32, f: impl Fn(f32, f32) -> [f32; 3]) {
+    use tiff::encoder::{colortype::RGB32Float, TiffEncoder};
+    let mut texels = Vec::with_capacity((size * size * 3) as usize);
+    for row in 0..size {
+        for col in 0..size {
+            let (u, v) = ((col as f32 + 0.5) / size as f32, 1.0 - (row as f32 + 0.5) / size as f32);
+            texels.extend(f(u, v));
+        }
+    }
+    let file = std::fs::File::create(path).unwrap();
+    TiffEncoder::new(file).unwrap().write_image::<RGB32Float>(size, size, &texels).unwrap();
+}
+
+#[test]
+fn object_space_vectors_move_every_vertex_by_the_map() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mesh, map) = (dir.path().join("grid.obj"), dir.path().join("constant.tif"));
+    grid_obj(&mesh, 1);
+    rgb_tiff(&map, 16, |_, _| [0.1, -0.2, 0.3]);
+    let out = dir.path().join("out.obj");
+    relief_ok(displace_args(&mesh, &map, &out, &["--vector", "object", "--strength", "0.5", "-q"]));
+    let (before, after) = (relief::io::obj::read(&mesh).unwrap(), relief::io::obj::read(&out).unwrap());
+    assert_eq!(after.triangles.len(), before.triangles.len(), "a constant field needs no splits");
+    for (p, q) in before.positions.iter().zip(&after.positions) {
+        assert!((*q - *p - glam::Vec3::new(0.05, -0.1, 0.15)).length() < 1e-6, "{p} -> {q}");
+    }
+}
+
+#[test]
+fn tangent_space_channels_follow_the_tangent_normal_and_bitangent() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mesh, map) = (dir.path().join("grid.obj"), dir.path().join("waves.tif"));
+    grid_obj(&mesh, 1);
+    let tau = std::f32::consts::TAU;
+    rgb_tiff(&map, 64, |u, v| [0.05 * (tau * u).sin(), 0.08 * (tau * v).cos(), 0.0]);
+    let channels = relief::HeightMap::load_channels(&map, relief::Wrap::Repeat, None, 3).unwrap();
+    for (order, along) in [("tangent", glam::Vec3::Z), ("tangent-tbn", glam::Vec3::Y)] {
+        let out = dir.path().join(format!("{order}.obj"));
+        relief_ok(displace_args(&mesh, &map, &out, &["--vector", order, "--tolerance", "2e-4", "-q"]));
+        let after = relief::io::obj::read(&out).unwrap();
+        assert!(after.triangles.len() > 1000, "the waves refine: {}", after.triangles.len());
+        assert_sound(&after, false);
+        // Plane z = 0 with UV = XY: tangent +X, bitangent +Y, normal +Z.
+        for c in after.triangles.iter().flatten() {
+            let (q, uv) = (after.positions[c.position as usize], after.uvs[c.uv as usize]);
+            let [r, g, _] = [0, 1, 2].map(|k| channels[k].sample(uv));
+            let expected = uv.extend(0.0) + glam::Vec3::X * r + along * g;
+            assert!((q - expected).length() < 1e-5, "{order}: {uv} -> {q}, expected {expected}");
+        }
+    }
+}
+
+#[test]
+fn vector_displacement_keeps_a_closed_mesh_closed_across_its_seams() {
+    let dir = tempfile::tempdir().unwrap();
+    let map = dir.path().join("swirl.tif");
+    let tau = std::f32::consts::TAU;
+    rgb_tiff(&map, 64, |u, v| [0.3 * (tau * 3.0 * v).sin(), 0.2 * (tau * 4.0 * u).cos(), 0.25 * (tau * 2.0 * u).sin()]);
+    let out = dir.path().join("sphere.ply");
+    let sphere = data("cases/sphere_bumps/base.obj");
+    for space in ["tangent", "object"] {
+        relief_ok(displace_args(&sphere, &map, &out, &["--vector", space, "--strength", "0.1", "-q"]));
+        let after = relief::io::read(&out, &Default::default()).unwrap().mesh;
+        assert_sound(&after, true);
+    }
+    let grey = data("gravel.png");
+    let run = relief(displace_args(&sphere, &grey, &dir.path().join("x.obj"), &["--vector", "tangent"]));
+    assert_fails_cleanly(&run, &["gravel.png", "1 channel(s), and 3 are needed"], &dir.path().join("x.obj"));
+}

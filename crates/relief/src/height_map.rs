@@ -62,27 +62,46 @@ impl HeightMap {
     /// Like [`HeightMap::load`], but NaN and infinite texels become `nan`
     /// when it is given (an error otherwise).
     pub fn load_replacing(path: &Path, wrap: Wrap, nan: Option<f32>) -> Result<Self> {
+        Ok(Self::load_channels(path, wrap, nan, 1)?.remove(0))
+    }
+
+    /// The first `count` channels of an image file as maps (EXR: `R G B`,
+    /// else `X Y Z`, else the first ones; a grey image has one channel).
+    /// Fewer channels than `count` is an error; non-finite texels too,
+    /// unless `nan` replaces them.
+    pub fn load_channels(path: &Path, wrap: Wrap, nan: Option<f32>, count: usize) -> Result<Vec<Self>> {
+        let fail = |message: String| Error::Image { path: path.to_path_buf(), message };
         let ext = crate::io::extension(path);
-        let (width, height, mut top_down) = if ext == "exr" {
-            decode_exr(path)?
-        } else if let Some(float) = (ext == "tif" || ext == "tiff").then(|| decode_float_tiff(path)).flatten() {
+        let (width, height, channels) = if ext == "exr" {
+            decode_exr(path, count)?
+        } else if let Some(float) = (ext == "tif" || ext == "tiff").then(|| decode_float_tiff(path, count)).flatten() {
             float
         } else {
-            decode_image(path)?
+            decode_image(path, count)?
         };
-        if let Some(value) = nan {
-            top_down.iter_mut().filter(|h| !h.is_finite()).for_each(|h| *h = value);
+        if channels.len() < count {
+            let n = channels.len();
+            return Err(fail(format!("{n} channel(s), and {count} are needed (a vector map is RGB)")));
         }
-        let map = from_top_down(width, height, top_down, wrap)
-            .ok_or_else(|| Error::Image { path: path.to_path_buf(), message: "the image is empty".into() })?;
-        map.check_finite().map_err(|message| Error::Image { path: path.to_path_buf(), message })?;
-        Ok(map)
+        channels
+            .into_iter()
+            .map(|mut top_down| {
+                if let Some(value) = nan {
+                    top_down.iter_mut().filter(|h| !h.is_finite()).for_each(|h| *h = value);
+                }
+                let map =
+                    from_top_down(width, height, top_down, wrap).ok_or_else(|| fail("the image is empty".into()))?;
+                map.check_finite().map_err(fail)?;
+                Ok(map)
+            })
+            .collect()
     }
 
     /// Decodes an image (not EXR) from memory; for fuzzing and for callers
     /// that hold the bytes. The error says what was wrong.
     pub fn from_image_bytes(bytes: Vec<u8>, wrap: Wrap) -> std::result::Result<Self, String> {
-        let (width, height, top_down) = decode_image_bytes(bytes)?;
+        let (width, height, mut channels) = decode_image_bytes(bytes, 1)?;
+        let top_down = channels.remove(0);
         let map = from_top_down(width, height, top_down, wrap).ok_or("the image is empty")?;
         map.check_finite()?;
         Ok(map)
@@ -149,13 +168,17 @@ fn from_top_down(width: usize, height: usize, top_down: Vec<f32>, wrap: Wrap) ->
     HeightMap::new(width, height, texels, wrap)
 }
 
-/// Decodes with `image`, keeping the first channel at its native depth.
-fn decode_image(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
+/// Decoded image: width, height and up to the asked number of channels,
+/// each top-down.
+type Decoded = (usize, usize, Vec<Vec<f32>>);
+
+/// Decodes with `image`, keeping up to `count` channels at their native depth.
+fn decode_image(path: &Path, count: usize) -> Result<Decoded> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    decode_image_bytes(bytes).map_err(|message| Error::Image { path: path.to_path_buf(), message })
+    decode_image_bytes(bytes, count).map_err(|message| Error::Image { path: path.to_path_buf(), message })
 }
 
-fn decode_image_bytes(bytes: Vec<u8>) -> std::result::Result<(usize, usize, Vec<f32>), String> {
+fn decode_image_bytes(bytes: Vec<u8>, count: usize) -> std::result::Result<Decoded, String> {
     // Told by content, not by name: a misnamed file still reads, and a
     // file that is no image says so.
     let format = image::guess_format(&bytes)
@@ -163,36 +186,39 @@ fn decode_image_bytes(bytes: Vec<u8>) -> std::result::Result<(usize, usize, Vec<
     let reader = image::ImageReader::with_format(std::io::Cursor::new(bytes), format);
     let image = reader.decode().map_err(|e| format!("cannot decode the image: {e}"))?;
     let (w, h) = (image.width() as usize, image.height() as usize);
-    Ok((w, h, first_channel(&image)))
+    Ok((w, h, channels(&image, count)))
 }
 
-/// The first channel of any `image` pixel type, as DESIGN.md normalises it.
-/// `to_luma32f` would mix RGB with luma weights, which the contract forbids.
-fn first_channel(image: &image::DynamicImage) -> Vec<f32> {
+/// Up to `count` colour channels of any `image` pixel type (alpha is not
+/// one), as DESIGN.md normalises them. `to_luma32f` would mix RGB with
+/// luma weights, which the contract forbids.
+fn channels(image: &image::DynamicImage, count: usize) -> Vec<Vec<f32>> {
     use image::DynamicImage as D;
-    fn take<T: Copy>(raw: &[T], channels: usize, f: impl Fn(T) -> f32) -> Vec<f32> {
-        raw.chunks_exact(channels).map(|px| f(px[0])).collect()
+    fn take<T: Copy>(raw: &[T], n: usize, colours: usize, count: usize, f: impl Fn(T) -> f32) -> Vec<Vec<f32>> {
+        (0..colours.min(count)).map(|k| raw.chunks_exact(n).map(|px| f(px[k])).collect()).collect()
     }
     let n = image.color().channel_count() as usize;
+    let colours = if image.color().has_color() { 3 } else { 1 };
+    let (u8s, u16s) = (|v: u8| v as f32 / 255.0, |v: u16| v as f32 / 65535.0);
     match image {
-        D::ImageLuma8(b) => take(b.as_raw(), n, |v| v as f32 / 255.0),
-        D::ImageLumaA8(b) => take(b.as_raw(), n, |v| v as f32 / 255.0),
-        D::ImageRgb8(b) => take(b.as_raw(), n, |v| v as f32 / 255.0),
-        D::ImageRgba8(b) => take(b.as_raw(), n, |v| v as f32 / 255.0),
-        D::ImageLuma16(b) => take(b.as_raw(), n, |v| v as f32 / 65535.0),
-        D::ImageLumaA16(b) => take(b.as_raw(), n, |v| v as f32 / 65535.0),
-        D::ImageRgb16(b) => take(b.as_raw(), n, |v| v as f32 / 65535.0),
-        D::ImageRgba16(b) => take(b.as_raw(), n, |v| v as f32 / 65535.0),
-        D::ImageRgb32F(b) => take(b.as_raw(), n, |v| v),
-        D::ImageRgba32F(b) => take(b.as_raw(), n, |v| v),
-        other => take(other.to_rgb32f().as_raw(), 3, |v| v),
+        D::ImageLuma8(b) => take(b.as_raw(), n, colours, count, u8s),
+        D::ImageLumaA8(b) => take(b.as_raw(), n, colours, count, u8s),
+        D::ImageRgb8(b) => take(b.as_raw(), n, colours, count, u8s),
+        D::ImageRgba8(b) => take(b.as_raw(), n, colours, count, u8s),
+        D::ImageLuma16(b) => take(b.as_raw(), n, colours, count, u16s),
+        D::ImageLumaA16(b) => take(b.as_raw(), n, colours, count, u16s),
+        D::ImageRgb16(b) => take(b.as_raw(), n, colours, count, u16s),
+        D::ImageRgba16(b) => take(b.as_raw(), n, colours, count, u16s),
+        D::ImageRgb32F(b) => take(b.as_raw(), n, colours, count, |v| v),
+        D::ImageRgba32F(b) => take(b.as_raw(), n, colours, count, |v| v),
+        other => take(other.to_rgb32f().as_raw(), 3, 3, count, |v| v),
     }
 }
 
 /// Decodes a floating-point TIFF with the `tiff` crate (which `image`
-/// cannot: it refuses 32-bit float grey), first channel as stored; `None`
-/// for integer TIFFs, which `image` reads with the contract's scaling.
-fn decode_float_tiff(path: &Path) -> Option<(usize, usize, Vec<f32>)> {
+/// cannot: it refuses 32-bit float grey), up to `count` channels as stored;
+/// `None` for integer TIFFs, which `image` reads with the contract's scaling.
+fn decode_float_tiff(path: &Path, count: usize) -> Option<Decoded> {
     use tiff::decoder::{Decoder, DecodingResult};
     let file = std::io::BufReader::new(std::fs::File::open(path).ok()?);
     let mut decoder = Decoder::new(file).ok()?;
@@ -204,22 +230,33 @@ fn decode_float_tiff(path: &Path) -> Option<(usize, usize, Vec<f32>)> {
         DecodingResult::F16(v) => v.into_iter().map(f32::from).collect(),
         _ => return None,
     };
-    let channels = values.len() / (w * h).max(1);
-    (channels > 0).then(|| (w, h, values.chunks_exact(channels).map(|px| px[0]).collect()))
+    let n = values.len() / (w * h).max(1);
+    let picked = (0..n.min(count)).map(|k| values.chunks_exact(n).map(|px| px[k]).collect()).collect();
+    (n > 0).then_some((w, h, picked))
 }
 
-/// Decodes the first flat layer of an EXR: channel `R` if present, else `Y`,
-/// else the first channel.
-fn decode_exr(path: &Path) -> Result<(usize, usize, Vec<f32>)> {
+/// Decodes the first flat layer of an EXR. One channel: `R` if present,
+/// else `Y`, else the first; three: `R G B`, else `X Y Z`, else the first
+/// three.
+fn decode_exr(path: &Path, count: usize) -> Result<Decoded> {
+    let fail = |message: String| Error::Image { path: path.to_path_buf(), message };
     let image = exr::prelude::read_first_flat_layer_from_file(path)
-        .map_err(|e| Error::Image { path: path.to_path_buf(), message: format!("cannot decode the EXR image: {e}") })?;
+        .map_err(|e| fail(format!("cannot decode the EXR image: {e}")))?;
     let layer = &image.layer_data;
-    let channels = &layer.channel_data.list;
-    let pick =
-        ["R", "Y"].iter().find_map(|name| channels.iter().find(|c| c.name.eq(name))).or(channels.first()).ok_or_else(
-            || Error::Image { path: path.to_path_buf(), message: "the EXR image has no channels".into() },
-        )?;
-    let values = pick.sample_data.values_as_f32().collect();
+    let list = &layer.channel_data.list;
+    if list.is_empty() {
+        return Err(fail("the EXR image has no channels".into()));
+    }
+    let named = |names: &[&str]| -> Option<Vec<usize>> {
+        names.iter().map(|n| list.iter().position(|c| c.name.eq(n))).collect()
+    };
+    let picked: Vec<usize> = match count {
+        1 => vec![named(&["R"]).or_else(|| named(&["Y"])).map_or(0, |v| v[0])],
+        _ => named(&["R", "G", "B"])
+            .or_else(|| named(&["X", "Y", "Z"]))
+            .unwrap_or_else(|| (0..list.len().min(count)).collect()),
+    };
+    let values = picked.iter().map(|&k| list[k].sample_data.values_as_f32().collect()).collect();
     Ok((layer.size.width(), layer.size.height(), values))
 }
 

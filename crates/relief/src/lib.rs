@@ -60,6 +60,7 @@ pub mod render;
 pub mod repair;
 pub mod subdivide;
 pub mod udim;
+pub mod vector;
 pub mod verify;
 
 use std::time::Instant;
@@ -262,7 +263,49 @@ pub fn displace_with_progress(
     options: &Options,
     progress: &dyn progress::Progress,
 ) -> Result<Displaced> {
+    displace_field(mesh, Field::Height(map), options, progress)
+}
+
+/// What moves the surface.
+#[derive(Clone, Copy, Debug)]
+pub enum Field<'a> {
+    /// A height map, along the normals.
+    Height(&'a HeightMap),
+    /// A vector map ([`vector`]); the split tests bound each channel.
+    Vector(&'a vector::VectorMap),
+}
+
+impl<'a> Field<'a> {
+    /// The map that places the texels (the first channel of a vector map).
+    fn primary(&self) -> &'a HeightMap {
+        match self {
+            Field::Height(map) => map,
+            Field::Vector(v) => &v.channels[0],
+        }
+    }
+
+    /// A vector map's other channels.
+    fn others(&self) -> &'a [HeightMap] {
+        match self {
+            Field::Height(_) => &[],
+            Field::Vector(v) => &v.channels[1..],
+        }
+    }
+}
+
+/// [`displace_with_progress`] for any [`Field`].
+pub fn displace_field(
+    mesh: &Mesh,
+    field: Field<'_>,
+    options: &Options,
+    progress: &dyn progress::Progress,
+) -> Result<Displaced> {
     options.validate()?;
+    if matches!(field, Field::Vector(_)) && options.normals == Normals::Analytic {
+        let message = "analytic normals need a height map (use angle-weighted normals with a vector map)";
+        return Err(Error::Option { name: "normals", message: message.into() });
+    }
+    let map = field.primary();
     let mut clock = Clock::new(progress);
     let (base, degenerate_removed) = prepare(mesh, options)?;
     clock.lap("prepare");
@@ -273,10 +316,14 @@ pub fn displace_with_progress(
     let edges = edges::EdgeTable::new(&base);
     clock.lap("edges");
     progress.stage("error bounds", 0);
-    let test = (options.refine == Refine::Error).then(|| error_test(&base, map, options, texel_size));
+    let test = (options.refine == Refine::Error).then(|| {
+        let mut test = error_test(&base, map, options, texel_size);
+        test.extra = field.others().iter().map(|m| deviation::Deviation::new(m, options.strength)).collect();
+        test
+    });
     clock.lap("error bounds");
     let (mut trees, max_derivative, estimated_max_error) =
-        decide_splits(&base, &edges, map, options, (texel_size, height_scale), test.as_ref(), &mut clock)?;
+        decide_splits(&base, &edges, field, options, (texel_size, height_scale), test.as_ref(), &mut clock)?;
     clock.lap("refine");
     if let (Some(test), None) = (&test, options.budget) {
         verify::verify_with(&base, &edges, &mut trees, test, options.repair, progress);
@@ -298,7 +345,10 @@ pub fn displace_with_progress(
     let params =
         displace::Displacement { strength: options.strength, midlevel: options.midlevel, crease: options.crease };
     progress.stage("displace", 0);
-    let positions = displace::displace(&refined, map, &params);
+    let positions = match field {
+        Field::Height(map) => displace::displace(&refined, map, &params),
+        Field::Vector(vectors) => vector::displace(&base, &refined, vectors, &params),
+    };
     clock.lap("displace");
     progress.stage("normals", 0);
     let normals = match options.normals {
@@ -348,20 +398,26 @@ fn split_levels(base: &Mesh, refined: &subdivide::Refined) -> Vec<u8> {
 fn decide_splits(
     base: &Mesh,
     edges: &edges::EdgeTable,
-    map: &HeightMap,
+    field: Field<'_>,
     options: &Options,
     (texel_size, height_scale): (f64, f32),
     error_test: Option<&refine::ErrorTest>,
     clock: &mut Clock<'_>,
 ) -> Result<(Vec<refine::Tree>, Option<f32>, Option<f32>)> {
     let tolerance = options.tolerance_for(texel_size);
+    let map = field.primary();
     if options.refine == Refine::Uniform {
         let max_level = options.max_level.min(lattice::MAX_LEVEL);
         let criterion = refine::Criterion::Uniform { max_level, width: map.width, height: map.height };
         return Ok((refine::refine_with(base, &criterion, options.max_triangles, clock.progress)?, None, None));
     }
     if options.refine == Refine::Derivative {
-        let der = derivative::DerivativeMap::new(map, height_scale);
+        let mut der = derivative::DerivativeMap::new(map, height_scale);
+        // A vector map: the steepest channel at each texel.
+        for other in field.others() {
+            let more = derivative::DerivativeMap::new(other, height_scale);
+            der.values.iter_mut().zip(&more.values).for_each(|(a, b)| *a = a.max(*b));
+        }
         clock.lap("derivative");
         let test = refine::SplitTest::new(&der, tolerance as f64, texel_size, options.max_level);
         let criterion = refine::Criterion::Derivative(test);
@@ -397,6 +453,7 @@ pub fn error_test<'a>(base: &Mesh, map: &'a HeightMap, options: &Options, texel_
         base.triangles.iter().map(|t| deviation::spread_term(t.map(|c| base.normals[c.normal as usize]))).collect();
     refine::ErrorTest {
         deviation: deviation::Deviation::new(map, options.strength),
+        extra: Vec::new(),
         tolerance: options.tolerance_for(texel_size),
         curvature,
         spread,

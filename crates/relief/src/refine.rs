@@ -167,6 +167,9 @@ pub enum Criterion<'a> {
 /// The error-driven test with its per-base-triangle curvature terms.
 pub struct ErrorTest<'a> {
     pub deviation: Deviation<'a>,
+    /// A vector map's other channels: a node's estimate is the largest of
+    /// every channel's (so each component stays within the tolerance).
+    pub extra: Vec<Deviation<'a>>,
     pub tolerance: f32,
     /// Per base triangle, [`crate::deviation::curvature_term`] at level 0.
     pub curvature: Vec<f32>,
@@ -181,19 +184,31 @@ impl ErrorTest<'_> {
     /// The estimated deviation of a node; `stop` ends a scan early (the
     /// caller only needs to know it exceeds the tolerance).
     pub fn estimate(&self, t: usize, node: &Node, stop: bool) -> f32 {
+        let mut worst = self.channel_estimate(&self.deviation, t, node, stop);
+        for channel in &self.extra {
+            if stop && worst > self.tolerance {
+                break;
+            }
+            worst = worst.max(self.channel_estimate(channel, t, node, stop));
+        }
+        worst
+    }
+
+    /// One channel's estimate.
+    fn channel_estimate(&self, deviation: &Deviation, t: usize, node: &Node, stop: bool) -> f32 {
         let shrink = 4f32.powi(node.level as i32);
-        let (min, max) = self.deviation.height_range(node.uv);
-        let lift = (max - self.midlevel).abs().max((min - self.midlevel).abs()) * self.deviation.strength();
+        let (min, max) = deviation.height_range(node.uv);
+        let lift = (max - self.midlevel).abs().max((min - self.midlevel).abs()) * deviation.strength();
         // Terms that do not depend on the scan: the base's bulge and the
         // bending of displacement along turning normals.
         let curvature = (self.curvature[t] + lift * self.spread[t]) / shrink;
-        let bound = (max - min) * self.deviation.strength() + curvature;
+        let bound = (max - min) * deviation.strength() + curvature;
         if bound <= self.tolerance && stop {
             return bound;
         }
-        let h = node.uv.map(|p| self.deviation.height(p));
+        let h = node.uv.map(|p| deviation.height(p));
         let limit = if stop { self.tolerance - curvature } else { f32::INFINITY };
-        (self.deviation.map_error(node.uv, h, limit) + curvature).min(bound)
+        (deviation.map_error(node.uv, h, limit) + curvature).min(bound)
     }
 }
 
