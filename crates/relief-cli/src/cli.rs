@@ -490,7 +490,7 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
     let preview_started = Instant::now();
     if let Some(dir) = &args.preview {
         sink.stage("preview", 0);
-        preview(dir, &document.combined(), &output.combined(), &done.levels, &args.view)?;
+        preview(dir, &with_normals(document.combined().into_owned()), &output.combined(), &done.levels, &args.view)?;
     }
     let preview_seconds = preview_started.elapsed().as_secs_f64();
     drop(bars);
@@ -650,7 +650,7 @@ fn derivative(args: &DerivativeArgs) -> Result<()> {
 /// `relief render`: one picture of a mesh.
 fn render(mesh: &Path, output: &Path, view: &relief::render::View) -> Result<()> {
     check_output(output, &[mesh])?;
-    let mesh = read_mesh(mesh)?;
+    let mesh = with_normals(read_mesh(mesh)?);
     let image = relief::render::render(&mesh, view, &relief::render::Camera::fitting(&mesh, view));
     save_png(output, &image)
 }
@@ -671,6 +671,13 @@ fn preview(dir: &Path, before: &relief::Mesh, after: &relief::Mesh, levels: &[u8
     }
     let side = view.size.0.min(view.size.1);
     save_png(&dir.join("levels.png"), &relief::render::level_image(after, levels, side))
+}
+
+/// A mesh to draw: corners without normals get smooth ones (smoothing
+/// groups, else a 30 degree crease angle), as a viewer would show it.
+fn with_normals(mut mesh: relief::Mesh) -> relief::Mesh {
+    relief::normals::complete(&mut mesh, 30f32.to_radians());
+    mesh
 }
 
 /// Saves a PNG atomically.

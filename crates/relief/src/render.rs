@@ -65,13 +65,21 @@ impl Camera {
         let direction = Vec3::new(el.cos() * az.sin(), el.sin(), el.cos() * az.cos());
         let fov = 30f32.to_radians();
         let aspect = view.width as f32 / view.height as f32;
-        // Far enough that the sphere fits both the height and the width.
-        let half = (fov * 0.5).tan().min((fov * 0.5).tan() * aspect).atan();
-        let distance = radius / half.sin() * 1.02;
-        let eye = centre + direction * distance;
         let up = if direction.y.abs() > 0.99 { Vec3::Z } else { Vec3::Y };
+        // The nearest distance at which every corner of the box is in the
+        // picture (view space: the camera looks down -z, z toward it).
+        let rotation = Mat4::look_at_rh(direction, Vec3::ZERO, up);
+        let (ty, tx) = ((fov * 0.5).tan(), (fov * 0.5).tan() * aspect);
+        let corners = (0..8).map(|k| {
+            let pick = |bit: usize, a: f32, b: f32| if k & bit == 0 { a } else { b };
+            rotation
+                .transform_vector3(Vec3::new(pick(1, lo.x, hi.x), pick(2, lo.y, hi.y), pick(4, lo.z, hi.z)) - centre)
+        });
+        let distance = corners.fold(radius * 1e-3, |d, v| d.max(v.z + v.x.abs() / tx).max(v.z + v.y.abs() / ty)) * 1.08;
+        let eye = centre + direction * distance;
         let look = Mat4::look_at_rh(eye, centre, up);
-        let projection = Mat4::perspective_rh(fov, aspect, (distance - radius).max(distance * 1e-3), distance + radius);
+        let near = (distance - radius).max(distance * 1e-3);
+        let projection = Mat4::perspective_rh(fov, aspect, near, distance + radius);
         Camera { to_clip: projection * look, eye, toward_eye: direction }
     }
 
