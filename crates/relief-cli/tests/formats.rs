@@ -200,6 +200,10 @@ fn bad_ply_and_gltf_files_fail_cleanly() {
             vec!["cut.ply", "element 'vertex'"],
         ),
     ];
+    // Found by fuzzing: a POSITION accessor that does not exist used to
+    // panic inside gltf-json's validation.
+    let fuzzed = data("fuzz/gltf_missing_position_accessor.glb");
+    let cases = cases.into_iter().chain([(fuzzed, vec!["gltf_missing_position_accessor.glb", "does not exist"])]);
     for (input, needles) in cases {
         let out = dir.path().join("out.glb");
         let run = relief(displace_args(&input, &data("gravel.png"), &out, &[]));

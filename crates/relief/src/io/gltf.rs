@@ -57,10 +57,21 @@ const GEOMETRY_EXTENSIONS: [&str; 3] =
 /// Reads a `.gltf` or `.glb` file, placing the map by `TEXCOORD_<uv_set>`.
 pub fn read(path: &Path, uv_set: u32) -> Result<Document> {
     let name = path.display().to_string();
-    let fail = |message: String| Error::mesh(&name, message);
-    let gltf = gltf::Gltf::open(path).map_err(|e| fail(format!("not a readable glTF file: {e}")))?;
-    let base = path.parent().unwrap_or(Path::new("."));
-    let buffers = gltf::import_buffers(&gltf.document, Some(base), gltf.blob.clone())
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    read_from(&bytes, Some(path.parent().unwrap_or(Path::new("."))), &name, uv_set)
+}
+
+/// Reads a `.glb` (or a `.gltf` whose buffers and images are data URIs)
+/// held in memory; `name` names it in errors.
+pub fn from_bytes(bytes: &[u8], name: &str, uv_set: u32) -> Result<Document> {
+    read_from(bytes, None, name, uv_set)
+}
+
+/// `base`: the folder external URIs are relative to (none: only data URIs).
+fn read_from(bytes: &[u8], base: Option<&Path>, name: &str, uv_set: u32) -> Result<Document> {
+    let fail = |message: String| Error::mesh(name, message);
+    let gltf = parse(bytes).map_err(|e| fail(format!("not a readable glTF file: {e}")))?;
+    let buffers = gltf::import_buffers(&gltf.document, base, gltf.blob.clone())
         .map_err(|e| fail(format!("cannot load its buffers: {e}")))?;
     let mut reader = Reader { uv_set, buffers: &buffers, parts: Vec::new(), notes: Vec::new() };
     let scenes: Vec<gltf::Scene> = match gltf.document.default_scene() {
@@ -97,6 +108,24 @@ pub fn read(path: &Path, uv_set: u32) -> Result<Document> {
         notes: reader.notes,
         ..Document::default()
     })
+}
+
+/// Parses and validates glTF (or GLB) bytes.
+fn parse(bytes: &[u8]) -> std::result::Result<gltf::Gltf, String> {
+    let raw = gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| e.to_string())?;
+    let root = raw.document.into_json();
+    // gltf-json 1.4.1's validation indexes a primitive's POSITION accessor
+    // before checking it exists, and panics on a bad index (found by
+    // fuzzing): check that first.
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, primitive) in mesh.primitives.iter().enumerate() {
+            if let Some(bad) = primitive.attributes.values().find(|a| a.value() >= root.accessors.len()) {
+                return Err(format!("mesh {m} primitive {p}: accessor {} does not exist", bad.value()));
+            }
+        }
+    }
+    let document = gltf::Document::from_json(root).map_err(|e| e.to_string())?;
+    Ok(gltf::Gltf { document, blob: raw.blob })
 }
 
 /// The triangles of one primitive in world space, before welding.
@@ -222,15 +251,17 @@ fn merge(parts: &[&Part], default_material: u32) -> Mesh {
 }
 
 /// The input's materials, textures, samplers and image bytes.
-fn materials(gltf: &gltf::Gltf, buffers: &[gltf::buffer::Data], base: &Path) -> Result<Materials, String> {
+fn materials(gltf: &gltf::Gltf, buffers: &[gltf::buffer::Data], base: Option<&Path>) -> Result<Materials, String> {
     let root = gltf.document.clone().into_json();
     let keep = |list: &[String]| list.iter().filter(|e| !GEOMETRY_EXTENSIONS.contains(&e.as_str())).cloned().collect();
     let mut images = Vec::new();
     for image in gltf.document.images() {
         let (bytes, mime) = match image.source() {
             gltf::image::Source::View { view, mime_type } => {
-                let data = &buffers[view.buffer().index()].0;
-                (data[view.offset()..view.offset() + view.length()].to_vec(), mime_type.to_string())
+                let data = buffers.get(view.buffer().index()).map_or(&[][..], |d| d.0.as_slice());
+                let bytes = data.get(view.offset()..view.offset() + view.length());
+                let bytes = bytes.ok_or_else(|| format!("image {}: its buffer view is out of range", image.index()))?;
+                (bytes.to_vec(), mime_type.to_string())
             }
             gltf::image::Source::Uri { uri, mime_type } => {
                 let bytes = uri_bytes(uri, base).map_err(|e| format!("image {}: {e}", image.index()))?;
@@ -250,11 +281,12 @@ fn materials(gltf: &gltf::Gltf, buffers: &[gltf::buffer::Data], base: &Path) -> 
 }
 
 /// The bytes a URI names: a `data:` URI's payload, or a file beside the input.
-fn uri_bytes(uri: &str, base: &Path) -> Result<Vec<u8>, String> {
+fn uri_bytes(uri: &str, base: Option<&Path>) -> Result<Vec<u8>, String> {
     if let Some(rest) = uri.strip_prefix("data:") {
         let (_, payload) = rest.split_once(";base64,").ok_or("a data URI that is not base64")?;
         return base64::engine::general_purpose::STANDARD.decode(payload).map_err(|e| e.to_string());
     }
+    let base = base.ok_or("an external image, and the file was read from memory")?;
     let relative = urlencoding::decode(uri).map_err(|e| e.to_string())?;
     let path = base.join(relative.as_ref());
     std::fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))
@@ -274,19 +306,29 @@ pub fn write(path: &Path, document: &Document) -> Result<()> {
     let (root, buffer) = build(&mesh, document, if binary { None } else { bin_uri })?;
     let json = json::serialize::to_vec(&root).map_err(|e| Error::io(path, std::io::Error::other(e)))?;
     if binary {
-        let length = 12 + 8 + pad4(json.len()) + 8 + buffer.len();
-        let length = u32::try_from(length)
-            .map_err(|_| Error::io(path, std::io::Error::other("the output exceeds GLB's 4 GiB limit")))?;
-        let glb = gltf::binary::Glb {
-            header: gltf::binary::Header { magic: *b"glTF", version: 2, length },
-            json: std::borrow::Cow::Owned(json),
-            bin: Some(std::borrow::Cow::Owned(buffer)),
-        };
+        let glb = glb(json, buffer).map_err(|e| Error::io(path, e))?;
         super::write_atomically(path, |w| glb.to_writer(w).map_err(std::io::Error::other))
     } else {
         super::write_atomically(&bin_name, |w| std::io::Write::write_all(w, &buffer))?;
         super::write_atomically(path, |w| std::io::Write::write_all(w, &json))
     }
+}
+
+/// A document as the bytes of a `.glb`.
+pub fn glb_bytes(document: &Document) -> std::io::Result<Vec<u8>> {
+    let (root, buffer) = build(&document.combined(), document, None).map_err(std::io::Error::other)?;
+    let json = json::serialize::to_vec(&root).map_err(std::io::Error::other)?;
+    glb(json, buffer)?.to_vec().map_err(std::io::Error::other)
+}
+
+fn glb(json: Vec<u8>, buffer: Vec<u8>) -> std::io::Result<gltf::binary::Glb<'static>> {
+    let length = 12 + 8 + pad4(json.len()) + 8 + buffer.len();
+    let length = u32::try_from(length).map_err(|_| std::io::Error::other("the output exceeds GLB's 4 GiB limit"))?;
+    Ok(gltf::binary::Glb {
+        header: gltf::binary::Header { magic: *b"glTF", version: 2, length },
+        json: std::borrow::Cow::Owned(json),
+        bin: Some(std::borrow::Cow::Owned(buffer)),
+    })
 }
 
 fn pad4(n: usize) -> usize {

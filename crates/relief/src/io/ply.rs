@@ -51,9 +51,18 @@ struct InFace {
 /// Reads a PLY file.
 pub fn read(path: &Path) -> Result<Document> {
     let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let fail = |message: String| Error::mesh(path.display().to_string(), message);
-    let mut reader = serde_ply::PlyReader::from_reader(BufReader::with_capacity(1 << 20, file))
-        .map_err(|e| fail(format!("not a readable PLY header: {e}")))?;
+    read_from(BufReader::with_capacity(1 << 20, file), &path.display().to_string())
+}
+
+/// Reads PLY bytes held in memory; `name` names them in errors.
+pub fn from_bytes(bytes: &[u8], name: &str) -> Result<Document> {
+    read_from(std::io::Cursor::new(bytes), name)
+}
+
+fn read_from(input: impl std::io::BufRead, name: &str) -> Result<Document> {
+    let fail = |message: String| Error::mesh(name, message);
+    let mut reader =
+        serde_ply::PlyReader::from_reader(input).map_err(|e| fail(format!("not a readable PLY header: {e}")))?;
     let (mut vertices, mut faces) = (None, None);
     while let Some(element) = reader.current_element() {
         let name = element.name.clone();
@@ -151,6 +160,11 @@ impl<'a, T, F: Fn(&'a T) -> R, R: Serialize> Serialize for Lazy<'a, T, F, R> {
 
 /// Writes `mesh` as PLY (atomically): one vertex per distinct corner.
 pub fn write(path: &Path, mesh: &Mesh, ascii: bool) -> Result<()> {
+    super::write_atomically(path, |w| write_to(w, mesh, ascii))
+}
+
+/// Writes `mesh` as PLY to `w`.
+pub fn write_to(w: &mut impl std::io::Write, mesh: &Mesh, ascii: bool) -> std::io::Result<()> {
     let (vertices, triangles) = split_vertices(mesh);
     let vertex = |c: &Corner| {
         let p = mesh.positions[c.position as usize];
@@ -172,7 +186,7 @@ pub fn write(path: &Path, mesh: &Mesh, ascii: bool) -> Result<()> {
         false => serde_ply::SerializeOptions::binary_le(),
     };
     let options = options.with_comments(vec![format!("written by relief {}", env!("CARGO_PKG_VERSION"))]);
-    super::write_atomically(path, |w| serde_ply::to_writer(&file, options, w).map_err(std::io::Error::other))
+    serde_ply::to_writer(&file, options, w).map_err(std::io::Error::other)
 }
 
 #[cfg(test)]
