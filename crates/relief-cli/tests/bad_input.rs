@@ -189,6 +189,40 @@ fn a_read_only_folder_gives_a_clear_error_and_no_file() {
 }
 
 #[test]
+fn running_out_of_space_while_writing_leaves_no_file() {
+    // A disk that fills up mid-write, made with the file size limit (the
+    // write fails with EFBIG as it would with ENOSPC); /dev/full itself is
+    // refused before any work (see above), since outputs are renamed into
+    // place and a device is never replaced.
+    let (mesh, map) = plane();
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["out.obj", "out.ply", "out.glb"] {
+        let out = dir.path().join(name);
+        let args = displace_args(&mesh, &map, &out, &["-q"]).join("' '");
+        let script = format!("ulimit -f 16; trap '' XFSZ; exec '{}' '{args}'", env!("CARGO_BIN_EXE_relief"));
+        let run = std::process::Command::new("sh").args(["-c", &script]).output().unwrap();
+        assert_fails_cleanly(&run, &[name, "File too large"], &out);
+        let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+        assert!(left.is_empty(), "{name}: the temporary file is removed: {left:?}");
+    }
+}
+
+#[test]
+fn an_exr_claiming_a_huge_size_is_refused_not_allocated() {
+    // The DEM's EXR with its data and display windows forged to 200000^2.
+    let mut bytes = std::fs::read(data("../../../relief/tests/data/dem_jacksboro_norm_f32_Y.exr")).unwrap();
+    for name in [&b"dataWindow\0box2i\0"[..], &b"displayWindow\0box2i\0"[..]] {
+        let at = bytes.windows(name.len()).position(|w| w == name).unwrap() + name.len() + 4;
+        let window: Vec<u8> = [0i32, 0, 199_999, 199_999].iter().flat_map(|v| v.to_le_bytes()).collect();
+        bytes[at..at + 16].copy_from_slice(&window);
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let map = dir.path().join("forged.exr");
+    std::fs::write(&map, bytes).unwrap();
+    fails(&plane().0, &map, &[], &["forged.exr", "claims 200000x200000 pixels", "more than Relief decodes"]);
+}
+
+#[test]
 fn an_image_claiming_a_huge_size_is_refused_not_allocated() {
     // A valid PNG header for 100000 x 100000 pixels and no data: the
     // decoder's limits refuse it before allocating 10 GB.

@@ -168,6 +168,12 @@ fn from_top_down(width: usize, height: usize, top_down: Vec<f32>, wrap: Wrap) ->
     HeightMap::new(width, height, texels, wrap)
 }
 
+/// The most texels a map may have (16384 x 16384), and the most bytes an
+/// EXR may decode to: beyond them a file is refused, not allocated. (PNG,
+/// JPEG and TIFF go through `image`'s and `tiff`'s own decoder limits.)
+pub const MAX_TEXELS: usize = 1 << 28;
+const MAX_DECODED_BYTES: usize = 4 << 30;
+
 /// Decoded image: width, height and up to the asked number of channels,
 /// each top-down.
 type Decoded = (usize, usize, Vec<Vec<f32>>);
@@ -240,6 +246,22 @@ fn decode_float_tiff(path: &Path, count: usize) -> Option<Decoded> {
 /// three.
 fn decode_exr(path: &Path, count: usize) -> Result<Decoded> {
     let fail = |message: String| Error::Image { path: path.to_path_buf(), message };
+    // The `exr` crate allocates what the header claims before it reads a
+    // pixel: a forged header would abort the process. Check it first.
+    let meta = exr::meta::MetaData::read_from_file(path, false)
+        .map_err(|e| fail(format!("cannot decode the EXR image: {e}")))?;
+    for header in &meta.headers {
+        let (w, h) = (header.layer_size.x() as u128, header.layer_size.y() as u128);
+        let bytes = w * h * header.channels.list.len() as u128 * 4;
+        if w * h > MAX_TEXELS as u128 || bytes > MAX_DECODED_BYTES as u128 {
+            return Err(fail(format!(
+                "the EXR image claims {w}x{h} pixels in {} channels, more than Relief decodes \
+                 ({MAX_TEXELS} texels, {} MiB)",
+                header.channels.list.len(),
+                MAX_DECODED_BYTES >> 20
+            )));
+        }
+    }
     let image = exr::prelude::read_first_flat_layer_from_file(path)
         .map_err(|e| fail(format!("cannot decode the EXR image: {e}")))?;
     let layer = &image.layer_data;

@@ -67,6 +67,10 @@ pub fn load(pattern: &Path, nan: Option<f32>) -> Result<(HeightMap, Tiles)> {
     let (cols, rows) = ((max_u + 1).next_power_of_two(), (max_v + 1).next_power_of_two());
     let mut present = vec![false; (cols * rows) as usize];
     let (aw, ah) = (w * cols as usize, h * rows as usize);
+    // Four times one map's limit: ten 4096^2 tiles in a row fit (16 slots).
+    if (aw as u128) * (ah as u128) > 4 * crate::height_map::MAX_TEXELS as u128 {
+        return Err(fail(format!("the tiles' atlas would be {aw}x{ah} texels, more than Relief holds")));
+    }
     let mut texels = vec![0.0f32; aw * ah];
     for (n, map) in &maps {
         let (u, v) = ((n - 1001) % 10, (n - 1001) / 10);
