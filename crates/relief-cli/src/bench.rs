@@ -413,3 +413,57 @@ fn plot(points: &[Point]) -> String {
     }
     s + "</svg>\n"
 }
+
+/// `relief bench speed`: the pipeline on a generated job of about
+/// `triangles` output triangles — an n x n grid whose UVs tile a band-limited
+/// noise map every 8 quads, so the output grows with n^2 at a constant
+/// density — timed `runs` times. Prints the median seconds and output
+/// triangles per second, and the process's peak resident memory per output
+/// triangle (Linux: `VmHWM`).
+pub fn speed(triangles: u64, runs: usize) -> Result<()> {
+    let map = plane_map(256, noise_2d);
+    let options = Options { strength: 0.05, max_triangles: u64::MAX / 2, ..Options::default() };
+    // Calibrate the output density on a small grid.
+    let probe = relief::displace(&tiled_grid(32), &map, &options)?;
+    let per_base = probe.mesh.triangles.len() as f64 / (2.0 * 32.0 * 32.0);
+    let n = ((triangles as f64 / per_base / 2.0).sqrt().round() as u32).max(8);
+    let mesh = tiled_grid(n);
+    let mut seconds = Vec::new();
+    let mut out = 0;
+    for _ in 0..runs.max(1) {
+        let started = std::time::Instant::now();
+        let done = relief::displace(&mesh, &map, &options)?;
+        seconds.push(started.elapsed().as_secs_f64());
+        out = done.mesh.triangles.len();
+    }
+    seconds.sort_by(f64::total_cmp);
+    let median = seconds[seconds.len() / 2];
+    let peak = peak_resident_bytes();
+    println!(
+        "grid {n}x{n} ({} base triangles) -> {out} triangles: median {median:.3} s of {} runs, {:.2} M triangles/s, \
+         peak resident {} MiB = {} bytes per output triangle, {} threads",
+        2 * n * n,
+        seconds.len(),
+        out as f64 / median / 1e6,
+        peak.map_or("?".to_string(), |b| (b >> 20).to_string()),
+        peak.map_or("?".to_string(), |b| (b / out.max(1) as u64).to_string()),
+        rayon::current_num_threads()
+    );
+    Ok(())
+}
+
+/// An n x n grid on the unit square whose UVs repeat every 8 quads.
+fn tiled_grid(n: u32) -> Mesh {
+    let mut mesh = plane_mesh(n);
+    let scale = n as f32 / 8.0;
+    mesh.uvs.iter_mut().for_each(|t| *t *= scale);
+    mesh
+}
+
+/// The process's peak resident set size, where `/proc` tells it.
+fn peak_resident_bytes() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}

@@ -120,6 +120,16 @@ enum BenchCommand {
         #[arg(long)]
         quick: bool,
     },
+    /// The pipeline's speed and peak memory on a generated job of about N
+    /// output triangles (a grid tiling a noise map).
+    Speed {
+        /// Output triangles to aim for (the job lands within a few percent).
+        #[arg(long, default_value_t = 2_000_000, value_name = "N")]
+        triangles: u64,
+        /// Timed runs; the median is printed.
+        #[arg(long, default_value_t = 3, value_name = "R")]
+        runs: usize,
+    },
 }
 
 #[derive(Args, Debug)]
@@ -396,6 +406,7 @@ pub fn run() -> Result<()> {
         Some(Command::Displace(args)) => displace(&args),
         Some(Command::Derivative(args)) => derivative(&args),
         Some(Command::Bench(BenchCommand::Fidelity { output, quick })) => crate::bench::fidelity(&output, quick),
+        Some(Command::Bench(BenchCommand::Speed { triangles, runs })) => crate::bench::speed(triangles, runs),
         Some(Command::Check { mesh, json }) => check(&mesh, json),
         Some(Command::Render { mesh, output, wireframe, view }) => render(&mesh, &output, &view.view(wireframe)),
         Some(Command::Convert { input, output, uv_set, ascii }) => convert(&input, &output, uv_set, ascii),

@@ -203,7 +203,12 @@ fn bad_ply_and_gltf_files_fail_cleanly() {
     // Found by fuzzing: a POSITION accessor that does not exist used to
     // panic inside gltf-json's validation.
     let fuzzed = data("fuzz/gltf_missing_position_accessor.glb");
-    let cases = cases.into_iter().chain([(fuzzed, vec!["gltf_missing_position_accessor.glb", "does not exist"])]);
+    let float_indices = data("fuzz/gltf_float_indices.glb");
+    let cases = cases.into_iter().chain([
+        (fuzzed, vec!["gltf_missing_position_accessor.glb", "does not exist"]),
+        // And float indices reached an `unreachable!()` in gltf's reader.
+        (float_indices, vec!["gltf_float_indices.glb", "which indices cannot be"]),
+    ]);
     for (input, needles) in cases {
         let out = dir.path().join("out.glb");
         let run = relief(displace_args(&input, &data("gravel.png"), &out, &[]));

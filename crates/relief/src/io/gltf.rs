@@ -124,6 +124,16 @@ fn parse(bytes: &[u8]) -> std::result::Result<gltf::Gltf, String> {
             }
         }
     }
+    // Its sparse accessors' index readers reach `unreachable!()` on a
+    // non-integer index type.
+    for (a, accessor) in root.accessors.iter().enumerate() {
+        use json::accessor::ComponentType as C;
+        let Some(sparse) = &accessor.sparse else { continue };
+        if !matches!(sparse.indices.component_type, Valid(json::accessor::IndexComponentType(C::U8 | C::U16 | C::U32)))
+        {
+            return Err(format!("accessor {a}: sparse indices must be unsigned integers"));
+        }
+    }
     let document = gltf::Document::from_json(root).map_err(|e| e.to_string())?;
     Ok(gltf::Gltf { document, blob: raw.blob })
 }
@@ -164,9 +174,26 @@ impl Reader<'_> {
     }
 
     fn primitive(&mut self, primitive: &gltf::Primitive, world: Mat4) -> Result<(), String> {
+        use gltf::accessor::{DataType as D, Dimensions};
         use gltf::mesh::Mode;
+        use gltf::Semantic;
+        // gltf's readers assume each accessor has the type the spec says
+        // and reach `unreachable!()` otherwise (found by fuzzing): check
+        // every accessor this reads first.
+        let position = primitive.get(&Semantic::Positions).ok_or("it has no POSITION")?;
+        check_accessor(&position, "POSITION", &[D::F32], Dimensions::Vec3)?;
+        if let Some(normal) = primitive.get(&Semantic::Normals) {
+            check_accessor(&normal, "NORMAL", &[D::F32], Dimensions::Vec3)?;
+        }
+        if let Some(uv) = primitive.get(&Semantic::TexCoords(self.uv_set)) {
+            check_accessor(&uv, "TEXCOORD", &[D::F32, D::U8, D::U16], Dimensions::Vec2)?;
+        }
+        if let Some(indices) = primitive.indices() {
+            check_accessor(&indices, "indices", &[D::U8, D::U16, D::U32], Dimensions::Scalar)?;
+        }
         let reader = primitive.reader(|b| self.buffers.get(b.index()).map(|d| d.0.as_slice()));
-        let positions: Vec<Vec3> = reader.read_positions().ok_or("it has no POSITION")?.map(Vec3::from).collect();
+        let positions: Vec<Vec3> =
+            reader.read_positions().ok_or("its POSITION cannot be read")?.map(Vec3::from).collect();
         let indices: Vec<u32> = match reader.read_indices() {
             Some(i) => i.into_u32().collect(),
             None => (0..positions.len() as u32).collect(),
@@ -208,6 +235,24 @@ impl Reader<'_> {
         let (with, without): (Vec<&Part>, Vec<&Part>) = self.parts.iter().partition(|p| !p.uvs.is_empty());
         (merge(&with, default_material), merge(&without, default_material))
     }
+}
+
+/// Fails unless `accessor` has one of `types`, the dimensions `dims` and
+/// at least one element.
+fn check_accessor(
+    accessor: &gltf::Accessor,
+    what: &str,
+    types: &[gltf::accessor::DataType],
+    dims: gltf::accessor::Dimensions,
+) -> Result<(), String> {
+    let bad = |why: &str| Err(format!("accessor {} ({what}) {why}", accessor.index()));
+    if !types.contains(&accessor.data_type()) || accessor.dimensions() != dims {
+        return bad(&format!("is {:?} {:?}, which {what} cannot be", accessor.data_type(), accessor.dimensions()));
+    }
+    if accessor.count() == 0 {
+        return bad("is empty");
+    }
+    Ok(())
 }
 
 /// A triangle strip's triangles, every other one turned to keep the winding.
