@@ -201,14 +201,19 @@ impl<'a> Deviation<'a> {
             let Some((x0, x1)) = row_span(p, y) else {
                 continue;
             };
-            for i in (x0 - 0.5).ceil() as i64..=(x1 - 0.5).floor() as i64 {
+            // One wrap per row; along it the column index steps and wraps.
+            let row = self.map.row(j);
+            let first = (x0 - 0.5).ceil() as i64;
+            let mut column = self.map.wrap.index(first, self.map.width);
+            for i in first..=(x1 - 0.5).floor() as i64 {
                 let c = Vec2::new(i as f32 + 0.5, y);
                 let w = bary.weights(c);
                 let lerp = w[0] * h[0] + w[1] * h[1] + w[2] * h[2];
-                worst = worst.max((self.map.texel(i, j) - lerp).abs() * self.strength);
+                worst = worst.max((row[column] - lerp).abs() * self.strength);
                 if worst > stop {
                     return worst;
                 }
+                column = self.map.wrap.step(column, i + 1, self.map.width);
             }
         }
         worst

@@ -31,8 +31,28 @@ impl Wrap {
     #[inline]
     pub fn index(self, i: i64, n: usize) -> usize {
         match self {
+            // Most lookups of untiled UVs are inside the map: no division there.
+            Wrap::Repeat if (0..n as i64).contains(&i) => i as usize,
             Wrap::Repeat => i.rem_euclid(n as i64) as usize,
             Wrap::Clamp => i.clamp(0, n as i64 - 1) as usize,
+        }
+    }
+
+    /// The wrapped indices of `i` and `i + 1`, with one division at most.
+    #[inline]
+    pub fn pair(self, i: i64, n: usize) -> (usize, usize) {
+        let a = self.index(i, n);
+        (a, self.step(a, i + 1, n))
+    }
+
+    /// The wrapped index of `next`, knowing `current` is that of `next - 1`
+    /// (no division).
+    #[inline]
+    pub fn step(self, current: usize, next: i64, n: usize) -> usize {
+        match self {
+            Wrap::Repeat if current + 1 < n => current + 1,
+            Wrap::Repeat => 0,
+            Wrap::Clamp => self.index(next, n),
         }
     }
 }
@@ -107,6 +127,13 @@ impl HeightMap {
         Ok(map)
     }
 
+    /// Row `j` (wrapped) of the texels.
+    #[inline]
+    pub fn row(&self, j: i64) -> &[f32] {
+        let j = self.wrap.index(j, self.height);
+        &self.texels[j * self.width..(j + 1) * self.width]
+    }
+
     /// Height of texel `(i, j)`, wrapped.
     #[inline]
     pub fn texel(&self, i: i64, j: i64) -> f32 {
@@ -120,11 +147,13 @@ impl HeightMap {
         // f64: UVs far outside [0, 1] (tiling) keep their sub-texel position.
         let x = uv.x as f64 * self.width as f64 - 0.5;
         let y = uv.y as f64 * self.height as f64 - 0.5;
-        let (x0, y0) = (x.floor(), y.floor());
+        let (x0, y0) = (floor(x), floor(y));
         let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
-        let (i, j) = (x0 as i64, y0 as i64);
-        let bottom = self.texel(i, j) * (1.0 - fx) + self.texel(i + 1, j) * fx;
-        let top = self.texel(i, j + 1) * (1.0 - fx) + self.texel(i + 1, j + 1) * fx;
+        let (i0, i1) = self.wrap.pair(x0 as i64, self.width);
+        let (j0, j1) = self.wrap.pair(y0 as i64, self.height);
+        let (r0, r1) = (&self.texels[j0 * self.width..], &self.texels[j1 * self.width..]);
+        let bottom = r0[i0] * (1.0 - fx) + r0[i1] * fx;
+        let top = r1[i0] * (1.0 - fx) + r1[i1] * fx;
         bottom * (1.0 - fy) + top * fy
     }
 
@@ -157,6 +186,19 @@ impl HeightMap {
                 ))
             }
         }
+    }
+}
+
+/// `x.floor()` without the library call that baseline x86-64 (no SSE4.1
+/// rounding instruction) makes of it: sampling is the error test's inner
+/// loop. Exact for |x| < 2^63; the map's texel coordinates are far smaller.
+#[inline]
+fn floor(x: f64) -> f64 {
+    let t = x as i64 as f64;
+    if t > x {
+        t - 1.0
+    } else {
+        t
     }
 }
 
