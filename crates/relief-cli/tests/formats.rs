@@ -208,6 +208,11 @@ fn bad_ply_and_gltf_files_fail_cleanly() {
         (fuzzed, vec!["gltf_missing_position_accessor.glb", "does not exist"]),
         // And float indices reached an `unreachable!()` in gltf's reader.
         (float_indices, vec!["gltf_float_indices.glb", "which indices cannot be"]),
+        // And an image with no source unwrapped a None.
+        (
+            data("fuzz/gltf_image_without_source.glb"),
+            vec!["gltf_image_without_source.glb", "neither a buffer view nor a URI"],
+        ),
     ]);
     for (input, needles) in cases {
         let out = dir.path().join("out.glb");

@@ -134,6 +134,16 @@ fn parse(bytes: &[u8]) -> std::result::Result<gltf::Gltf, String> {
             return Err(format!("accessor {a}: sparse indices must be unsigned integers"));
         }
     }
+    // An image needs a mime type with a buffer view, else a URI: gltf's
+    // `Image::source` unwraps both (found by fuzzing).
+    for (i, image) in root.images.iter().enumerate() {
+        if image.buffer_view.is_some() && image.mime_type.is_none() {
+            return Err(format!("image {i} is in a buffer view but has no mimeType"));
+        }
+        if image.buffer_view.is_none() && image.uri.is_none() {
+            return Err(format!("image {i} has neither a buffer view nor a URI"));
+        }
+    }
     let document = gltf::Document::from_json(root).map_err(|e| e.to_string())?;
     Ok(gltf::Gltf { document, blob: raw.blob })
 }
