@@ -202,17 +202,22 @@ fn floor(x: f64) -> f64 {
     }
 }
 
-fn from_top_down(width: usize, height: usize, top_down: Vec<f32>, wrap: Wrap) -> Option<HeightMap> {
-    if width == 0 || top_down.len() != width * height {
+fn from_top_down(width: usize, height: usize, mut texels: Vec<f32>, wrap: Wrap) -> Option<HeightMap> {
+    if width == 0 || texels.len() != width * height {
         return None;
     }
-    let texels = top_down.chunks_exact(width).rev().flatten().copied().collect();
+    // Flipped in place: a copy would double the peak memory of a big map.
+    for j in 0..height / 2 {
+        let (top, bottom) = texels.split_at_mut((height - 1 - j) * width);
+        top[j * width..(j + 1) * width].swap_with_slice(&mut bottom[..width]);
+    }
     HeightMap::new(width, height, texels, wrap)
 }
 
 /// The most texels a map may have (16384 x 16384), and the most bytes an
 /// EXR may decode to: beyond them a file is refused, not allocated. (PNG,
-/// JPEG and TIFF go through `image`'s and `tiff`'s own decoder limits.)
+/// JPEG and TIFF also go through `image`'s and `tiff`'s own decoder
+/// limits, 512 MB per allocation.)
 pub const MAX_TEXELS: usize = 1 << 28;
 const MAX_DECODED_BYTES: usize = 4 << 30;
 
@@ -231,6 +236,12 @@ fn decode_image_bytes(bytes: Vec<u8>, count: usize) -> std::result::Result<Decod
     // file that is no image says so.
     let format = image::guess_format(&bytes)
         .map_err(|_| "not an image in a format Relief reads (PNG, JPEG, TIFF, EXR)".to_string())?;
+    let (w, h) = image::ImageReader::with_format(std::io::Cursor::new(&bytes), format)
+        .into_dimensions()
+        .map_err(|e| format!("cannot decode the image: {e}"))?;
+    if w as u64 * h as u64 > MAX_TEXELS as u64 {
+        return Err(format!("the image claims {w}x{h} pixels, more than Relief decodes ({MAX_TEXELS} texels)"));
+    }
     let reader = image::ImageReader::with_format(std::io::Cursor::new(bytes), format);
     let image = reader.decode().map_err(|e| format!("cannot decode the image: {e}"))?;
     let (w, h) = (image.width() as usize, image.height() as usize);

@@ -191,15 +191,15 @@ impl Reader<'_> {
         // and reach `unreachable!()` otherwise (found by fuzzing): check
         // every accessor this reads first.
         let position = primitive.get(&Semantic::Positions).ok_or("it has no POSITION")?;
-        check_accessor(&position, "POSITION", &[D::F32], Dimensions::Vec3)?;
+        check_accessor(&position, "POSITION", &[D::F32], Dimensions::Vec3, self.buffers)?;
         if let Some(normal) = primitive.get(&Semantic::Normals) {
-            check_accessor(&normal, "NORMAL", &[D::F32], Dimensions::Vec3)?;
+            check_accessor(&normal, "NORMAL", &[D::F32], Dimensions::Vec3, self.buffers)?;
         }
         if let Some(uv) = primitive.get(&Semantic::TexCoords(self.uv_set)) {
-            check_accessor(&uv, "TEXCOORD", &[D::F32, D::U8, D::U16], Dimensions::Vec2)?;
+            check_accessor(&uv, "TEXCOORD", &[D::F32, D::U8, D::U16], Dimensions::Vec2, self.buffers)?;
         }
         if let Some(indices) = primitive.indices() {
-            check_accessor(&indices, "indices", &[D::U8, D::U16, D::U32], Dimensions::Scalar)?;
+            check_accessor(&indices, "indices", &[D::U8, D::U16, D::U32], Dimensions::Scalar, self.buffers)?;
         }
         let reader = primitive.reader(|b| self.buffers.get(b.index()).map(|d| d.0.as_slice()));
         let positions: Vec<Vec3> =
@@ -247,13 +247,15 @@ impl Reader<'_> {
     }
 }
 
-/// Fails unless `accessor` has one of `types`, the dimensions `dims` and
-/// at least one element.
+/// Fails unless `accessor` has one of `types`, the dimensions `dims`, at
+/// least one element, no sparse storage, and a layout that stays inside its
+/// buffer view and the buffer (gltf's readers assert on short slices).
 fn check_accessor(
     accessor: &gltf::Accessor,
     what: &str,
     types: &[gltf::accessor::DataType],
     dims: gltf::accessor::Dimensions,
+    buffers: &[gltf::buffer::Data],
 ) -> Result<(), String> {
     let bad = |why: &str| Err(format!("accessor {} ({what}) {why}", accessor.index()));
     if !types.contains(&accessor.data_type()) || accessor.dimensions() != dims {
@@ -261,6 +263,19 @@ fn check_accessor(
     }
     if accessor.count() == 0 {
         return bad("is empty");
+    }
+    if accessor.sparse().is_some() {
+        return bad("is sparse, which Relief does not read");
+    }
+    let Some(view) = accessor.view() else {
+        return bad("has no buffer view");
+    };
+    let size = accessor.size();
+    let stride = view.stride().unwrap_or(size);
+    let data = buffers.get(view.buffer().index()).map_or(0, |d| d.0.len());
+    let end = (stride as u128) * (accessor.count() as u128 - 1) + size as u128 + accessor.offset() as u128;
+    if stride < size || end > view.length() as u128 || view.offset() as u128 + view.length() as u128 > data as u128 {
+        return bad("reaches past its buffer view or buffer");
     }
     Ok(())
 }
