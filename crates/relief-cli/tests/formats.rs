@@ -213,6 +213,8 @@ fn bad_ply_and_gltf_files_fail_cleanly() {
             data("fuzz/gltf_image_without_source.glb"),
             vec!["gltf_image_without_source.glb", "neither a buffer view nor a URI"],
         ),
+        // And an accessor overrunning its view tripped an assertion in gltf's reader.
+        (data("fuzz/gltf_short_stride.glb"), vec!["gltf_short_stride.glb", "reaches past its buffer view"]),
     ]);
     for (input, needles) in cases {
         let out = dir.path().join("out.glb");
