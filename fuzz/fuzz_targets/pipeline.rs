@@ -38,7 +38,7 @@ fuzz_target!(|input: Input| {
     let side = (input.texels.len() as f64).sqrt() as usize;
     let texels = input.texels[..side * side].iter().map(|&t| t as f32 / 255.0).collect();
     let map = relief::HeightMap::new(side, side, texels, relief::Wrap::Repeat).unwrap();
-    let mesh = relief::Mesh { positions, uvs, normals: vec![], triangles, smoothing: None };
+    let mesh = relief::Mesh { positions, uvs, normals: vec![], triangles, smoothing: None, material: None };
     let options = Options {
         strength: 0.1,
         refine: [Refine::Error, Refine::Derivative, Refine::Uniform][input.mode as usize % 3],
