@@ -4,8 +4,8 @@ map to ~1.5M triangles (subdivision level 5), written as binary PLY.
 
     .venv-bpy/bin/python scripts/peer_compare.py [RUNS]
 
-Relief gets the triangle count Blender makes (--budget), so the outputs
-match within 1%. Prints medians and ratios: in-process (Blender's modifier
+Relief runs twice: in its default error mode at a tolerance found to give
+Blender's triangle count within 5%, and with --budget set to that count. Prints medians and ratios: in-process (Blender's modifier
 evaluation against Relief's pipeline stages, from --report) and whole
 process (start to the written file). Run by scripts/peer_blender.sh.
 """
@@ -40,10 +40,10 @@ def blender():
     return result
 
 
-def relief_run(triangles, threads=None):
+def relief_run(flags, threads=None):
     args = [relief] + (["--threads", str(threads)] if threads else [])
-    args += ["displace", mesh, "--map", height, "--strength", strength, "--budget", str(triangles),
-             "-o", f"{out}/relief.ply", "--report", f"{out}/report.json", "-q"]
+    args += ["displace", mesh, "--map", height, "--strength", strength] + flags
+    args += ["-o", f"{out}/relief.ply", "--report", f"{out}/report.json", "-q"]
     t0 = time.perf_counter()
     subprocess.run(args, check=True)
     seconds = time.perf_counter() - t0
@@ -55,20 +55,38 @@ def relief_run(triangles, threads=None):
 
 first = blender()
 target = first["triangles"]
-b_eval, b_proc, r_pipe, r_proc = [], [], [], []
+# The error mode's tolerance for Blender's count: the count goes about as
+# 1 / tolerance, so a few corrections land within 5%.
+tolerance = 1e-4
+for _ in range(12):
+    got = relief_run(["--tolerance", f"{tolerance:.6g}"])["triangles"]
+    if abs(got - target) <= 0.05 * target:
+        break
+    tolerance *= got / target
+modes = {"error": ["--tolerance", f"{tolerance:.6g}"], "budget": ["--budget", str(target)]}
+b_eval, b_proc = [], []
+r_pipe = {m: [] for m in modes}
+r_proc = {m: [] for m in modes}
+r_tris = {}
 for _ in range(runs):
     b = blender()
     b_eval.append(statistics.median(b["evaluate_seconds"]))
     b_proc.append(b["process_seconds"])
-    r = relief_run(target)
-    r_pipe.append(r["pipeline_seconds"])
-    r_proc.append(r["process_seconds"])
+    for m, flags in modes.items():
+        r = relief_run(flags)
+        r_pipe[m].append(r["pipeline_seconds"])
+        r_proc[m].append(r["process_seconds"])
+        r_tris[m] = r["triangles"]
 med = statistics.median
-print(f"date: {time.strftime('%Y-%m-%d')}, machine: {os.cpu_count()} cores, {platform.processor() or platform.machine()}, "
-      f"Blender {json.loads(subprocess.run([python, '-c', 'import bpy, json; print(json.dumps(bpy.app.version_string))'], capture_output=True, text=True).stdout)}")
-print(f"job: Suzanne 968 triangles + 16-bit DEM map, strength {strength}; Blender level {level} -> {target} triangles, "
-      f"Relief --budget {target} -> {r['triangles']} triangles ({100 * r['triangles'] / target:.2f}%)")
-print(f"in-process: Blender modifiers {med(b_eval):.3f} s ({target / med(b_eval) / 1e6:.2f} M tris/s), "
-      f"Relief pipeline {med(r_pipe):.3f} s ({r['triangles'] / med(r_pipe) / 1e6:.2f} M tris/s): {med(b_eval) / med(r_pipe):.2f}x")
-print(f"whole process (to binary PLY): Blender {med(b_proc):.3f} s, Relief {med(r_proc):.3f} s: {med(b_proc) / med(r_proc):.2f}x")
+version = subprocess.run([python, "-c", "import bpy; print(bpy.app.version_string)"], capture_output=True, text=True)
+print(f"date: {time.strftime('%Y-%m-%d')}, machine: {os.cpu_count()} cores ({platform.machine()}), Blender {version.stdout.strip()}")
+print(f"job: Suzanne (968 triangles) + 16-bit DEM map, strength {strength}, Blender Subdivision Surface level {level} + Displace "
+      f"-> {target} triangles")
+print(f"Blender: modifiers {med(b_eval):.3f} s in process ({target / med(b_eval) / 1e6:.2f} M tris/s), "
+      f"whole process to binary PLY {med(b_proc):.3f} s")
+for m, flags in modes.items():
+    n = r_tris[m]
+    print(f"Relief {' '.join(flags)} -> {n} triangles ({100 * n / target:.1f}%): pipeline {med(r_pipe[m]):.3f} s "
+          f"({n / med(r_pipe[m]) / 1e6:.2f} M tris/s, {med(b_eval) / med(r_pipe[m]):.2f}x Blender's modifiers), "
+          f"whole process {med(r_proc[m]):.3f} s ({med(b_proc) / med(r_proc[m]):.2f}x Blender's)")
 print(f"(medians of {runs} runs, interleaved)")

@@ -79,16 +79,43 @@ pub fn refine(
         }
         Ok(trees)
     };
-    let (mut lo, mut hi) = (0usize, splits.len());
-    while lo < hi {
-        let mid = (lo + hi).div_ceil(2);
-        if subdivide::count_triangles(edges, &build(mid)?) <= target {
-            lo = mid;
-        } else {
-            hi = mid - 1;
-        }
+    let count = |k: usize| -> Result<(u64, Vec<Tree>)> {
+        let trees = build(k)?;
+        Ok((subdivide::count_triangles(edges, &trees), trees))
+    };
+    // The longest prefix whose count fits: bracketed between `lo` (fits)
+    // and `hi` (does not), narrowed by interpolation — the count grows
+    // almost linearly with the prefix — with a bisection whenever an
+    // interpolation step fails to halve the bracket, so it takes a few
+    // builds where a plain binary search takes ~20, and finds the same k.
+    let (all, trees) = count(splits.len())?;
+    if all <= target {
+        return Ok((trees, left(splits.len())));
     }
-    Ok((build(lo)?, left(lo)))
+    let (mut lo, mut hi) = (0usize, splits.len());
+    let (mut count_lo, mut count_hi) = (count(0)?.0, all);
+    let mut best = None;
+    let mut bisect = false;
+    while hi - lo > 1 {
+        let guess = match bisect || count_hi <= count_lo || target < count_lo {
+            true => lo + (hi - lo) / 2,
+            false => lo + ((target - count_lo) as u128 * (hi - lo) as u128 / (count_hi - count_lo) as u128) as usize,
+        };
+        let guess = guess.clamp(lo + 1, hi - 1);
+        let (c, trees) = count(guess)?;
+        let before = hi - lo;
+        if c <= target {
+            (lo, count_lo, best) = (guess, c, Some(trees));
+        } else {
+            (hi, count_hi) = (guess, c);
+        }
+        bisect = !bisect && (hi - lo) * 2 > before;
+    }
+    let trees = match best {
+        Some(trees) => trees,
+        None => build(lo)?,
+    };
+    Ok((trees, left(lo)))
 }
 
 /// Each base triangle's root node, in texel space.
@@ -129,7 +156,13 @@ fn split_sequence(test: &ErrorTest, roots: &[Node], target: u64) -> (Vec<(u32, [
         leaves += 3;
         let (children, _) = node.children();
         let t = entry.triangle as usize;
-        let child_errors: Vec<f32> = children.par_iter().map(|c| test.estimate(t, c, false)).collect();
+        // In parallel only while the nodes are big (their scans long):
+        // below that the threads' overhead outweighs the work.
+        let estimate = |c: &Node| test.estimate(t, c, false);
+        let child_errors: Vec<f32> = match node.level < 4 {
+            true => children.par_iter().map(estimate).collect(),
+            false => children.iter().map(estimate).collect(),
+        };
         for (c, e) in children.iter().zip(child_errors) {
             push(&mut heap, entry.triangle, c, e);
         }
