@@ -225,7 +225,7 @@ fn an_exr_claiming_a_huge_size_is_refused_not_allocated() {
 #[test]
 fn an_image_claiming_a_huge_size_is_refused_not_allocated() {
     // A valid PNG header for 100000 x 100000 pixels and no data: the
-    // decoder's limits refuse it before allocating 10 GB.
+    // texel limit refuses it before any decoder allocates 10 GB.
     let dir = tempfile::tempdir().unwrap();
     let bomb = dir.path().join("bomb.png");
     let mut png = vec![0x89, b'P', b'N', b'G', 0x0d, 0x0a, 0x1a, 0x0a];
@@ -248,7 +248,7 @@ fn an_image_claiming_a_huge_size_is_refused_not_allocated() {
     png.extend_from_slice(&crc32(b"IEND").to_be_bytes());
     std::fs::write(&bomb, &png).unwrap();
     let started = std::time::Instant::now();
-    fails(&plane().0, &bomb, &[], &["bomb.png", "cannot decode", "limit"]);
+    fails(&plane().0, &bomb, &[], &["bomb.png", "claims 100000x100000 pixels", "more than Relief decodes"]);
     assert!(started.elapsed().as_secs() < 10);
 }
 
