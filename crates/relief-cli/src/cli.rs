@@ -560,10 +560,7 @@ impl Maps {
     }
 
     fn size(&self) -> (usize, usize) {
-        let map = match self {
-            Maps::Height(map) => map,
-            Maps::Vector(v) => &v.channels[0],
-        };
+        let map = self.field().primary();
         (map.width, map.height)
     }
 }
@@ -663,7 +660,7 @@ fn render(mesh: &Path, output: &Path, view: &relief::render::View) -> Result<()>
     check_output(output, &[mesh])?;
     let mesh = with_normals(read_mesh(mesh)?);
     let image = relief::render::render(&mesh, view, &relief::render::Camera::fitting(&mesh, view));
-    save_png(output, &image)
+    save_png(output, image)
 }
 
 /// `--preview DIR`: the input and the output from one camera, shaded and
@@ -678,10 +675,10 @@ fn preview(dir: &Path, before: &relief::Mesh, after: &relief::Mesh, levels: &[u8
         ("after", after, plain),
         ("after_wireframe", after, wired),
     ] {
-        save_png(&dir.join(format!("{name}.png")), &relief::render::render(mesh, &view, &camera))?;
+        save_png(&dir.join(format!("{name}.png")), relief::render::render(mesh, &view, &camera))?;
     }
     let side = view.size.0.min(view.size.1);
-    save_png(&dir.join("levels.png"), &relief::render::level_image(after, levels, side))
+    save_png(&dir.join("levels.png"), relief::render::level_image(after, levels, side))
 }
 
 /// A mesh to draw: corners without normals get smooth ones (smoothing
@@ -692,11 +689,8 @@ fn with_normals(mut mesh: relief::Mesh) -> relief::Mesh {
 }
 
 /// Saves a PNG atomically.
-fn save_png(path: &Path, image: &image::RgbImage) -> Result<()> {
-    let mut bytes = Vec::new();
-    image.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)?;
-    relief::io::write_atomically(path, |w| std::io::Write::write_all(w, &bytes))?;
-    Ok(())
+fn save_png(path: &Path, image: image::RgbImage) -> Result<()> {
+    Ok(relief::io::write_image(path, &image.into(), image::ImageFormat::Png)?)
 }
 
 /// `relief convert`: read one format, write another.

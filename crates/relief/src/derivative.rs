@@ -65,10 +65,6 @@ impl DerivativeMap {
     /// scaled so that white is [`DerivativeMap::max`]. Top row first.
     pub fn save(&self, path: &Path) -> Result<()> {
         let rows = self.values.chunks_exact(self.width).rev();
-        let fail = |e: image::ImageError| Error::Image {
-            path: path.to_path_buf(),
-            message: format!("cannot encode the image: {e}"),
-        };
         let (w, h) = (self.width as u32, self.height as u32);
         let ext = crate::io::extension(path);
         let image: image::DynamicImage = if ext == "exr" {
@@ -83,17 +79,7 @@ impl DerivativeMap {
             path: path.to_path_buf(),
             message: "unknown image extension (use .png, .tif or .exr)".into(),
         })?;
-        crate::io::write_atomically(path, |w| {
-            let mut buffer = std::io::Cursor::new(Vec::new());
-            image.write_to(&mut buffer, format).map_err(std::io::Error::other)?;
-            std::io::Write::write_all(w, buffer.get_ref())
-        })
-        .map_err(|e| match e {
-            Error::Io { source, .. } if source.get_ref().is_some_and(|s| s.is::<image::ImageError>()) => {
-                fail(image::ImageError::IoError(source))
-            }
-            other => other,
-        })
+        crate::io::write_image(path, &image, format)
     }
 }
 

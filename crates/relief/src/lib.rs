@@ -277,7 +277,7 @@ pub enum Field<'a> {
 
 impl<'a> Field<'a> {
     /// The map that places the texels (the first channel of a vector map).
-    fn primary(&self) -> &'a HeightMap {
+    pub fn primary(&self) -> &'a HeightMap {
         match self {
             Field::Height(map) => map,
             Field::Vector(v) => &v.channels[0],

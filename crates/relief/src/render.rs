@@ -15,6 +15,8 @@
 //! the thread count (bands of rows are drawn independently, triangles in
 //! mesh order, the nearer of equal depths kept by order).
 
+use std::ops::RangeInclusive;
+
 use glam::{Mat4, Vec2, Vec3};
 use image::RgbImage;
 use rayon::prelude::*;
@@ -173,24 +175,15 @@ fn draw_band(
         }
         let lengths =
             [(p[2] - p[1]).truncate().length(), (p[0] - p[2]).truncate().length(), (p[1] - p[0]).truncate().length()];
-        let xs = [p[0].x, p[1].x, p[2].x];
-        let ys = [p[0].y, p[1].y, p[2].y];
-        let bx0 = xs.iter().fold(f32::INFINITY, |a, &b| a.min(b)).floor().max(0.0) as u32;
-        let bx1 = (xs.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b)).ceil() as i64).min(w as i64 - 1);
-        let by0 = ys.iter().fold(f32::INFINITY, |a, &b| a.min(b)).floor().max(y0 as f32) as u32;
-        let by1 = (ys.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b)).ceil() as i64).min(y1 as i64 - 1);
-        if bx1 < 0 || by1 < by0 as i64 {
+        let Some((columns, rows)) = pixel_box(&p, w, y0..y1) else {
             continue;
-        }
+        };
         let view_dir = (camera.eye - (world[0] + world[1] + world[2]) / 3.0).normalize_or_zero();
-        for y in by0..=by1 as u32 {
-            for x in bx0..=bx1 as u32 {
-                let q = Vec3::new(x as f32 + 0.5, y as f32 + 0.5, 0.0);
-                let e = [edge(p[1], p[2], q), edge(p[2], p[0], q), edge(p[0], p[1], q)];
-                let inside = if area > 0.0 { e.iter().all(|&v| v >= 0.0) } else { e.iter().all(|&v| v <= 0.0) };
-                if !inside {
+        for y in rows {
+            for x in columns.clone() {
+                let Some(e) = cover(&p, area, x, y) else {
                     continue;
-                }
+                };
                 let b = e.map(|v| v / area);
                 let z = b[0] * p[0].z + b[1] * p[1].z + b[2] * p[2].z;
                 let k = (y - y0) as usize * w as usize + x as usize;
@@ -211,6 +204,29 @@ fn draw_band(
         }
     }
     colour
+}
+
+/// The columns (of `0..width`) and rows (of `rows`) whose pixel centres
+/// the screen triangle `p` may cover; `None` when it misses them all.
+fn pixel_box(
+    p: &[Vec3; 3],
+    width: u32,
+    rows: std::ops::Range<u32>,
+) -> Option<(RangeInclusive<u32>, RangeInclusive<u32>)> {
+    let lo = p[0].min(p[1]).min(p[2]);
+    let hi = p[0].max(p[1]).max(p[2]);
+    let (x0, x1) = (lo.x.floor().max(0.0) as i64, (hi.x.ceil() as i64).min(width as i64 - 1));
+    let (y0, y1) = (lo.y.floor().max(rows.start as f32) as i64, (hi.y.ceil() as i64).min(rows.end as i64 - 1));
+    (x0 <= x1 && y0 <= y1).then_some((x0 as u32..=x1 as u32, y0 as u32..=y1 as u32))
+}
+
+/// The edge functions at pixel `(x, y)`'s centre when it is inside `p`
+/// (of signed doubled area `area`, either winding).
+fn cover(p: &[Vec3; 3], area: f32, x: u32, y: u32) -> Option<[f32; 3]> {
+    let q = Vec3::new(x as f32 + 0.5, y as f32 + 0.5, 0.0);
+    let e = [edge(p[1], p[2], q), edge(p[2], p[0], q), edge(p[0], p[1], q)];
+    let inside = if area >= 0.0 { e.iter().all(|&v| v >= 0.0) } else { e.iter().all(|&v| v <= 0.0) };
+    inside.then_some(e)
 }
 
 /// Twice the signed area of `(a, b, c)` in screen space.
@@ -273,18 +289,13 @@ fn ramp(x: f32) -> image::Rgb<u8> {
 /// Fills a screen-space triangle (pixel centres inside), no depth.
 fn fill(image: &mut RgbImage, p: [Vec3; 3], colour: image::Rgb<u8>) {
     let area = edge(p[0], p[1], p[2]);
-    let (w, h) = (image.width() as i64, image.height() as i64);
-    let x0 = p.iter().fold(f32::INFINITY, |a, q| a.min(q.x)).floor().max(0.0) as i64;
-    let x1 = (p.iter().fold(f32::NEG_INFINITY, |a, q| a.max(q.x)).ceil() as i64).min(w - 1);
-    let y0 = p.iter().fold(f32::INFINITY, |a, q| a.min(q.y)).floor().max(0.0) as i64;
-    let y1 = (p.iter().fold(f32::NEG_INFINITY, |a, q| a.max(q.y)).ceil() as i64).min(h - 1);
-    for y in y0..=y1 {
-        for x in x0..=x1 {
-            let q = Vec3::new(x as f32 + 0.5, y as f32 + 0.5, 0.0);
-            let e = [edge(p[1], p[2], q), edge(p[2], p[0], q), edge(p[0], p[1], q)];
-            let inside = if area >= 0.0 { e.iter().all(|&v| v >= 0.0) } else { e.iter().all(|&v| v <= 0.0) };
-            if inside {
-                image.put_pixel(x as u32, y as u32, colour);
+    let Some((columns, rows)) = pixel_box(&p, image.width(), 0..image.height()) else {
+        return;
+    };
+    for y in rows {
+        for x in columns.clone() {
+            if cover(&p, area, x, y).is_some() {
+                image.put_pixel(x, y, colour);
             }
         }
     }

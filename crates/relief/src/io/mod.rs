@@ -207,6 +207,16 @@ pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<File>) -> 
     result.map_err(|e| Error::io(path, e))
 }
 
+/// Encodes `image` as `format` and writes it atomically (derivative maps,
+/// pictures).
+pub fn write_image(path: &Path, image: &image::DynamicImage, format: image::ImageFormat) -> Result<()> {
+    let mut bytes = std::io::Cursor::new(Vec::new());
+    image
+        .write_to(&mut bytes, format)
+        .map_err(|e| Error::Image { path: path.to_path_buf(), message: format!("cannot encode the image: {e}") })?;
+    write_atomically(path, |w| w.write_all(bytes.get_ref()))
+}
+
 /// `dir/.name.relief-tmp.PID`: hidden, in the same folder so that the rename
 /// stays on one file system.
 fn temporary_name(path: &Path) -> PathBuf {
