@@ -322,7 +322,9 @@ fn merge(parts: &[&Part], default_material: u32) -> Mesh {
 
 /// The input's materials, textures, samplers and image bytes.
 fn materials(gltf: &gltf::Gltf, buffers: &[gltf::buffer::Data], base: Option<&Path>) -> Result<Materials, String> {
-    let root = gltf.document.clone().into_json();
+    // Only the arrays kept are copied, not the whole document (its
+    // accessors and meshes can be large).
+    let root = gltf.document.as_json();
     let keep = |list: &[String]| list.iter().filter(|e| !GEOMETRY_EXTENSIONS.contains(&e.as_str())).cloned().collect();
     let mut images = Vec::new();
     for image in gltf.document.images() {
@@ -341,9 +343,9 @@ fn materials(gltf: &gltf::Gltf, buffers: &[gltf::buffer::Data], base: Option<&Pa
         images.push(Image { name: image.name().map(str::to_string), mime_type: mime, bytes });
     }
     Ok(Materials {
-        materials: root.materials,
-        textures: root.textures,
-        samplers: root.samplers,
+        materials: root.materials.clone(),
+        textures: root.textures.clone(),
+        samplers: root.samplers.clone(),
         images,
         extensions_used: keep(&root.extensions_used),
         extensions_required: keep(&root.extensions_required),
