@@ -29,6 +29,7 @@ use crate::deviation::Deviation;
 use crate::error::{Error, Result};
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
+use crate::repair;
 
 /// The refinement of one base triangle.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -194,6 +195,35 @@ impl ErrorTest<'_> {
         worst
     }
 
+    /// The error mode's decision for a node, and the estimate of what it
+    /// leaves (the node's, or the worse half's): a node within the
+    /// tolerance stays whole; one that is not, but whose two halves along
+    /// some side are, is bisected there (two triangles and one cut in the
+    /// neighbour instead of four and up to three cuts); otherwise it splits
+    /// in four. Sides are tried longest first, for the better-shaped halves.
+    pub fn decide(&self, t: usize, node: &Node) -> (Split, f32) {
+        let can_split = node.level < self.max_level;
+        let e = self.estimate(t, node, can_split);
+        if !can_split || e <= self.tolerance {
+            return (Split::Keep, e);
+        }
+        let length = |s: usize| (node.uv[(s + 1) % 3] - node.uv[s]).length_squared();
+        let mut sides = [0, 1, 2];
+        sides.sort_by(|&a, &b| length(b).total_cmp(&length(a)));
+        let singles = sides.map(|s| std::array::from_fn(|k| k == s));
+        let pairs = sides.map(|s| std::array::from_fn(|k| k != s));
+        let mut pieces = Vec::with_capacity(3);
+        for cut in singles.into_iter().chain(pairs) {
+            pieces.clear();
+            node.cut(cut, &mut pieces);
+            let worst = pieces.iter().map(|p| self.estimate(t, p, true)).fold(0.0f32, f32::max);
+            if worst <= self.tolerance {
+                return (Split::Cut(cut), worst);
+            }
+        }
+        (Split::Four, e)
+    }
+
     /// One channel's estimate.
     fn channel_estimate(&self, deviation: &Deviation, t: usize, node: &Node, stop: bool) -> f32 {
         let shrink = 4f32.powi(node.level as i32);
@@ -246,6 +276,33 @@ impl Node {
         ];
         (children, m)
     }
+
+    /// The triangles the repair draws for this node with the midpoints of
+    /// the flagged sides as vertices (see [`repair::triangulate_balanced`]),
+    /// appended to `out`. They keep the node's level: each keeps one of its
+    /// sides whole or nearly.
+    pub fn cut(&self, sides: [bool; 3], out: &mut Vec<Node>) {
+        let (k, p) = (self.keys, self.uv);
+        let mut points: [(Key, Vec2); 6] = std::array::from_fn(|i| (k[i % 3], p[i % 3]));
+        let mut chains: [[Key; 3]; 3] = [[0; 3]; 3];
+        let mut lengths = [2; 3];
+        for s in 0..3 {
+            let (a, b) = (s, (s + 1) % 3);
+            chains[s][0] = k[a];
+            if sides[s] {
+                let m = lattice::midpoint(k[a], k[b]).expect("levels stay above the lattice's resolution");
+                points[3 + s] = (m, (p[a] + p[b]) * 0.5);
+                chains[s][1] = m;
+                lengths[s] = 3;
+            }
+            chains[s][lengths[s] - 1] = k[b];
+        }
+        let uv = |key: Key| points.iter().find(|q| q.0 == key).map_or(Vec2::ZERO, |q| q.1);
+        let mut triangles = Vec::with_capacity(4);
+        let chain = |s: usize| &chains[s][..lengths[s]];
+        repair::triangulate_balanced([chain(0), chain(1), chain(2)], |key| uv(key).extend(0.0), &mut triangles);
+        out.extend(triangles.into_iter().map(|keys: [Key; 3]| Node { keys, uv: keys.map(uv), level: self.level }));
+    }
 }
 
 /// Refines every base triangle of `mesh` by `criterion` (in parallel;
@@ -285,11 +342,9 @@ pub fn refine_with(
                 Criterion::Uniform { max_level, .. } => build_tree(uv, &budget, |node| node.level < *max_level),
                 Criterion::Error(test) => {
                     let mut worst = 0.0f32;
-                    let mut tree = build_tree(uv, &budget, |node| {
-                        let can_split = node.level < test.max_level;
-                        let e = test.estimate(t, node, can_split);
-                        let split = can_split && e > test.tolerance;
-                        if !split {
+                    let mut tree = build_tree_with(uv, &budget, |node| {
+                        let (split, e) = test.decide(t, node);
+                        if split != Split::Four {
                             worst = worst.max(e);
                         }
                         split
@@ -306,12 +361,38 @@ pub fn refine_with(
 /// Builds one base triangle's quadtree, depth first, splitting the nodes
 /// `split` says to.
 pub fn build_tree(uv: [Vec2; 3], budget: &Budget, mut split: impl FnMut(&Node) -> bool) -> Result<Tree> {
+    build_tree_with(uv, budget, |n| if split(n) { Split::Four } else { Split::Keep })
+}
+
+/// What becomes of a node.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Split {
+    /// A leaf, drawn whole (unless neighbours cut it).
+    Keep,
+    /// A leaf with the midpoints of the flagged sides (one or two) as
+    /// vertices: drawn as the repair's red-green pattern for them, and the
+    /// neighbours across those sides are cut there too.
+    Cut([bool; 3]),
+    /// Four children.
+    Four,
+}
+
+/// [`build_tree`] with bisected leaves.
+pub fn build_tree_with(uv: [Vec2; 3], budget: &Budget, mut split: impl FnMut(&Node) -> Split) -> Result<Tree> {
     let mut tree = Tree::default();
     let mut seen: FxHashSet<Key> = FxHashSet::default();
     let mut stack = vec![Node::root(uv)];
     let mut pending = 0u64;
     while let Some(node) = stack.pop() {
-        if !split(&node) {
+        let decision = split(&node);
+        if decision != Split::Four {
+            if let Split::Cut(sides) = decision {
+                for side in (0..3).filter(|&s| sides[s]) {
+                    let (a, b) = (node.keys[side], node.keys[(side + 1) % 3]);
+                    let m = lattice::midpoint(a, b).expect("levels stay above the lattice's resolution");
+                    tree.register(&mut seen, m, a, b);
+                }
+            }
             tree.leaves.push(node.keys);
             pending += 1;
             if pending == 4096 {
@@ -336,7 +417,7 @@ impl Tree {
     }
 
     /// Records the new vertex `m` splitting edge `a`-`b`.
-    fn register(&mut self, seen: &mut FxHashSet<Key>, m: Key, a: Key, b: Key) {
+    pub(crate) fn register(&mut self, seen: &mut FxHashSet<Key>, m: Key, a: Key, b: Key) {
         match lattice::side_of(m) {
             Some((side, t)) => self.side_points[side].push(t),
             None if seen.insert(m) => self.interior.push([m, a, b]),

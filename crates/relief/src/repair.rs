@@ -35,12 +35,14 @@ pub enum Repair {
     Seed,
 }
 
-/// Triangulates a leaf of a balanced refinement (each side holds at most
-/// its midpoint); `position` places a key, to choose diagonals by their
-/// smallest angle. Falls back to the seed's rule for longer sides.
+/// Triangulates a leaf of a balanced refinement; `position` places a key,
+/// to choose diagonals by their smallest angle. Sides holding at most their
+/// midpoint use the red-green patterns; longer sides (where balancing let a
+/// finer neighbour be, its angles being good enough) the triangulation with
+/// the widest smallest angle.
 pub fn triangulate_balanced(sides: [&[Key]; 3], position: impl Fn(Key) -> Vec3, out: &mut Vec<[Key; 3]>) {
     if sides.iter().any(|s| s.len() > 3) {
-        return triangulate(sides, out);
+        return triangulate_widest(sides, position, out);
     }
     let c = [sides[0][0], sides[1][0], sides[2][0]];
     let m: [Option<Key>; 3] = sides.map(|s| (s.len() == 3).then(|| s[1]));
@@ -65,6 +67,49 @@ pub fn triangulate_balanced(sides: [&[Key]; 3], position: impl Fn(Key) -> Vec3, 
         _ => {
             let [m0, m1, m2] = m.map(Option::unwrap);
             out.extend([[c[0], m0, m2], [m0, c[1], m1], [m2, m1, c[2]], [m0, m1, m2]]);
+        }
+    }
+}
+
+/// Polygons up to this many vertices get the widest triangulation; beyond
+/// it (a leaf beside a far finer neighbour, which balancing splits anyway)
+/// the seed's rule, as the search grows with the cube of the count.
+const WIDEST_MAX: usize = 16;
+
+/// The triangulation of the leaf's boundary polygon whose smallest angle is
+/// largest: dynamic programming over the polygon's chords (the polygon is
+/// convex with collinear runs, so every chord splits it in two). Triangles
+/// on three collinear vertices have angle 0 and lose to any real choice;
+/// ties keep the first, so the result is deterministic.
+fn triangulate_widest(sides: [&[Key]; 3], position: impl Fn(Key) -> Vec3, out: &mut Vec<[Key; 3]>) {
+    let v: Vec<Key> = sides.iter().flat_map(|s| s[..s.len() - 1].iter().copied()).collect();
+    let n = v.len();
+    if n > WIDEST_MAX {
+        return triangulate(sides, out);
+    }
+    let p: Vec<Vec3> = v.iter().map(|&k| position(k)).collect();
+    // best[i][j]: widest smallest angle over v[i..=j] closed by chord i-j;
+    // apex[i][j]: the vertex its triangle on that chord uses.
+    let mut best = [[f32::INFINITY; WIDEST_MAX]; WIDEST_MAX];
+    let mut apex = [[0usize; WIDEST_MAX]; WIDEST_MAX];
+    for span in 2..n {
+        for i in 0..n - span {
+            let j = i + span;
+            best[i][j] = f32::NEG_INFINITY;
+            for k in i + 1..j {
+                let score = best[i][k].min(best[k][j]).min(min_angle([p[i], p[k], p[j]]));
+                if score > best[i][j] {
+                    (best[i][j], apex[i][j]) = (score, k);
+                }
+            }
+        }
+    }
+    let mut stack = vec![(0, n - 1)];
+    while let Some((i, j)) = stack.pop() {
+        if j - i >= 2 {
+            let k = apex[i][j];
+            out.push([v[i], v[k], v[j]]);
+            stack.extend([(k, j), (i, k)]);
         }
     }
 }
