@@ -56,6 +56,24 @@ fn the_budget_lands_within_five_percent_below_it() {
     }
 }
 
+#[test]
+fn the_budget_is_the_error_mode_at_the_tolerance_it_reaches() {
+    // Worst first to a budget splits exactly what the error mode splits at
+    // the deviation left, so both runs make the same mesh.
+    let dir = tempfile::tempdir().unwrap();
+    let report = dir.path().join("r.json");
+    let budget = displace_case(
+        "plane_bumps",
+        &dir.path().join("b.obj"),
+        &["--budget", "6000", "--report", report.to_str().unwrap()],
+    );
+    let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
+    let left = json["estimated_max_error"].as_f64().unwrap() as f32;
+    let error = displace_case("plane_bumps", &dir.path().join("e.obj"), &["--tolerance", &left.to_string()]);
+    assert_eq!(budget.triangles.len(), error.triangles.len());
+    assert_eq!(budget.positions, error.positions);
+}
+
 /// Share of triangles whose smallest angle, in the plane's (x, y), is
 /// under 10 degrees.
 fn sliver_share(mesh: &Mesh) -> f64 {

@@ -18,9 +18,8 @@ use rustc_hash::FxHashSet;
 use crate::edges::EdgeTable;
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
-use crate::normals::face_normal_and_angles;
 use crate::refine::{Node, Tree};
-use crate::repair::Repair;
+use crate::repair::{self, Repair};
 use crate::subdivide::{self, Chains};
 
 /// Balances `trees` in place.
@@ -112,6 +111,11 @@ fn balance_tree(tree: &mut Tree, mut keys: FxHashSet<Key>, corners: &[Vec3; 3]) 
 /// zigzag would really make a sliver.
 const MIN_ANGLE: f32 = 15.0 * std::f32::consts::PI / 180.0;
 
+/// [`MIN_ANGLE`] as [`repair::min_angle`] measures it (a squared sine).
+fn min_angle_measure() -> f32 {
+    MIN_ANGLE.sin().powi(2)
+}
+
 /// True when `leaf`, repaired over `keys`, would have an angle under
 /// [`MIN_ANGLE`] on the flat base triangle (and holds more than midpoints).
 fn needs_split(
@@ -131,8 +135,5 @@ fn needs_split(
     }
     pieces.clear();
     subdivide::repair_leaf(leaf, &|m| keys.contains(&m), corners, Repair::Balanced, chains, pieces);
-    pieces.iter().any(|p| {
-        let (_, angles) = face_normal_and_angles(p.map(|k| subdivide::flat_position(corners, k)));
-        angles.iter().any(|&a| a < MIN_ANGLE)
-    })
+    pieces.iter().any(|p| repair::min_angle(p.map(|k| subdivide::flat_position(corners, k))) < min_angle_measure())
 }

@@ -4,185 +4,135 @@
 //! Output: one [`Tree`] per base triangle whose repaired mesh has at most `N`
 //! triangles, and the estimated largest deviation left.
 //!
-//! Steps: a max-heap of leaves keyed by their estimated deviation (ties by
-//! age, so the order is deterministic) is split worst first until the
-//! tolerance is met or the leaves alone reach `N`; that gives a sequence of
-//! splits. Every prefix of it is a valid refinement and its repaired
-//! triangle count grows with its length, so a binary search finds the
-//! longest prefix whose count (after balancing, when the repair balances)
-//! fits the budget.
+//! Refining worst first until the worst left is `tau` splits exactly the
+//! nodes whose deviation exceeds `tau`, which is the error mode at tolerance
+//! `tau`. So the budget is met by searching the tolerance: the smallest
+//! `tau` (not below the given tolerance) whose error-mode refinement —
+//! cuts, balancing and the repair check included — makes at most `N`
+//! triangles. The output is then the error mode's own at that tolerance,
+//! with every one of its guarantees, and as good at equal triangle count.
+//!
+//! The search works in `log tau`: the triangle count falls about as a
+//! power of the tolerance, so it interpolates in log-log between a tolerance
+//! that fits and one that does not, bisecting whenever a step fails to
+//! halve the bracket; it stops within half a percent below `N`. Every
+//! evaluation is deterministic, so the result is too.
 
-use std::cmp::Reverse;
-use std::collections::BinaryHeap;
-
-use glam::Vec2;
-use rayon::prelude::*;
-use rustc_hash::FxHashSet;
-
-use crate::balance;
 use crate::edges::EdgeTable;
-use crate::error::Result;
-use crate::lattice::Key;
+use crate::error::{Error, Result};
 use crate::mesh::Mesh;
-use crate::refine::{build_tree, Budget, ErrorTest, Node, Tree};
+use crate::refine::{self, Criterion, ErrorTest, Tree};
 use crate::repair::Repair;
-use crate::subdivide;
+use crate::{subdivide, verify};
 
-/// A leaf waiting in the heap.
-#[derive(PartialEq, Eq, PartialOrd, Ord)]
-struct Entry {
-    /// Deviation as ordered bits (non-negative floats order as integers).
-    error: u32,
-    age: Reverse<u64>,
-    triangle: u32,
-    node: NodeKey,
+/// Close enough below the budget: the search stops at this share of it.
+const CLOSE: f64 = 0.995;
+
+/// At most this many refinements are tried (each a full error-mode run).
+const MAX_RUNS: usize = 40;
+
+/// One error-mode run at a tolerance.
+struct Run {
+    tolerance: f32,
+    /// Output triangles, or `None` when the leaves alone exceed the budget.
+    count: Option<u64>,
+    trees: Vec<Tree>,
 }
 
-/// A node, ordered by its keys (for the heap's `Ord` only).
-#[derive(PartialEq, Eq, PartialOrd, Ord, Clone, Copy)]
-struct NodeKey {
-    keys: [Key; 3],
-    level: u32,
-    uv: [[u32; 2]; 3],
-}
-
-impl NodeKey {
-    fn new(n: &Node) -> Self {
-        NodeKey { keys: n.keys, level: n.level, uv: n.uv.map(|p| [p.x.to_bits(), p.y.to_bits()]) }
-    }
-    fn node(&self) -> Node {
-        Node {
-            keys: self.keys,
-            level: self.level,
-            uv: self.uv.map(|[x, y]| Vec2::new(f32::from_bits(x), f32::from_bits(y))),
-        }
-    }
-}
-
-/// Refines `mesh` worst first to at most `target` output triangles.
+/// Refines `mesh` worst first to at most `target` output triangles; the
+/// test's tolerance is the floor (`0` for none) and is left at the one
+/// used. Returns the trees (balanced and checked as the repair needs) and
+/// the estimated deviation left.
 pub fn refine(
     mesh: &Mesh,
     edges: &EdgeTable,
-    test: &ErrorTest,
+    test: &mut ErrorTest,
     target: u64,
     repair: Repair,
 ) -> Result<(Vec<Tree>, f32)> {
-    let roots = root_nodes(mesh, test);
-    let (splits, errors) = split_sequence(test, &roots, target);
-    // The deviation left after k splits: the (k+1)-th worst, or the worst
-    // that could not split.
-    let left = |k: usize| errors.get(k).copied().unwrap_or(errors.last().copied().unwrap_or(0.0));
-    let build = |k: usize| -> Result<Vec<Tree>> {
-        let mut trees = trees_from(&roots, &splits[..k])?;
-        if repair == Repair::Balanced {
-            balance::balance(mesh, edges, &mut trees);
-        }
-        Ok(trees)
-    };
-    let count = |k: usize| -> Result<(u64, Vec<Tree>)> {
-        let trees = build(k)?;
-        Ok((subdivide::count_triangles(edges, &trees), trees))
-    };
-    // The longest prefix whose count fits: bracketed between `lo` (fits)
-    // and `hi` (does not), narrowed by interpolation — the count grows
-    // almost linearly with the prefix — with a bisection whenever an
-    // interpolation step fails to halve the bracket, so it takes a few
-    // builds where a plain binary search takes ~20, and finds the same k.
-    let (all, trees) = count(splits.len())?;
-    if all <= target {
-        return Ok((trees, left(splits.len())));
-    }
-    let (mut lo, mut hi) = (0usize, splits.len());
-    let (mut count_lo, mut count_hi) = (count(0)?.0, all);
-    let mut best = None;
-    let mut bisect = false;
-    while hi - lo > 1 {
-        let guess = match bisect || count_hi <= count_lo || target < count_lo {
-            true => lo + (hi - lo) / 2,
-            false => lo + ((target - count_lo) as u128 * (hi - lo) as u128 / (count_hi - count_lo) as u128) as usize,
+    let floor = test.tolerance;
+    let mut run = |tolerance: f32| -> Result<Run> {
+        test.tolerance = tolerance;
+        let trees = match refine::refine(mesh, &Criterion::Error(test), target) {
+            Ok(trees) => trees,
+            Err(Error::TooManyTriangles { .. }) => return Ok(Run { tolerance, count: None, trees: Vec::new() }),
+            Err(e) => return Err(e),
         };
-        let guess = guess.clamp(lo + 1, hi - 1);
-        let (c, trees) = count(guess)?;
-        let before = hi - lo;
-        if c <= target {
-            (lo, count_lo, best) = (guess, c, Some(trees));
-        } else {
-            (hi, count_hi) = (guess, c);
+        let mut trees = trees;
+        verify::verify(mesh, edges, &mut trees, test, repair);
+        Ok(Run { tolerance, count: Some(subdivide::count_triangles(edges, &trees)), trees })
+    };
+    let fits = |r: &Run| r.count.is_some_and(|c| c <= target);
+    // Nothing splits at the worst root's deviation: the coarsest answer.
+    let mut hi = run(f32::MAX)?;
+    if !fits(&hi) {
+        return Ok(finish(hi));
+    }
+    let mut lo = None;
+    if floor > 0.0 {
+        let r = run(floor)?;
+        if fits(&r) {
+            return Ok(finish(r));
         }
-        bisect = !bisect && (hi - lo) * 2 > before;
+        lo = Some(r);
     }
-    let trees = match best {
-        Some(trees) => trees,
-        None => build(lo)?,
-    };
-    Ok((trees, left(lo)))
-}
-
-/// Each base triangle's root node, in texel space.
-fn root_nodes(mesh: &Mesh, test: &ErrorTest) -> Vec<Node> {
-    let scale = Vec2::new(test.deviation.width() as f32, test.deviation.height_texels() as f32);
-    mesh.triangles.iter().map(|tri| Node::root(tri.map(|k| mesh.uvs[k.uv as usize] * scale))).collect()
-}
-
-/// The worst-first split sequence `(triangle, node keys)` and, per split
-/// and one past the end, the deviation of the node split (or left).
-fn split_sequence(test: &ErrorTest, roots: &[Node], target: u64) -> (Vec<(u32, [Key; 3])>, Vec<f32>) {
-    let first: Vec<f32> = roots.par_iter().enumerate().map(|(t, n)| test.estimate(t, n, false)).collect();
-    let mut heap = BinaryHeap::new();
-    let mut age = 0u64;
-    let mut push = |heap: &mut BinaryHeap<Entry>, t: u32, node: &Node, e: f32| {
-        heap.push(Entry { error: e.max(0.0).to_bits(), age: Reverse(age), triangle: t, node: NodeKey::new(node) });
-        age += 1;
-    };
-    for (t, (n, &e)) in roots.iter().zip(&first).enumerate() {
-        push(&mut heap, t as u32, n, e);
-    }
-    let (mut splits, mut errors) = (Vec::new(), Vec::new());
-    let mut leaves = roots.len() as u64;
-    let mut stuck = 0.0f32;
-    while let Some(entry) = heap.pop() {
-        let e = f32::from_bits(entry.error);
-        if e <= test.tolerance || leaves + 3 > target {
-            errors.push(e.max(stuck));
+    hi = run(worst_left(&hi.trees).max(f32::MIN_POSITIVE))?;
+    let mut bisect = false;
+    for _ in 0..MAX_RUNS {
+        let count_hi = hi.count.expect("a fitting run has a count") as f64;
+        if count_hi >= CLOSE * target as f64 {
             break;
         }
-        let node = entry.node.node();
-        if node.level >= test.max_level {
-            stuck = stuck.max(e);
-            continue;
+        let guess = next_tolerance(&hi, lo.as_ref(), target, bisect);
+        if !(guess < hi.tolerance && lo.as_ref().is_none_or(|l| guess > l.tolerance)) {
+            break;
         }
-        splits.push((entry.triangle, node.keys));
-        errors.push(e);
-        leaves += 3;
-        let (children, _) = node.children();
-        let t = entry.triangle as usize;
-        // In parallel only while the nodes are big (their scans long):
-        // below that the threads' overhead outweighs the work.
-        let estimate = |c: &Node| test.estimate(t, c, false);
-        let child_errors: Vec<f32> = match node.level < 4 {
-            true => children.par_iter().map(estimate).collect(),
-            false => children.iter().map(estimate).collect(),
-        };
-        for (c, e) in children.iter().zip(child_errors) {
-            push(&mut heap, entry.triangle, c, e);
+        let before = lo.as_ref().map(|l| (hi.tolerance / l.tolerance).ln());
+        let r = run(guess)?;
+        if fits(&r) {
+            hi = r;
+        } else {
+            lo = Some(r);
         }
+        let after = lo.as_ref().map(|l| (hi.tolerance / l.tolerance).ln());
+        bisect = matches!((before, after), (Some(b), Some(a)) if a * 2.0 > b) && !bisect;
     }
-    if errors.len() == splits.len() {
-        errors.push(stuck);
-    }
-    (splits, errors)
+    Ok(finish(hi))
 }
 
-/// The trees of a prefix of the split sequence.
-fn trees_from(roots: &[Node], splits: &[(u32, [Key; 3])]) -> Result<Vec<Tree>> {
-    let mut per_triangle: Vec<FxHashSet<[Key; 3]>> = vec![FxHashSet::default(); roots.len()];
-    for (t, keys) in splits {
-        per_triangle[*t as usize].insert(*keys);
+/// The output of a run: its trees and the deviation its leaves leave.
+fn finish(run: Run) -> (Vec<Tree>, f32) {
+    let left = worst_left(&run.trees);
+    (run.trees, left)
+}
+
+/// The largest estimated deviation over the leaves of `trees`.
+fn worst_left(trees: &[Tree]) -> f32 {
+    trees.iter().map(|t| t.max_error).fold(0.0f32, f32::max)
+}
+
+/// The next tolerance to try, below the fitting `hi` and above the
+/// failing `lo` (if known): log-log interpolation towards `target`, or the
+/// geometric midpoint when bisecting or when `lo`'s count is unknown; with
+/// no `lo` yet, extrapolation as if the count grew like `1 / tolerance`.
+fn next_tolerance(hi: &Run, lo: Option<&Run>, target: u64, bisect: bool) -> f32 {
+    let (t_hi, c_hi) = (hi.tolerance as f64, hi.count.unwrap_or(1).max(1) as f64);
+    // Aim just below the budget, so interpolation lands inside it.
+    let goal = 0.999 * target as f64;
+    let Some(lo) = lo else {
+        // At most a factor 16 per step, so an odd first count cannot
+        // overshoot far.
+        return (t_hi * (c_hi / goal).max(1.0 / 16.0)) as f32;
+    };
+    let t_lo = lo.tolerance as f64;
+    let mid = (t_hi * t_lo).sqrt();
+    let Some(c_lo) = lo.count.filter(|_| !bisect) else {
+        return mid as f32;
+    };
+    let c_lo = c_lo as f64;
+    if c_lo <= c_hi {
+        return mid as f32;
     }
-    let unlimited = Budget::new(u64::MAX);
-    roots
-        .par_iter()
-        .zip(&per_triangle)
-        .map(|(root, set)| build_tree(root.uv, &unlimited, |n| set.contains(&n.keys)))
-        .collect()
+    let s = (goal.ln() - c_hi.ln()) / (c_lo.ln() - c_hi.ln());
+    (t_hi.ln() + s.clamp(0.0, 1.0) * (t_lo.ln() - t_hi.ln())).exp() as f32
 }

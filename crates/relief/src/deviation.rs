@@ -91,21 +91,23 @@ impl Level {
     }
 }
 
-/// An unwrapped index range as at most two in-range spans.
-fn spans(wrap: Wrap, (a, b): (i64, i64), n: usize) -> Vec<(usize, usize)> {
+/// An unwrapped index range as at most two in-range spans (the second
+/// empty when unused); no allocation, as this runs for every estimate.
+fn spans(wrap: Wrap, (a, b): (i64, i64), n: usize) -> impl Iterator<Item = (usize, usize)> {
     let n = n as i64;
-    match wrap {
-        Wrap::Clamp => vec![(a.clamp(0, n - 1) as usize, b.clamp(0, n - 1) as usize)],
-        Wrap::Repeat if b - a + 1 >= n => vec![(0, n as usize - 1)],
+    let (first, second) = match wrap {
+        Wrap::Clamp => ((a.clamp(0, n - 1), b.clamp(0, n - 1)), None),
+        Wrap::Repeat if b - a + 1 >= n => ((0, n - 1), None),
         Wrap::Repeat => {
             let (s, e) = (a.rem_euclid(n), a.rem_euclid(n) + (b - a));
             if e < n {
-                vec![(s as usize, e as usize)]
+                ((s, e), None)
             } else {
-                vec![(s as usize, n as usize - 1), (0, (e - n) as usize)]
+                ((s, n - 1), Some((0, e - n)))
             }
         }
-    }
+    };
+    std::iter::once(first).chain(second).map(|(x, y)| (x as usize, y as usize))
 }
 
 /// The error-driven test over one height map.

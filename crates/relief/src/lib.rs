@@ -316,19 +316,20 @@ pub fn displace_field(
     let edges = edges::EdgeTable::new(&base);
     clock.lap("edges");
     progress.stage("error bounds", 0);
-    let test = (options.refine == Refine::Error).then(|| {
+    let mut test = (options.refine == Refine::Error).then(|| {
         let mut test = error_test(&base, map, options, texel_size);
         test.extra = field.others().iter().map(|m| deviation::Deviation::new(m, options.strength)).collect();
         test
     });
     clock.lap("error bounds");
     let (mut trees, max_derivative, estimated_max_error) =
-        decide_splits(&base, &edges, field, options, (texel_size, height_scale), test.as_ref(), &mut clock)?;
+        decide_splits(&base, &edges, field, options, (texel_size, height_scale), test.as_mut(), &mut clock)?;
     clock.lap("refine");
+    // The budget's search runs the repair check with every refinement.
     if let (Some(test), None) = (&test, options.budget) {
         verify::verify_with(&base, &edges, &mut trees, test, options.repair, progress);
         clock.lap("repair check");
-    } else if options.repair == Repair::Balanced {
+    } else if options.repair == Repair::Balanced && test.is_none() {
         progress.stage("balance", 0);
         balance::balance(&base, &edges, &mut trees);
         clock.lap("balance");
@@ -401,7 +402,7 @@ fn decide_splits(
     field: Field<'_>,
     options: &Options,
     (texel_size, height_scale): (f64, f32),
-    error_test: Option<&refine::ErrorTest>,
+    error_test: Option<&mut refine::ErrorTest>,
     clock: &mut Clock<'_>,
 ) -> Result<(Vec<refine::Tree>, Option<f32>, Option<f32>)> {
     let tolerance = options.tolerance_for(texel_size);
@@ -430,7 +431,7 @@ fn decide_splits(
         let (trees, left) = budget::refine(base, edges, test, target, options.repair)?;
         return Ok((trees, None, Some(left)));
     }
-    let trees = refine::refine_with(base, &refine::Criterion::Error(test), options.max_triangles, clock.progress)?;
+    let trees = refine::refine_with(base, &refine::Criterion::Error(&*test), options.max_triangles, clock.progress)?;
     let worst = trees.iter().map(|t| t.max_error).fold(0.0f32, f32::max);
     Ok((trees, None, Some(worst)))
 }
@@ -457,6 +458,7 @@ pub fn error_test<'a>(base: &Mesh, map: &'a HeightMap, options: &Options, texel_
         tolerance: options.tolerance_for(texel_size),
         curvature,
         spread,
+        corners: base.triangles.iter().map(|t| t.map(|c| base.positions[c.position as usize])).collect(),
         midlevel: options.midlevel,
         max_level: options.max_level.min(lattice::MAX_LEVEL),
     }

@@ -14,13 +14,24 @@
 //! texel above `tolerance / area`, which is the seed's "pre-computed
 //! threshold".
 //!
+//! The error mode ([`ErrorTest::decide`]) asks how far a triangle is from
+//! the displaced surface. One over the tolerance is not always split in
+//! four: if cutting it at one or two of its side midpoints (drawn as the
+//! repair's red-green pattern for them) brings every piece within the
+//! tolerance, it stays a leaf with those midpoints as vertices
+//! ([`Split::Cut`]). The neighbour across a cut side sees the midpoint as a
+//! T-junction and the repair cuts it too, so a cut costs one or two
+//! triangles where a split costs three plus up to three more in the
+//! neighbours: measured by the scorer, a third fewer triangles at equal
+//! error on the noise and bricks planes.
+//!
 //! Invariants: the work per base triangle is independent (run in parallel,
 //! results in triangle order); the total number of leaves never exceeds the
 //! cap without the run ending in [`Error::TooManyTriangles`].
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use glam::Vec2;
+use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 use rustc_hash::FxHashSet;
 
@@ -41,6 +52,10 @@ pub struct Tree {
     pub interior: Vec<[Key; 3]>,
     /// Per side, the split points' distances from the side's first corner.
     pub side_points: [Vec<u32>; 3],
+    /// The leaves refinement cut (see [`Split::Cut`]), with the sides cut
+    /// as bits: tested as drawn so, they need no second look unless a
+    /// neighbour cuts them further.
+    pub cuts: Vec<([Key; 3], u8)>,
     /// The error mode's largest estimated deviation over the leaves (0 in
     /// the derivative mode).
     pub max_error: f32,
@@ -176,21 +191,36 @@ pub struct ErrorTest<'a> {
     pub curvature: Vec<f32>,
     /// Per base triangle, [`crate::deviation::spread_term`] at level 0.
     pub spread: Vec<f32>,
+    /// Per base triangle, its corners' positions: cuts choose diagonals on
+    /// the flat triangle as the repair does.
+    pub corners: Vec<[Vec3; 3]>,
     /// The height that does not move.
     pub midlevel: f32,
     pub max_level: u32,
 }
 
+/// Cuts are tried only for nodes within this factor of the tolerance: a
+/// cut halves at most two sides, which divides a smooth interpolation error
+/// by less than the four of a 1-to-4 split, so beyond it they cannot do and
+/// would only cost scans.
+const CUT_RANGE: f32 = 4.0;
+
 impl ErrorTest<'_> {
     /// The estimated deviation of a node; `stop` ends a scan early (the
     /// caller only needs to know it exceeds the tolerance).
     pub fn estimate(&self, t: usize, node: &Node, stop: bool) -> f32 {
-        let mut worst = self.channel_estimate(&self.deviation, t, node, stop);
+        self.estimate_until(t, node, if stop { self.tolerance } else { f32::INFINITY })
+    }
+
+    /// The estimated deviation of a node, the scan ending early once it is
+    /// over `limit`.
+    fn estimate_until(&self, t: usize, node: &Node, limit: f32) -> f32 {
+        let mut worst = self.channel_estimate(&self.deviation, t, node, limit);
         for channel in &self.extra {
-            if stop && worst > self.tolerance {
+            if worst > limit {
                 break;
             }
-            worst = worst.max(self.channel_estimate(channel, t, node, stop));
+            worst = worst.max(self.channel_estimate(channel, t, node, limit));
         }
         worst
     }
@@ -203,9 +233,13 @@ impl ErrorTest<'_> {
     /// in four. Sides are tried longest first, for the better-shaped halves.
     pub fn decide(&self, t: usize, node: &Node) -> (Split, f32) {
         let can_split = node.level < self.max_level;
-        let e = self.estimate(t, node, can_split);
+        let limit = if can_split { CUT_RANGE * self.tolerance } else { f32::INFINITY };
+        let e = self.estimate_until(t, node, limit);
         if !can_split || e <= self.tolerance {
             return (Split::Keep, e);
+        }
+        if e > limit {
+            return (Split::Four, e);
         }
         let length = |s: usize| (node.uv[(s + 1) % 3] - node.uv[s]).length_squared();
         let mut sides = [0, 1, 2];
@@ -213,10 +247,25 @@ impl ErrorTest<'_> {
         let singles = sides.map(|s| std::array::from_fn(|k| k == s));
         let pairs = sides.map(|s| std::array::from_fn(|k| k != s));
         let mut pieces = Vec::with_capacity(3);
+        // Candidates share pieces (12 distinct among their 15): each is
+        // estimated once, and a candidate holding a piece already known to
+        // fail is passed over without a scan.
+        let mut memo = Memo::default();
+        let mut scratch = Vec::with_capacity(4);
         for cut in singles.into_iter().chain(pairs) {
             pieces.clear();
-            node.cut(cut, &mut pieces);
-            let worst = pieces.iter().map(|p| self.estimate(t, p, true)).fold(0.0f32, f32::max);
+            node.cut(cut, |k| crate::subdivide::flat_position(&self.corners[t], k), &mut scratch, &mut pieces);
+            if pieces.iter().any(|p| memo.get(p).is_some_and(|e| e > self.tolerance)) {
+                continue;
+            }
+            let mut worst = 0.0f32;
+            for piece in &pieces {
+                let e = memo.get(piece).unwrap_or_else(|| memo.put(piece, self.estimate(t, piece, true)));
+                worst = worst.max(e);
+                if worst > self.tolerance {
+                    break;
+                }
+            }
             if worst <= self.tolerance {
                 return (Split::Cut(cut), worst);
             }
@@ -225,7 +274,7 @@ impl ErrorTest<'_> {
     }
 
     /// One channel's estimate.
-    fn channel_estimate(&self, deviation: &Deviation, t: usize, node: &Node, stop: bool) -> f32 {
+    fn channel_estimate(&self, deviation: &Deviation, t: usize, node: &Node, limit: f32) -> f32 {
         let shrink = 4f32.powi(node.level as i32);
         let (min, max) = deviation.height_range(node.uv);
         let lift = (max - self.midlevel).abs().max((min - self.midlevel).abs()) * deviation.strength();
@@ -233,12 +282,39 @@ impl ErrorTest<'_> {
         // bending of displacement along turning normals.
         let curvature = (self.curvature[t] + lift * self.spread[t]) / shrink;
         let bound = (max - min) * deviation.strength() + curvature;
-        if bound <= self.tolerance && stop {
+        if bound <= limit && limit < f32::INFINITY {
             return bound;
         }
         let h = node.uv.map(|p| deviation.height(p));
-        let limit = if stop { self.tolerance - curvature } else { f32::INFINITY };
-        (deviation.map_error(node.uv, h, limit) + curvature).min(bound)
+        (deviation.map_error(node.uv, h, limit - curvature) + curvature).min(bound)
+    }
+}
+
+/// The estimates of one decision's cut pieces, by their corner keys.
+#[derive(Default)]
+struct Memo {
+    entries: [([Key; 3], f32); 16],
+    len: usize,
+}
+
+impl Memo {
+    fn key(node: &Node) -> [Key; 3] {
+        let mut k = node.keys;
+        k.sort_unstable();
+        k
+    }
+
+    fn get(&self, node: &Node) -> Option<f32> {
+        let k = Memo::key(node);
+        self.entries[..self.len].iter().find(|e| e.0 == k).map(|e| e.1)
+    }
+
+    fn put(&mut self, node: &Node, e: f32) -> f32 {
+        if self.len < self.entries.len() {
+            self.entries[self.len] = (Memo::key(node), e);
+            self.len += 1;
+        }
+        e
     }
 }
 
@@ -279,9 +355,15 @@ impl Node {
 
     /// The triangles the repair draws for this node with the midpoints of
     /// the flagged sides as vertices (see [`repair::triangulate_balanced`]),
-    /// appended to `out`. They keep the node's level: each keeps one of its
-    /// sides whole or nearly.
-    pub fn cut(&self, sides: [bool; 3], out: &mut Vec<Node>) {
+    /// appended to `out` (`triangles` is scratch space). They keep the
+    /// node's level: each keeps one of its sides whole or nearly.
+    pub fn cut(
+        &self,
+        sides: [bool; 3],
+        position: impl Fn(Key) -> Vec3,
+        triangles: &mut Vec<[Key; 3]>,
+        out: &mut Vec<Node>,
+    ) {
         let (k, p) = (self.keys, self.uv);
         let mut points: [(Key, Vec2); 6] = std::array::from_fn(|i| (k[i % 3], p[i % 3]));
         let mut chains: [[Key; 3]; 3] = [[0; 3]; 3];
@@ -298,10 +380,10 @@ impl Node {
             chains[s][lengths[s] - 1] = k[b];
         }
         let uv = |key: Key| points.iter().find(|q| q.0 == key).map_or(Vec2::ZERO, |q| q.1);
-        let mut triangles = Vec::with_capacity(4);
+        triangles.clear();
         let chain = |s: usize| &chains[s][..lengths[s]];
-        repair::triangulate_balanced([chain(0), chain(1), chain(2)], |key| uv(key).extend(0.0), &mut triangles);
-        out.extend(triangles.into_iter().map(|keys: [Key; 3]| Node { keys, uv: keys.map(uv), level: self.level }));
+        repair::triangulate_balanced([chain(0), chain(1), chain(2)], position, triangles);
+        out.extend(triangles.iter().map(|&keys: &[Key; 3]| Node { keys, uv: keys.map(uv), level: self.level }));
     }
 }
 
@@ -387,6 +469,7 @@ pub fn build_tree_with(uv: [Vec2; 3], budget: &Budget, mut split: impl FnMut(&No
         let decision = split(&node);
         if decision != Split::Four {
             if let Split::Cut(sides) = decision {
+                tree.cuts.push((node.keys, (0..3).filter(|&s| sides[s]).map(|s| 1u8 << s).sum()));
                 for side in (0..3).filter(|&s| sides[s]) {
                     let (a, b) = (node.keys[side], node.keys[(side + 1) % 3]);
                     let m = lattice::midpoint(a, b).expect("levels stay above the lattice's resolution");
@@ -454,6 +537,44 @@ mod tests {
         // Wrapped: u outside [0, 1] reaches the same texel.
         let wrapped = covers.map(|p| p + Vec2::new(-4.0, 8.0));
         assert!(test.splits(wrapped, 1.0));
+    }
+
+    /// An error test over `map` on one flat base triangle.
+    fn error_test(map: &HeightMap, tolerance: f32) -> ErrorTest<'_> {
+        ErrorTest {
+            deviation: Deviation::new(map, 1.0),
+            extra: Vec::new(),
+            tolerance,
+            curvature: vec![0.0],
+            spread: vec![0.0],
+            corners: vec![[Vec3::X, Vec3::Y, Vec3::ZERO]],
+            midlevel: 0.0,
+            max_level: 8,
+        }
+    }
+
+    #[test]
+    fn a_ridge_under_one_median_is_cut_not_split() {
+        // A tent along the diagonal i == j, linear on each side of it: the
+        // triangle's interpolation misses its crest by ~0.9, while the two
+        // halves cut at the hypotenuse's midpoint (meeting on the crest)
+        // follow it to within the bilinear dip (1/32) and the clamped
+        // border (1/16). So it is cut there, once, and not split (the miss
+        // being within CUT_RANGE times the tolerance).
+        let w = 16usize;
+        let texels = (0..w * w).map(|k| 1.0 - (k % w).abs_diff(k / w) as f32 / w as f32).collect();
+        let map = HeightMap::new(w, w, texels, Wrap::Clamp).unwrap();
+        let test = error_test(&map, 0.25);
+        let uv = [Vec2::new(16.0, 0.0), Vec2::new(0.0, 16.0), Vec2::new(0.0, 0.0)];
+        let node = Node::root(uv);
+        assert!(test.estimate(0, &node, false) > 0.5);
+        let (split, left) = test.decide(0, &node);
+        assert_eq!(split, Split::Cut([true, false, false]));
+        assert!(left <= 0.1, "{left}");
+        let tree = build_tree_with(uv, &Budget::new(100), |n| test.decide(0, n).0).unwrap();
+        assert_eq!(tree.leaves.len(), 1);
+        assert_eq!(tree.cuts, vec![(node.keys, 1)]);
+        assert_eq!(tree.side_points[0], vec![lattice::N / 2]);
     }
 
     #[test]

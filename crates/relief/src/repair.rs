@@ -22,7 +22,6 @@
 use glam::Vec3;
 
 use crate::lattice::{self, Key};
-use crate::normals::face_normal_and_angles;
 
 /// Which repair makes the triangles of a leaf with split sides.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -114,9 +113,27 @@ fn triangulate_widest(sides: [&[Key]; 3], position: impl Fn(Key) -> Vec3, out: &
     }
 }
 
-fn min_angle(p: [Vec3; 3]) -> f32 {
-    let (_, angles) = face_normal_and_angles(p);
-    angles[0].min(angles[1]).min(angles[2])
+/// The squared sine of a triangle's smallest angle: ordered as the angle
+/// itself (which is at most 60 degrees) and free of trigonometry, which
+/// dominated the cut decisions' cost. The smallest angle lies between the
+/// two longest sides, so its sine is `|e1 x e2|` over their lengths. 0 for
+/// a degenerate triangle.
+pub(crate) fn min_angle(p: [Vec3; 3]) -> f32 {
+    // Sides scaled to about unit size, against overflow and underflow.
+    let (e1, e2) = (p[1] - p[0], p[2] - p[0]);
+    let scale = e1.abs().max_element().max(e2.abs().max_element());
+    if !(scale > 0.0 && scale.is_finite()) {
+        return 0.0;
+    }
+    let (a, b) = (e1 / scale, e2 / scale);
+    let mut l = [a.length_squared(), b.length_squared(), (b - a).length_squared()];
+    l.sort_unstable_by(f32::total_cmp);
+    let longest = l[1] * l[2];
+    if longest > 0.0 {
+        a.cross(b).length_squared() / longest
+    } else {
+        0.0
+    }
 }
 
 /// Triangulates a leaf with side chains `sides`, appending to `out`.
@@ -207,6 +224,23 @@ mod tests {
         assert_eq!(got, vec![[m[0], C1, m[1]], [C2, C0, m[1]], [C0, m[0], m[1]]]);
         let all = balanced([&[C0, m[0], C1], &[C1, m[1], C2], &[C2, m[2], C0]]);
         assert_eq!(all.len(), 4);
+    }
+
+    #[test]
+    fn a_crowded_side_gets_the_widest_triangulation() {
+        // Three points on the hypotenuse: the seed rule zigzags from a leg,
+        // the widest triangulation fans from the right angle (18.4 degrees
+        // at worst).
+        let h: Vec<Key> = (0..=4).map(|i| key(N - i * N / 4, i * N / 4)).collect();
+        let got = balanced([&[C0, C1], &h, &[C2, C0]]);
+        assert_eq!(got.len(), 4);
+        assert!(got.iter().all(|t| t.contains(&C0)), "{got:?}");
+        let place = |k: Key| {
+            let (a, b) = lattice::coords(k);
+            Vec3::new(a as f32, b as f32, 0.0)
+        };
+        let worst = got.iter().map(|t| min_angle(t.map(place))).fold(f32::MAX, f32::min);
+        assert!((worst - 18.43f32.to_radians().sin().powi(2)).abs() < 1e-3, "{worst}");
     }
 
     #[test]

@@ -461,6 +461,13 @@ fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local, repair: Repair) -> Vec
 #[derive(Default)]
 pub(crate) struct Chains([Vec<Key>; 3]);
 
+impl Chains {
+    /// The chains of the last leaf repaired, side `k` from corner `k`.
+    pub(crate) fn sides(&self) -> &[Vec<Key>; 3] {
+        &self.0
+    }
+}
+
 /// The triangles of one leaf (as keys): its side chains found through
 /// `has`, then the repair. Balanced repair chooses diagonals on the flat
 /// base triangle `corners`, so the choice does not depend on the midpoint

@@ -12,11 +12,13 @@
 //!
 //! Rounds: balance (when the repair balances), then in parallel per base
 //! triangle re-triangulate each leaf as the repair will, and split it when a
-//! piece exceeds the tolerance; repeat until nothing splits.
+//! piece exceeds the tolerance; repeat until nothing splits. A leaf drawn
+//! exactly as refinement tested it (whole, or with the midpoints it was cut
+//! at) is skipped.
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
-use rustc_hash::FxHashSet;
+use rustc_hash::{FxHashMap, FxHashSet};
 
 use crate::balance;
 use crate::edges::EdgeTable;
@@ -41,10 +43,11 @@ pub fn verify_with(
     progress: &dyn crate::progress::Progress,
 ) {
     let scale = Vec2::new(test.deviation.width() as f32, test.deviation.height_texels() as f32);
-    // Leaves known to be within the tolerance when drawn whole: refinement
-    // tested every one of its leaves, so only new leaves and leaves cut by
-    // the repair need a look.
-    let mut clean: Vec<FxHashSet<[Key; 3]>> = trees.iter().map(|t| t.leaves.iter().copied().collect()).collect();
+    // Leaves known to be within the tolerance when drawn with the side
+    // midpoints flagged: refinement tested every one of its leaves, whole
+    // or cut, so only new leaves and leaves drawn otherwise need a look.
+    let mut clean: Vec<FxHashMap<[Key; 3], u8>> =
+        trees.iter().map(|t| t.leaves.iter().map(|&l| (l, 0)).chain(t.cuts.iter().copied()).collect()).collect();
     let neighbours = balance::neighbours(edges);
     let mut dirty = vec![true; trees.len()];
     loop {
@@ -90,7 +93,7 @@ fn texel_point(uv: &[Vec2; 3], k: Key) -> Vec2 {
 #[allow(clippy::too_many_arguments)]
 fn verify_tree(
     tree: &mut Tree,
-    clean: &mut FxHashSet<[Key; 3]>,
+    clean: &mut FxHashMap<[Key; 3], u8>,
     mut keys: FxHashSet<Key>,
     texel: impl Fn(Key) -> Vec2,
     corners: &[Vec3; 3],
@@ -106,8 +109,8 @@ fn verify_tree(
         let level = level_of(&leaf);
         pieces.clear();
         subdivide::repair_leaf(&leaf, &|m| keys.contains(&m), corners, repair, &mut chains, &mut pieces);
-        let whole = pieces.len() == 1;
-        if whole && clean.contains(&leaf) {
+        let drawn = midpoint_sides(&chains);
+        if drawn.is_some() && clean.get(&leaf).copied() == drawn {
             next.push(leaf);
             continue;
         }
@@ -116,8 +119,8 @@ fn verify_tree(
         // its parent did.
         let split = level < max_level && pieces.iter().any(|p| too_far(&Node { keys: *p, uv: p.map(&texel), level }));
         if !split {
-            if whole {
-                clean.insert(leaf);
+            if let Some(drawn) = drawn {
+                clean.insert(leaf, drawn);
             }
             next.push(leaf);
             continue;
@@ -130,6 +133,20 @@ fn verify_tree(
     }
     tree.leaves = next;
     changed
+}
+
+/// The sides of a leaf holding just their midpoint, as bits, when no side
+/// holds more (the drawings [`crate::refine::Split::Cut`] tests).
+fn midpoint_sides(chains: &Chains) -> Option<u8> {
+    let mut bits = 0;
+    for (k, chain) in chains.sides().iter().enumerate() {
+        match chain.len() {
+            2 => {}
+            3 => bits |= 1 << k,
+            _ => return None,
+        }
+    }
+    Some(bits)
 }
 
 /// A leaf's level, from the lattice length of its first side.
