@@ -76,7 +76,8 @@ pub fn refine(
         }
         lo = Some(r);
     }
-    hi = run(worst_left(&hi.trees).max(f32::MIN_POSITIVE))?;
+    // Nothing splits at any tolerance from the worst root's deviation up.
+    hi.tolerance = worst_left(&hi.trees).max(f32::MIN_POSITIVE);
     let mut bisect = false;
     for _ in 0..MAX_RUNS {
         let count_hi = hi.count.expect("a fitting run has a count") as f64;

@@ -282,7 +282,9 @@ impl ErrorTest<'_> {
         // bending of displacement along turning normals.
         let curvature = (self.curvature[t] + lift * self.spread[t]) / shrink;
         let bound = (max - min) * deviation.strength() + curvature;
-        if bound <= limit && limit < f32::INFINITY {
+        // The bound decides only a pass: over the tolerance, the scan says
+        // by how much (cuts are tried within a range of it).
+        if bound <= self.tolerance.min(limit) && limit < f32::INFINITY {
             return bound;
         }
         let h = node.uv.map(|p| deviation.height(p));
