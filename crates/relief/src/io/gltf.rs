@@ -19,6 +19,7 @@
 //! textures and samplers are copied, and its images are embedded in the
 //! buffer so the output does not depend on files beside the input.
 
+use std::borrow::Cow;
 use std::path::Path;
 
 use base64::Engine;
@@ -398,8 +399,8 @@ fn glb(json: Vec<u8>, buffer: Vec<u8>) -> std::io::Result<gltf::binary::Glb<'sta
     let length = u32::try_from(length).map_err(|_| std::io::Error::other("the output exceeds GLB's 4 GiB limit"))?;
     Ok(gltf::binary::Glb {
         header: gltf::binary::Header { magic: *b"glTF", version: 2, length },
-        json: std::borrow::Cow::Owned(json),
-        bin: Some(std::borrow::Cow::Owned(buffer)),
+        json: Cow::Owned(json),
+        bin: Some(Cow::Owned(buffer)),
     })
 }
 
@@ -417,12 +418,11 @@ fn build(mesh: &Mesh, document: &Document, bin_uri: Option<String>) -> Result<(j
         let t = mesh.uvs.get(c.uv as usize).copied().unwrap_or(Vec2::ZERO);
         (p, n.normalize(), Vec2::new(t.x, 1.0 - t.y))
     };
-    let values: Vec<(Vec3, Vec3, Vec2)> = vertices.iter().map(attribute).collect();
-    let positions =
-        out.floats(values.iter().flat_map(|v| v.0.to_array()), vertices.len(), json::accessor::Type::Vec3, true);
-    let normals =
-        out.floats(values.iter().flat_map(|v| v.1.to_array()), vertices.len(), json::accessor::Type::Vec3, false);
-    let uvs = out.floats(values.iter().flat_map(|v| v.2.to_array()), vertices.len(), json::accessor::Type::Vec2, false);
+    // Each attribute goes straight into the buffer, with no copy between.
+    let values = || vertices.iter().map(attribute);
+    let positions = out.floats(values().flat_map(|v| v.0.to_array()), vertices.len(), json::accessor::Type::Vec3, true);
+    let normals = out.floats(values().flat_map(|v| v.1.to_array()), vertices.len(), json::accessor::Type::Vec3, false);
+    let uvs = out.floats(values().flat_map(|v| v.2.to_array()), vertices.len(), json::accessor::Type::Vec2, false);
     let gltf_materials = document.gltf.clone().unwrap_or_default();
     let primitives = by_material(mesh, &triangles)
         .into_iter()
@@ -450,15 +450,15 @@ fn build(mesh: &Mesh, document: &Document, bin_uri: Option<String>) -> Result<(j
 
 /// The triangles (as vertex index triples) of each material, in material
 /// order, each in mesh order.
-fn by_material(mesh: &Mesh, triangles: &[[u32; 3]]) -> Vec<(u32, Vec<[u32; 3]>)> {
+fn by_material<'a>(mesh: &Mesh, triangles: &'a [[u32; 3]]) -> Vec<(u32, Cow<'a, [[u32; 3]]>)> {
     let Some(materials) = &mesh.material else {
-        return vec![(NONE, triangles.to_vec())];
+        return vec![(NONE, Cow::Borrowed(triangles))];
     };
     let mut groups: std::collections::BTreeMap<u32, Vec<[u32; 3]>> = Default::default();
     for (t, &m) in triangles.iter().zip(materials) {
         groups.entry(m).or_default().push(*t);
     }
-    groups.into_iter().collect()
+    groups.into_iter().map(|(m, t)| (m, Cow::Owned(t))).collect()
 }
 
 /// The output material of a document material: the glTF input's own, a
@@ -490,13 +490,19 @@ struct Builder {
 
 impl Builder {
     /// Appends bytes as a buffer view (4-byte aligned).
-    fn view(&mut self, bytes: &[u8], target: Option<json::buffer::Target>) -> json::Index<json::buffer::View> {
+    /// A view over what `fill` appends to the buffer (padded to 4 bytes).
+    fn view(
+        &mut self,
+        target: Option<json::buffer::Target>,
+        fill: impl FnOnce(&mut Vec<u8>),
+    ) -> json::Index<json::buffer::View> {
         let offset = self.buffer.len();
-        self.buffer.extend_from_slice(bytes);
+        fill(&mut self.buffer);
+        let length = self.buffer.len() - offset;
         self.buffer.resize(pad4(self.buffer.len()), 0);
         self.root.push(json::buffer::View {
             buffer: json::Index::new(0),
-            byte_length: USize64::from(bytes.len()),
+            byte_length: USize64::from(length),
             byte_offset: Some(USize64::from(offset)),
             byte_stride: None,
             extensions: None,
@@ -506,6 +512,8 @@ impl Builder {
         })
     }
 
+    /// An accessor of `count` elements of `kind` over `values`, with their
+    /// bounds when asked (glTF requires them for positions).
     fn floats(
         &mut self,
         values: impl Iterator<Item = f32>,
@@ -513,30 +521,31 @@ impl Builder {
         kind: json::accessor::Type,
         bounds: bool,
     ) -> json::Index<json::Accessor> {
-        let values: Vec<f32> = values.collect();
-        let width = values.len() / count.max(1);
-        let (min, max) = match bounds {
-            true => {
-                let mut min = vec![f32::INFINITY; width];
-                let mut max = vec![f32::NEG_INFINITY; width];
-                for v in values.chunks_exact(width.max(1)) {
-                    for k in 0..width {
-                        min[k] = min[k].min(v[k]);
-                        max[k] = max[k].max(v[k]);
-                    }
+        let width = kind.multiplicity();
+        let mut min = vec![f32::INFINITY; width];
+        let mut max = vec![f32::NEG_INFINITY; width];
+        let view = self.view(Some(json::buffer::Target::ArrayBuffer), |buffer| {
+            buffer.reserve(count * width * 4);
+            for (k, x) in values.enumerate() {
+                if bounds {
+                    let (lo, hi) = (&mut min[k % width], &mut max[k % width]);
+                    (*lo, *hi) = (lo.min(x), hi.max(x));
                 }
-                (Some(json::Value::from(min)), Some(json::Value::from(max)))
+                buffer.extend_from_slice(&x.to_le_bytes());
             }
+        });
+        let (min, max) = match bounds {
+            true => (Some(json::Value::from(min)), Some(json::Value::from(max))),
             false => (None, None),
         };
-        let bytes: Vec<u8> = values.iter().flat_map(|x| x.to_le_bytes()).collect();
-        let view = self.view(&bytes, Some(json::buffer::Target::ArrayBuffer));
         self.accessor(view, count, json::accessor::ComponentType::F32, kind, min, max)
     }
 
     fn indices(&mut self, triangles: &[[u32; 3]]) -> json::Index<json::Accessor> {
-        let bytes: Vec<u8> = triangles.iter().flatten().flat_map(|i| i.to_le_bytes()).collect();
-        let view = self.view(&bytes, Some(json::buffer::Target::ElementArrayBuffer));
+        let view = self.view(Some(json::buffer::Target::ElementArrayBuffer), |buffer| {
+            buffer.reserve(triangles.len() * 12);
+            triangles.iter().flatten().for_each(|i| buffer.extend_from_slice(&i.to_le_bytes()));
+        });
         let scalar = json::accessor::Type::Scalar;
         self.accessor(view, triangles.len() * 3, json::accessor::ComponentType::U32, scalar, None, None)
     }
@@ -576,7 +585,7 @@ impl Builder {
         self.root.textures = materials.textures.clone();
         self.root.samplers = materials.samplers.clone();
         for image in &materials.images {
-            let view = self.view(&image.bytes, None);
+            let view = self.view(None, |buffer| buffer.extend_from_slice(&image.bytes));
             self.root.push(json::Image {
                 buffer_view: Some(view),
                 mime_type: Some(json::image::MimeType(image.mime_type.clone())),

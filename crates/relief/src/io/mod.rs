@@ -147,21 +147,35 @@ pub fn weld(positions: &[Vec3]) -> (Vec<Vec3>, Vec<u32>) {
 /// One vertex per distinct corner (position, UV, normal), for formats that
 /// store attributes per vertex: the corners of each vertex in first-seen
 /// order, and each triangle's three vertex indices.
+///
+/// A position has few corners (one per UV seam side and crease side), so
+/// each position keeps a chain of its vertices, searched linearly: two flat
+/// arrays instead of a hash map of every corner, which took most of the
+/// PLY and GLB writers' time and memory.
 pub fn split_vertices(mesh: &Mesh) -> (Vec<Corner>, Vec<[u32; 3]>) {
-    let mut index: FxHashMap<Corner, u32> = FxHashMap::default();
-    let mut vertices = Vec::new();
-    let triangles = mesh
-        .triangles
-        .iter()
-        .map(|tri| {
-            tri.map(|c| {
-                *index.entry(c).or_insert_with(|| {
-                    vertices.push(c);
-                    vertices.len() as u32 - 1
-                })
-            })
-        })
-        .collect();
+    const NONE: u32 = u32::MAX;
+    let mut first = vec![NONE; mesh.positions.len()];
+    let mut next: Vec<u32> = Vec::new();
+    let mut vertices: Vec<Corner> = Vec::new();
+    let mut find = |c: Corner| {
+        let mut v = first[c.position as usize];
+        let mut last = NONE;
+        while v != NONE {
+            if vertices[v as usize] == c {
+                return v;
+            }
+            (last, v) = (v, next[v as usize]);
+        }
+        let id = vertices.len() as u32;
+        vertices.push(c);
+        next.push(NONE);
+        match last {
+            NONE => first[c.position as usize] = id,
+            _ => next[last as usize] = id,
+        }
+        id
+    };
+    let triangles = mesh.triangles.iter().map(|tri| tri.map(&mut find)).collect();
     (vertices, triangles)
 }
 
