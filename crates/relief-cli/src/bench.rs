@@ -428,16 +428,18 @@ pub fn speed(triangles: u64, runs: usize) -> Result<()> {
     let per_base = probe.mesh.triangles.len() as f64 / (2.0 * 32.0 * 32.0);
     let n = ((triangles as f64 / per_base / 2.0).sqrt().round() as u32).max(8);
     let mesh = tiled_grid(n);
-    let mut seconds = Vec::new();
+    let mut timed = Vec::new();
     let mut out = 0;
     for _ in 0..runs.max(1) {
         let started = std::time::Instant::now();
         let done = relief::displace(&mesh, &map, &options)?;
-        seconds.push(started.elapsed().as_secs_f64());
+        timed.push((started.elapsed().as_secs_f64(), done.stages));
         out = done.mesh.triangles.len();
     }
-    seconds.sort_by(f64::total_cmp);
+    timed.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let seconds: Vec<f64> = timed.iter().map(|t| t.0).collect();
     let median = seconds[seconds.len() / 2];
+    let stages = &timed[timed.len() / 2].1;
     let peak = peak_resident_bytes();
     println!(
         "grid {n}x{n} ({} base triangles) -> {out} triangles: median {median:.3} s of {} runs, {:.2} M triangles/s, \
@@ -449,6 +451,9 @@ pub fn speed(triangles: u64, runs: usize) -> Result<()> {
         peak.map_or("?".to_string(), |b| (b / out.max(1) as u64).to_string()),
         rayon::current_num_threads()
     );
+    let stages: Vec<String> =
+        stages.iter().filter(|s| s.seconds >= 0.005).map(|s| format!("{} {:.2} s", s.name, s.seconds)).collect();
+    println!("stages of the median run: {}", stages.join(", "));
     Ok(())
 }
 

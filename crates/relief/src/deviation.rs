@@ -135,7 +135,13 @@ impl<'a> Deviation<'a> {
 
     /// Height at a texel-space point.
     pub fn height(&self, p: Vec2) -> f32 {
-        self.map.sample(p / Vec2::new(self.map.width as f32, self.map.height as f32))
+        self.map.sample_texel(p)
+    }
+
+    /// `p` moved by whole repeats of the map next to it (see
+    /// [`HeightMap::into_tile`]): estimate on these.
+    pub fn into_tile(&self, p: [Vec2; 3]) -> [Vec2; 3] {
+        self.map.into_tile(p)
     }
 
     /// A cheap upper bound of the map term: the height range over the

@@ -157,6 +157,38 @@ impl HeightMap {
         bottom * (1.0 - fy) + top * fy
     }
 
+    /// Bilinear height at texel-space point `p` (`uv * (W, H)`), in `f32`:
+    /// for points near the map (see [`HeightMap::into_tile`]), where `f32`
+    /// keeps a thousandth of a texel.
+    #[inline]
+    pub fn sample_texel(&self, p: Vec2) -> f32 {
+        let (x, y) = (p.x - 0.5, p.y - 0.5);
+        let (x0, y0) = (floor(x as f64) as f32, floor(y as f64) as f32);
+        let (fx, fy) = (x - x0, y - y0);
+        let (i0, i1) = self.wrap.pair(x0 as i64, self.width);
+        let (j0, j1) = self.wrap.pair(y0 as i64, self.height);
+        let (r0, r1) = (&self.texels[j0 * self.width..], &self.texels[j1 * self.width..]);
+        let bottom = r0[i0] * (1.0 - fx) + r0[i1] * fx;
+        let top = r1[i0] * (1.0 - fx) + r1[i1] * fx;
+        bottom * (1.0 - fy) + top * fy
+    }
+
+    /// Texel-space points `p` moved by whole map repeats so that their
+    /// lower corner lies on the map (repeating maps; clamped ones keep
+    /// them): the same heights, and index wrapping without a division.
+    pub fn into_tile(&self, p: [Vec2; 3]) -> [Vec2; 3] {
+        if self.wrap == Wrap::Clamp {
+            return p;
+        }
+        let size = Vec2::new(self.width as f32, self.height as f32);
+        let lo = p[0].min(p[1]).min(p[2]);
+        let shift = (lo / size).floor() * size;
+        if shift == Vec2::ZERO {
+            return p;
+        }
+        p.map(|q| q - shift)
+    }
+
     /// This map with its displacement scaled by `mask` (Blender's vertex
     /// group): each texel becomes `midlevel + m * (h - midlevel)`, `m` the
     /// mask sampled bilinearly at the texel's centre (the mask may have

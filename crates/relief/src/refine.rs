@@ -276,7 +276,8 @@ impl ErrorTest<'_> {
     /// One channel's estimate.
     fn channel_estimate(&self, deviation: &Deviation, t: usize, node: &Node, limit: f32) -> f32 {
         let shrink = 4f32.powi(node.level as i32);
-        let (min, max) = deviation.height_range(node.uv);
+        let uv = deviation.into_tile(node.uv);
+        let (min, max) = deviation.height_range(uv);
         let lift = (max - self.midlevel).abs().max((min - self.midlevel).abs()) * deviation.strength();
         // Terms that do not depend on the scan: the base's bulge and the
         // bending of displacement along turning normals.
@@ -287,8 +288,8 @@ impl ErrorTest<'_> {
         if bound <= self.tolerance.min(limit) && limit < f32::INFINITY {
             return bound;
         }
-        let h = node.uv.map(|p| deviation.height(p));
-        (deviation.map_error(node.uv, h, limit - curvature) + curvature).min(bound)
+        let h = uv.map(|p| deviation.height(p));
+        (deviation.map_error(uv, h, limit - curvature) + curvature).min(bound)
     }
 }
 
