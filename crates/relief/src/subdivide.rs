@@ -527,15 +527,27 @@ fn assemble(mesh: &Mesh, base: BaseSlots, edge_verts: Vec<EdgeVertices>, parts: 
         uv_counts.extend(std::iter::repeat_n(ev.uv_classes as u32, ev.positions.len()));
         normal_counts.extend(std::iter::repeat_n(ev.normal_classes as u32, ev.positions.len()));
     }
+    // One pass that frees each part once copied, into arrays reserved to
+    // their final size: the peak stays near one copy of the mesh (growing
+    // arrays and keeping the parts to the end made it twice that).
     let interior: usize = parts.iter().map(|p| p.interior.len()).sum();
-    positions.extend(parts.iter().flat_map(|p| p.interior.iter().map(|v| v.frame.position)));
-    uvs.extend(parts.iter().flat_map(|p| p.interior.iter().map(|v| v.uv)));
-    normals.extend(parts.iter().flat_map(|p| p.interior.iter().map(|v| v.frame.normal)));
+    let total: usize = parts.iter().map(|p| p.triangles.len()).sum();
+    positions.reserve_exact(interior);
+    uvs.reserve_exact(interior);
+    normals.reserve_exact(interior);
     uv_counts.extend(std::iter::repeat_n(1, interior));
     normal_counts.extend(std::iter::repeat_n(1, interior));
-    let base_triangle =
-        parts.iter().enumerate().flat_map(|(t, p)| std::iter::repeat_n(t as u32, p.triangles.len())).collect();
-    let triangles = parts.into_iter().flat_map(|p| p.triangles).collect();
+    let mut triangles = Vec::with_capacity(total);
+    let mut base_triangle = Vec::with_capacity(total);
+    for (t, part) in parts.into_iter().enumerate() {
+        for v in &part.interior {
+            positions.push(v.frame.position);
+            uvs.push(v.uv);
+            normals.push(v.frame.normal);
+        }
+        base_triangle.extend(std::iter::repeat_n(t as u32, part.triangles.len()));
+        triangles.extend_from_slice(&part.triangles);
+    }
     Refined {
         positions,
         uvs,
