@@ -98,17 +98,32 @@ fn corners_around_positions(mesh: &Mesh) -> Vec<Vec<(u32, u8)>> {
 /// thread count: per-corner terms are computed in parallel, then summed in
 /// triangle order.
 pub fn angle_weighted(positions: &[Vec3], triangles: &[[Corner; 3]], slots: usize) -> Vec<Vec3> {
-    let terms: Vec<[Vec3; 3]> = triangles
-        .par_iter()
-        .map(|t| {
-            let (n, angles) = face_normal_and_angles(t.map(|c| positions[c.position as usize]));
-            angles.map(|a| n * a)
-        })
-        .collect();
+    accumulate(triangles, slots, |t| {
+        let (n, angles) = face_normal_and_angles(triangles[t].map(|c| positions[c.position as usize]));
+        angles.map(|a| n * a)
+    })
+}
+
+/// Triangles whose corner terms are computed at once (in parallel) before
+/// they are summed: a bounded buffer, where one term per triangle of a
+/// 50M-triangle mesh took 1.7 GB at the run's peak.
+const CHUNK: usize = 1 << 16;
+
+/// Per normal slot, the normalised sum of `term(t)[k]` over the corners
+/// `k` of triangles `t` using it; terms are computed in parallel chunk by
+/// chunk and summed in triangle order, so the result does not depend on the
+/// thread count.
+fn accumulate(triangles: &[[Corner; 3]], slots: usize, term: impl Fn(usize) -> [Vec3; 3] + Sync) -> Vec<Vec3> {
     let mut sums = vec![Vec3::ZERO; slots];
-    for (tri, term) in triangles.iter().zip(&terms) {
-        for (c, t) in tri.iter().zip(term) {
-            sums[c.normal as usize] += *t;
+    let mut terms = Vec::with_capacity(CHUNK.min(triangles.len()));
+    for start in (0..triangles.len()).step_by(CHUNK) {
+        let end = (start + CHUNK).min(triangles.len());
+        terms.clear();
+        (start..end).into_par_iter().map(&term).collect_into_vec(&mut terms);
+        for (tri, term) in triangles[start..end].iter().zip(&terms) {
+            for (c, t) in tri.iter().zip(term) {
+                sums[c.normal as usize] += *t;
+            }
         }
     }
     sums.par_iter_mut().for_each(|n| *n = n.normalize_or(Vec3::Z));
@@ -124,39 +139,27 @@ pub fn angle_weighted(positions: &[Vec3], triangles: &[[Corner; 3]], slots: usiz
 pub fn analytic(base: &Mesh, refined: &Refined, map: &HeightMap, strength: f32) -> Vec<Vec3> {
     let frames: Vec<Option<[Vec3; 2]>> = base.triangles.par_iter().map(|t| uv_tangents(base, t)).collect();
     let (du, dv) = (0.5 / map.width as f32, 0.5 / map.height as f32);
-    let terms: Vec<[Vec3; 3]> = refined
-        .triangles
-        .par_iter()
-        .zip(&refined.base_triangle)
-        .map(|(tri, &t)| {
-            tri.map(|c| {
-                let n = refined.normals[c.normal as usize];
-                let Some([pu, pv]) = frames[t as usize] else {
-                    return n;
-                };
-                let uv = refined.uvs[c.uv as usize];
-                let hu = (map.sample(uv + Vec2::new(du, 0.0)) - map.sample(uv - Vec2::new(du, 0.0))) / (2.0 * du);
-                let hv = (map.sample(uv + Vec2::new(0.0, dv)) - map.sample(uv - Vec2::new(0.0, dv))) / (2.0 * dv);
-                let xu = pu - n * pu.dot(n) + n * (strength * hu);
-                let xv = pv - n * pv.dot(n) + n * (strength * hv);
-                let m = xu.cross(xv).normalize_or(n);
-                // Mirrored UVs turn the cross product around.
-                if m.dot(n) < 0.0 {
-                    -m
-                } else {
-                    m
-                }
-            })
+    accumulate(&refined.triangles, refined.normals.len(), |t| {
+        let base_triangle = refined.base_triangle[t] as usize;
+        refined.triangles[t].map(|c| {
+            let n = refined.normals[c.normal as usize];
+            let Some([pu, pv]) = frames[base_triangle] else {
+                return n;
+            };
+            let uv = refined.uvs[c.uv as usize];
+            let hu = (map.sample(uv + Vec2::new(du, 0.0)) - map.sample(uv - Vec2::new(du, 0.0))) / (2.0 * du);
+            let hv = (map.sample(uv + Vec2::new(0.0, dv)) - map.sample(uv - Vec2::new(0.0, dv))) / (2.0 * dv);
+            let xu = pu - n * pu.dot(n) + n * (strength * hu);
+            let xv = pv - n * pv.dot(n) + n * (strength * hv);
+            let m = xu.cross(xv).normalize_or(n);
+            // Mirrored UVs turn the cross product around.
+            if m.dot(n) < 0.0 {
+                -m
+            } else {
+                m
+            }
         })
-        .collect();
-    let mut sums = vec![Vec3::ZERO; refined.normals.len()];
-    for (tri, term) in refined.triangles.iter().zip(&terms) {
-        for (c, t) in tri.iter().zip(term) {
-            sums[c.normal as usize] += *t;
-        }
-    }
-    sums.par_iter_mut().for_each(|n| *n = n.normalize_or(Vec3::Z));
-    sums
+    })
 }
 
 /// `dP/du` and `dP/dv` of a base triangle, `None` when its UVs are degenerate.
