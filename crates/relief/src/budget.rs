@@ -121,9 +121,9 @@ fn next_tolerance(hi: &Run, lo: Option<&Run>, target: u64, bisect: bool) -> f32 
     // Aim just below the budget, so interpolation lands inside it.
     let goal = 0.999 * target as f64;
     let Some(lo) = lo else {
-        // At most a factor 16 per step, so an odd first count cannot
-        // overshoot far.
-        return (t_hi * (c_hi / goal).max(1.0 / 16.0)) as f32;
+        // At most a factor 1024 per step: an overshoot costs little, as a
+        // run stops once its leaves alone exceed the budget.
+        return (t_hi * (c_hi / goal).max(1.0 / 1024.0)) as f32;
     };
     let t_lo = lo.tolerance as f64;
     let mid = (t_hi * t_lo).sqrt();
