@@ -46,8 +46,13 @@ pub fn verify_with(
     // Leaves known to be within the tolerance when drawn with the side
     // midpoints flagged: refinement tested every one of its leaves, whole
     // or cut, so only new leaves and leaves drawn otherwise need a look.
-    let mut clean: Vec<FxHashMap<[Key; 3], u8>> =
-        trees.iter().map(|t| t.leaves.iter().map(|&l| (l, 0)).chain(t.cuts.iter().copied()).collect()).collect();
+    // Cuts were tested as balanced repair draws them; the seed's zigzag
+    // draws two midpoints otherwise, so there they are looked at again.
+    let trusted = repair == Repair::Balanced;
+    let mut clean: Vec<FxHashMap<[Key; 3], u8>> = trees
+        .iter()
+        .map(|t| t.leaves.iter().map(|&l| (l, 0)).chain(t.cuts.iter().copied().filter(|_| trusted)).collect())
+        .collect();
     let neighbours = balance::neighbours(edges);
     let mut dirty = vec![true; trees.len()];
     loop {
