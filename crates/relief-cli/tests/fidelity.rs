@@ -34,12 +34,12 @@ fn plane_error(mesh: &Mesh, map: &HeightMap) -> f32 {
 fn the_error_mode_keeps_its_tolerance() {
     let dir = tempfile::tempdir().unwrap();
     let map = plane_map();
-    for tol in [2e-3f32, 5e-4] {
+    for (tol, repair) in [(2e-3f32, "balanced"), (5e-4, "balanced"), (5e-4, "seed")] {
         let report = dir.path().join("r.json");
-        let args = ["--tolerance", &tol.to_string(), "--report", report.to_str().unwrap()];
+        let args = ["--tolerance", &tol.to_string(), "--repair", repair, "--report", report.to_str().unwrap()];
         let mesh = displace_case("plane_bumps", &dir.path().join("o.obj"), &args);
         let err = plane_error(&mesh, &map);
-        assert!(err <= 1.25 * tol, "tolerance {tol}: error {err}");
+        assert!(err <= 1.25 * tol, "tolerance {tol}, {repair} repair: error {err}");
         let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
         assert!(json["estimated_max_error"].as_f64().unwrap() <= tol as f64 * 1.0001);
     }
