@@ -184,10 +184,13 @@ impl<'a> Deviation<'a> {
         for k in 0..3 {
             let (a, b) = (p[k], p[(k + 1) % 3]);
             let steps = ((b - a).length() * 2.0).ceil().min(1e6) as usize;
+            let inside = self.map.holds_inside(a, b);
             for s in 1..steps {
                 let t = s as f32 / steps as f32;
                 let lerp = h[k] + (h[(k + 1) % 3] - h[k]) * t;
-                worst = worst.max((self.height(a + (b - a) * t) - lerp).abs() * self.strength);
+                let q = a + (b - a) * t;
+                let height = if inside { self.map.sample_inside(q) } else { self.height(q) };
+                worst = worst.max((height - lerp).abs() * self.strength);
                 if worst > stop {
                     return worst;
                 }

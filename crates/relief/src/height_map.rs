@@ -173,6 +173,31 @@ impl HeightMap {
         bottom * (1.0 - fy) + top * fy
     }
 
+    /// [`HeightMap::sample_texel`] for points known to lie in
+    /// `[0.5, W - 0.5) x [0.5, H - 0.5)`, where no index wraps or clamps and
+    /// the floor is a truncation: the same value, for half the work (the
+    /// error test samples every half texel along triangle sides).
+    #[inline]
+    pub fn sample_inside(&self, p: Vec2) -> f32 {
+        let (x, y) = (p.x - 0.5, p.y - 0.5);
+        let (i, j) = (x as usize, y as usize);
+        let (fx, fy) = (x - i as f32, y - j as f32);
+        let r0 = &self.texels[j * self.width..];
+        let r1 = &r0[self.width..];
+        let bottom = r0[i] * (1.0 - fx) + r0[i + 1] * fx;
+        let top = r1[i] * (1.0 - fx) + r1[i + 1] * fx;
+        bottom * (1.0 - fy) + top * fy
+    }
+
+    /// True when the segment `a`-`b` lies where [`HeightMap::sample_inside`]
+    /// applies, with a hundredth of a texel to spare for the rounding of
+    /// points between them.
+    pub fn holds_inside(&self, a: Vec2, b: Vec2) -> bool {
+        let (lo, hi) = (a.min(b), a.max(b));
+        let top = Vec2::new(self.width as f32 - 0.51, self.height as f32 - 0.51);
+        lo.cmpge(Vec2::splat(0.51)).all() && hi.cmplt(top).all()
+    }
+
     /// Texel-space points `p` moved by whole map repeats so that their
     /// lower corner lies on the map (repeating maps; clamped ones keep
     /// them): the same heights, and index wrapping without a division.
@@ -382,6 +407,19 @@ mod tests {
         assert_eq!(m.sample(Vec2::new(0.75, 0.25)), 1.0);
         assert_eq!(m.sample(Vec2::new(0.25, 0.75)), 2.0);
         assert_eq!(m.sample(Vec2::new(0.5, 0.5)), 1.5);
+    }
+
+    #[test]
+    fn sampling_inside_equals_the_general_sampler() {
+        let texels = (0..35).map(|k| ((k * 7919) % 13) as f32 / 13.0).collect();
+        let map = HeightMap::new(7, 5, texels, Wrap::Repeat).unwrap();
+        for k in 0..400 {
+            let p = Vec2::new(0.52 + (k % 20) as f32 * 0.297, 0.52 + (k / 20) as f32 * 0.197);
+            if map.holds_inside(p, p) {
+                assert_eq!(map.sample_inside(p), map.sample_texel(p), "{p}");
+            }
+        }
+        assert!(!map.holds_inside(Vec2::new(0.6, 0.6), Vec2::new(6.6, 0.6)));
     }
 
     #[test]
