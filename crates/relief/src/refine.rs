@@ -226,11 +226,12 @@ impl ErrorTest<'_> {
     }
 
     /// The error mode's decision for a node, and the estimate of what it
-    /// leaves (the node's, or the worse half's): a node within the
-    /// tolerance stays whole; one that is not, but whose two halves along
-    /// some side are, is bisected there (two triangles and one cut in the
-    /// neighbour instead of four and up to three cuts); otherwise it splits
-    /// in four. Sides are tried longest first, for the better-shaped halves.
+    /// leaves (the node's, or the worst piece's): a node within the
+    /// tolerance stays whole; one over it but within [`CUT_RANGE`] times it
+    /// is cut at one or two side midpoints if some such cut brings every
+    /// piece within the tolerance (one or two triangles more, and one cut
+    /// in each neighbour across, instead of three and up to three);
+    /// otherwise it splits in four.
     pub fn decide(&self, t: usize, node: &Node) -> (Split, f32) {
         let can_split = node.level < self.max_level;
         let limit = if can_split { CUT_RANGE * self.tolerance } else { f32::INFINITY };
@@ -241,6 +242,15 @@ impl ErrorTest<'_> {
         if e > limit {
             return (Split::Four, e);
         }
+        match self.first_cut(t, node) {
+            Some((cut, worst)) => (Split::Cut(cut), worst),
+            None => (Split::Four, e),
+        }
+    }
+
+    /// The first cut (single sides longest first, then pairs) whose pieces
+    /// are all within the tolerance, with the worst piece's estimate.
+    fn first_cut(&self, t: usize, node: &Node) -> Option<([bool; 3], f32)> {
         let length = |s: usize| (node.uv[(s + 1) % 3] - node.uv[s]).length_squared();
         let mut sides = [0, 1, 2];
         sides.sort_by(|&a, &b| length(b).total_cmp(&length(a)));
@@ -267,10 +277,10 @@ impl ErrorTest<'_> {
                 }
             }
             if worst <= self.tolerance {
-                return (Split::Cut(cut), worst);
+                return Some((cut, worst));
             }
         }
-        (Split::Four, e)
+        None
     }
 
     /// One channel's estimate.
