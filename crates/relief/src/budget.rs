@@ -53,36 +53,41 @@ pub fn refine(
     let floor = test.tolerance;
     let mut run = |tolerance: f32| -> Result<Run> {
         test.tolerance = tolerance;
-        let trees = match refine::refine(mesh, &Criterion::Error(test), target) {
+        let mut trees = match refine::refine(mesh, &Criterion::Error(test), target) {
             Ok(trees) => trees,
             Err(Error::TooManyTriangles { .. }) => return Ok(Run { tolerance, count: None, trees: Vec::new() }),
             Err(e) => return Err(e),
         };
-        let mut trees = trees;
         verify::verify(mesh, edges, &mut trees, test, repair);
         Ok(Run { tolerance, count: Some(subdivide::count_triangles(edges, &trees)), trees })
     };
-    let fits = |r: &Run| r.count.is_some_and(|c| c <= target);
     // Nothing splits at the worst root's deviation: the coarsest answer.
     let mut hi = run(f32::MAX)?;
-    if !fits(&hi) {
+    if !hi.fits(target) {
         return Ok(finish(hi));
     }
     let mut lo = None;
     if floor > 0.0 {
         let r = run(floor)?;
-        if fits(&r) {
+        if r.fits(target) {
             return Ok(finish(r));
         }
         lo = Some(r);
     }
     // Nothing splits at any tolerance from the worst root's deviation up.
     hi.tolerance = worst_left(&hi.trees).max(f32::MIN_POSITIVE);
+    Ok(finish(search(hi, lo, target, &mut run)?))
+}
+
+/// Narrows the bracket between `hi` (fits) and `lo` (does not, or not yet
+/// found) until `hi` is close below the budget; returns the best fitting
+/// run.
+fn search(mut hi: Run, mut lo: Option<Run>, target: u64, run: &mut impl FnMut(f32) -> Result<Run>) -> Result<Run> {
     let mut bisect = false;
     for _ in 0..MAX_RUNS {
-        let count_hi = hi.count.expect("a fitting run has a count") as f64;
-        if count_hi >= CLOSE * target as f64 {
-            break;
+        match hi.count {
+            Some(count) if (count as f64) < CLOSE * target as f64 => {}
+            _ => break,
         }
         let guess = next_tolerance(&hi, lo.as_ref(), target, bisect);
         if !(guess < hi.tolerance && lo.as_ref().is_none_or(|l| guess > l.tolerance)) {
@@ -90,7 +95,7 @@ pub fn refine(
         }
         let before = lo.as_ref().map(|l| (hi.tolerance / l.tolerance).ln());
         let r = run(guess)?;
-        if fits(&r) {
+        if r.fits(target) {
             hi = r;
         } else {
             lo = Some(r);
@@ -98,7 +103,14 @@ pub fn refine(
         let after = lo.as_ref().map(|l| (hi.tolerance / l.tolerance).ln());
         bisect = matches!((before, after), (Some(b), Some(a)) if a * 2.0 > b) && !bisect;
     }
-    Ok(finish(hi))
+    Ok(hi)
+}
+
+impl Run {
+    /// True when the run's output has at most `target` triangles.
+    fn fits(&self, target: u64) -> bool {
+        self.count.is_some_and(|c| c <= target)
+    }
 }
 
 /// The output of a run: its trees and the deviation its leaves leave.
