@@ -66,7 +66,7 @@ pub fn neighbours(edges: &EdgeTable) -> Vec<Vec<u32>> {
 }
 
 /// The triangles flagged in `changed` and their neighbours.
-pub fn spread(changed: &[bool], neighbours: &[Vec<u32>]) -> Vec<bool> {
+fn spread(changed: &[bool], neighbours: &[Vec<u32>]) -> Vec<bool> {
     let mut out = changed.to_vec();
     for (t, _) in changed.iter().enumerate().filter(|(_, c)| **c) {
         neighbours[t].iter().for_each(|&u| out[u as usize] = true);

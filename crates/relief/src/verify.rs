@@ -55,12 +55,13 @@ pub fn verify_with(
         .collect();
     let neighbours = balance::neighbours(edges);
     let mut dirty = vec![true; trees.len()];
+    let mut points = subdivide::edge_points(edges, trees);
     loop {
         if repair == Repair::Balanced {
             let balanced = balance::balance_from(mesh, edges, trees, &neighbours, dirty.clone());
             dirty.iter_mut().zip(&balanced).for_each(|(d, b)| *d |= b);
+            points = mark_new_points(edges, trees, points, &mut dirty);
         }
-        let points = subdivide::edge_points(edges, trees);
         progress.stage("repair check", dirty.iter().filter(|d| **d).count() as u64);
         let changed: Vec<bool> = trees
             .par_iter_mut()
@@ -84,8 +85,23 @@ pub fn verify_with(
         if !changed.contains(&true) {
             return;
         }
-        dirty = balance::spread(&changed, &neighbours);
+        dirty = changed;
+        points = mark_new_points(edges, trees, points, &mut dirty);
     }
+}
+
+/// Flags in `dirty` the triangles on each base edge whose split points
+/// differ from `before` (a leaf is drawn anew only when a point appears on
+/// its side: a neighbour's change inside its own triangle changes nothing
+/// here); returns the edges' points now.
+fn mark_new_points(edges: &EdgeTable, trees: &[Tree], before: Vec<Vec<u32>>, dirty: &mut [bool]) -> Vec<Vec<u32>> {
+    let after = subdivide::edge_points(edges, trees);
+    for (e, (old, new)) in before.iter().zip(&after).enumerate() {
+        if old != new {
+            edges.faces(e).iter().for_each(|f| dirty[f.0 as usize] = true);
+        }
+    }
+    after
 }
 
 /// A key's texel-space point.
