@@ -12,9 +12,10 @@
 //!
 //! Rounds: balance (when the repair balances), then in parallel per base
 //! triangle re-triangulate each leaf as the repair will, and split it when a
-//! piece exceeds the tolerance; repeat until nothing splits. A leaf drawn
-//! exactly as refinement tested it (whole, or with the midpoints it was cut
-//! at) is skipped.
+//! piece exceeds the tolerance; repeat until nothing splits. Each round
+//! looks only at the base triangles that split or whose sides got new
+//! points, and a leaf drawn exactly as refinement tested it (whole, or with
+//! the midpoints it was cut at) is skipped.
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
