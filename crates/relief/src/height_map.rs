@@ -151,10 +151,7 @@ impl HeightMap {
         let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
         let (i0, i1) = self.wrap.pair(x0 as i64, self.width);
         let (j0, j1) = self.wrap.pair(y0 as i64, self.height);
-        let (r0, r1) = (&self.texels[j0 * self.width..], &self.texels[j1 * self.width..]);
-        let bottom = r0[i0] * (1.0 - fx) + r0[i1] * fx;
-        let top = r1[i0] * (1.0 - fx) + r1[i1] * fx;
-        bottom * (1.0 - fy) + top * fy
+        self.blend((i0, i1), (j0, j1), (fx, fy))
     }
 
     /// Bilinear height at texel-space point `p` (`uv * (W, H)`), in `f32`:
@@ -167,10 +164,7 @@ impl HeightMap {
         let (fx, fy) = (x - x0, y - y0);
         let (i0, i1) = self.wrap.pair(x0 as i64, self.width);
         let (j0, j1) = self.wrap.pair(y0 as i64, self.height);
-        let (r0, r1) = (&self.texels[j0 * self.width..], &self.texels[j1 * self.width..]);
-        let bottom = r0[i0] * (1.0 - fx) + r0[i1] * fx;
-        let top = r1[i0] * (1.0 - fx) + r1[i1] * fx;
-        bottom * (1.0 - fy) + top * fy
+        self.blend((i0, i1), (j0, j1), (fx, fy))
     }
 
     /// [`HeightMap::sample_texel`] for points known to lie in
@@ -181,11 +175,17 @@ impl HeightMap {
     pub fn sample_inside(&self, p: Vec2) -> f32 {
         let (x, y) = (p.x - 0.5, p.y - 0.5);
         let (i, j) = (x as usize, y as usize);
-        let (fx, fy) = (x - i as f32, y - j as f32);
-        let r0 = &self.texels[j * self.width..];
-        let r1 = &r0[self.width..];
-        let bottom = r0[i] * (1.0 - fx) + r0[i + 1] * fx;
-        let top = r1[i] * (1.0 - fx) + r1[i + 1] * fx;
+        self.blend((i, i + 1), (j, j + 1), (x - i as f32, y - j as f32))
+    }
+
+    /// The bilinear blend of texels `i0, i1` in rows `j0, j1` (already
+    /// wrapped) at fractions `f`: the samplers differ only in how they find
+    /// those.
+    #[inline]
+    fn blend(&self, (i0, i1): (usize, usize), (j0, j1): (usize, usize), (fx, fy): (f32, f32)) -> f32 {
+        let (r0, r1) = (&self.texels[j0 * self.width..], &self.texels[j1 * self.width..]);
+        let bottom = r0[i0] * (1.0 - fx) + r0[i1] * fx;
+        let top = r1[i0] * (1.0 - fx) + r1[i1] * fx;
         bottom * (1.0 - fy) + top * fy
     }
 
