@@ -57,8 +57,14 @@ fn bench(c: &mut Criterion) {
     relief::verify::verify(&base, &table, &mut checked, &test(), options.repair);
     let trees = checked;
     let settings = subdivide::Settings { max_triangles: u64::MAX, ..Default::default() };
-    group.bench_function("subdivide", |b| b.iter(|| subdivide::subdivide(&base, &table, &trees, &settings).unwrap()));
-    let refined = subdivide::subdivide(&base, &table, &trees, &settings).unwrap();
+    group.bench_function("subdivide", |b| {
+        b.iter_batched(
+            || trees.clone(),
+            |t| subdivide::subdivide(&base, &table, t, &settings).unwrap(),
+            criterion::BatchSize::LargeInput,
+        )
+    });
+    let refined = subdivide::subdivide(&base, &table, trees, &settings).unwrap();
     let params = relief::displace::Displacement {
         strength: options.strength,
         midlevel: options.midlevel,

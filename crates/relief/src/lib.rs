@@ -340,8 +340,7 @@ pub fn displace_field(
         repair: options.repair,
         max_triangles: options.max_triangles,
     };
-    let refined = subdivide::subdivide_with(&base, &edges, &trees, &settings, progress)?;
-    drop(trees);
+    let refined = subdivide::subdivide_with(&base, &edges, trees, &settings, progress)?;
     clock.lap("subdivide");
     let params =
         displace::Displacement { strength: options.strength, midlevel: options.midlevel, crease: options.crease };

@@ -13,7 +13,10 @@
 //!    class and one normal per normal class (per side of a seam or crease);
 //! 4. per base triangle, in parallel: interior vertices in creation order,
 //!    then every leaf triangulated over the vertices on its sides (repair);
-//! 5. concatenation in base-triangle order, ids given by prefix sums.
+//!    the tree is freed once used;
+//! 5. concatenation in base-triangle order, ids given by prefix sums, round
+//!    by round (a round is about [`ROUND_LEAVES`] leaves), so that only one
+//!    round's parts exist beside the output.
 //!
 //! Invariants of the output: positions are shared wherever the base mesh
 //! shares them (so a watertight base stays watertight); each position's UV
@@ -59,42 +62,69 @@ pub struct Settings {
 }
 
 /// Builds the refined mesh; fails if it would exceed the triangle cap.
-pub fn subdivide(mesh: &Mesh, edges: &EdgeTable, trees: &[Tree], settings: &Settings) -> Result<Refined> {
+/// Consumes the trees: each is freed once its triangles are made.
+pub fn subdivide(mesh: &Mesh, edges: &EdgeTable, trees: Vec<Tree>, settings: &Settings) -> Result<Refined> {
     subdivide_with(mesh, edges, trees, settings, &crate::progress::Silent)
 }
+
+/// Leaves per round of parallel part building: each round's parts are
+/// appended to the output and freed before the next, so the peak is the
+/// output plus one round (keeping every part to the end made it twice the
+/// output, with the trees on top).
+const ROUND_LEAVES: usize = 1 << 18;
 
 /// [`subdivide`], reporting each finished base triangle to `progress`.
 pub fn subdivide_with(
     mesh: &Mesh,
     edges: &EdgeTable,
-    trees: &[Tree],
+    mut trees: Vec<Tree>,
     settings: &Settings,
     progress: &dyn crate::progress::Progress,
 ) -> Result<Refined> {
     progress.stage("subdivide", trees.len() as u64);
     let rule = settings.midpoint;
-    let max_triangles = settings.max_triangles;
     let base = BaseSlots::new(mesh);
-    let points = edge_points(edges, trees);
+    let points = edge_points(edges, &trees);
     let butterfly = (rule == MidpointRule::Butterfly).then(|| Butterfly::new(mesh, edges));
     let butterfly = butterfly.as_ref();
     let edge_verts: Vec<EdgeVertices> = (0..edges.len())
         .into_par_iter()
         .map(|e| EdgeVertices::new(mesh, edges, e, &points[e], rule, butterfly))
         .collect();
-    let layout = Layout::new(mesh, &base, &edge_verts, trees);
-    let parts: Vec<TrianglePart> = (0..trees.len())
-        .into_par_iter()
-        .map(|t| {
-            TrianglePart::new(mesh, edges, &base, &points, &edge_verts, &layout, t, &trees[t], settings, butterfly)
-        })
-        .inspect(|_| progress.advance(1))
-        .collect();
-    let total: u64 = parts.iter().map(|p| p.triangles.len() as u64).sum();
-    if total > max_triangles {
-        return Err(Error::TooManyTriangles { limit: max_triangles });
+    let layout = Layout::new(mesh, &base, &edge_verts, &trees);
+    let mut out = Assembly::new(mesh, &base, &edge_verts, &trees);
+    let mut start = 0;
+    while start < trees.len() {
+        let end = round_end(&trees, start);
+        let parts: Vec<TrianglePart> = trees[start..end]
+            .par_iter_mut()
+            .enumerate()
+            .map(|(i, tree)| {
+                let tree = std::mem::take(tree);
+                let t = start + i;
+                TrianglePart::new(mesh, edges, &base, &points, &edge_verts, &layout, t, &tree, settings, butterfly)
+            })
+            .inspect(|_| progress.advance(1))
+            .collect();
+        out.append(start, parts);
+        if out.triangles.len() as u64 > settings.max_triangles {
+            return Err(Error::TooManyTriangles { limit: settings.max_triangles });
+        }
+        start = end;
     }
-    Ok(assemble(mesh, base, edge_verts, parts))
+    Ok(out.finish())
+}
+
+/// The end of the round of trees starting at `start`: at least one tree,
+/// then as many as fit in [`ROUND_LEAVES`].
+fn round_end(trees: &[Tree], start: usize) -> usize {
+    let mut leaves = 0;
+    let mut end = start;
+    while end < trees.len() && (end == start || leaves + trees[end].leaves.len() <= ROUND_LEAVES) {
+        leaves += trees[end].leaves.len();
+        end += 1;
+    }
+    end
 }
 
 /// Each base position's distinct UVs and normals (by value), and each base
@@ -513,49 +543,76 @@ fn side_chain(a: Key, b: Key, has: &impl Fn(Key) -> bool, out: &mut Vec<Key>) {
     out.push(b);
 }
 
-/// Concatenates base, edge and interior vertices and all triangles.
-fn assemble(mesh: &Mesh, base: BaseSlots, edge_verts: Vec<EdgeVertices>, parts: Vec<TrianglePart>) -> Refined {
-    let mut positions = mesh.positions.clone();
-    let mut uvs = base.uvs;
-    let mut normals = base.normals;
-    let mut uv_counts: Vec<u32> = base.uv_first.windows(2).map(|w| w[1] - w[0]).collect();
-    let mut normal_counts: Vec<u32> = base.normal_first.windows(2).map(|w| w[1] - w[0]).collect();
-    for ev in &edge_verts {
-        positions.extend_from_slice(&ev.positions);
-        uvs.extend_from_slice(&ev.uvs);
-        normals.extend_from_slice(&ev.normals);
-        uv_counts.extend(std::iter::repeat_n(ev.uv_classes as u32, ev.positions.len()));
-        normal_counts.extend(std::iter::repeat_n(ev.normal_classes as u32, ev.positions.len()));
-    }
-    // One pass that frees each part once copied, into arrays reserved to
-    // their final size: the peak stays near one copy of the mesh (growing
-    // arrays and keeping the parts to the end made it twice that).
-    let interior: usize = parts.iter().map(|p| p.interior.len()).sum();
-    let total: usize = parts.iter().map(|p| p.triangles.len()).sum();
-    positions.reserve_exact(interior);
-    uvs.reserve_exact(interior);
-    normals.reserve_exact(interior);
-    uv_counts.extend(std::iter::repeat_n(1, interior));
-    normal_counts.extend(std::iter::repeat_n(1, interior));
-    let mut triangles = Vec::with_capacity(total);
-    let mut base_triangle = Vec::with_capacity(total);
-    for (t, part) in parts.into_iter().enumerate() {
-        for v in &part.interior {
-            positions.push(v.frame.position);
-            uvs.push(v.uv);
-            normals.push(v.frame.normal);
+/// The output being concatenated: base, edge and interior vertices, then
+/// each round's triangles, in base-triangle order.
+struct Assembly {
+    positions: Vec<Vec3>,
+    uvs: Vec<Vec2>,
+    normals: Vec<Vec3>,
+    uv_counts: Vec<u32>,
+    normal_counts: Vec<u32>,
+    triangles: Vec<[Corner; 3]>,
+    base_triangle: Vec<u32>,
+}
+
+impl Assembly {
+    /// Base and edge vertices, with room for every interior vertex (their
+    /// count is known) and for one triangle per leaf (a lower bound).
+    fn new(mesh: &Mesh, base: &BaseSlots, edge_verts: &[EdgeVertices], trees: &[Tree]) -> Self {
+        let interior: usize = trees.iter().map(|t| t.interior.len()).sum();
+        let leaves: usize = trees.iter().map(|t| t.leaves.len()).sum();
+        let edge: usize = edge_verts.iter().map(|e| e.positions.len()).sum();
+        let mut out = Assembly {
+            positions: Vec::with_capacity(mesh.positions.len() + edge + interior),
+            uvs: Vec::with_capacity(base.uvs.len() + edge_verts.iter().map(|e| e.uvs.len()).sum::<usize>() + interior),
+            normals: Vec::with_capacity(
+                base.normals.len() + edge_verts.iter().map(|e| e.normals.len()).sum::<usize>() + interior,
+            ),
+            uv_counts: Vec::with_capacity(mesh.positions.len() + edge + interior),
+            normal_counts: Vec::with_capacity(mesh.positions.len() + edge + interior),
+            triangles: Vec::with_capacity(leaves),
+            base_triangle: Vec::with_capacity(leaves),
+        };
+        out.positions.extend_from_slice(&mesh.positions);
+        out.uvs.extend_from_slice(&base.uvs);
+        out.normals.extend_from_slice(&base.normals);
+        out.uv_counts.extend(base.uv_first.windows(2).map(|w| w[1] - w[0]));
+        out.normal_counts.extend(base.normal_first.windows(2).map(|w| w[1] - w[0]));
+        for ev in edge_verts {
+            out.positions.extend_from_slice(&ev.positions);
+            out.uvs.extend_from_slice(&ev.uvs);
+            out.normals.extend_from_slice(&ev.normals);
+            out.uv_counts.extend(std::iter::repeat_n(ev.uv_classes as u32, ev.positions.len()));
+            out.normal_counts.extend(std::iter::repeat_n(ev.normal_classes as u32, ev.positions.len()));
         }
-        base_triangle.extend(std::iter::repeat_n(t as u32, part.triangles.len()));
-        triangles.extend_from_slice(&part.triangles);
+        out
     }
-    Refined {
-        positions,
-        uvs,
-        uv_first: prefix_sums(uv_counts.into_iter()),
-        normals,
-        normal_first: prefix_sums(normal_counts.into_iter()),
-        triangles,
-        base_triangle,
+
+    /// One round's parts, the first from base triangle `first`; frees them.
+    fn append(&mut self, first: usize, parts: Vec<TrianglePart>) {
+        for (i, part) in parts.into_iter().enumerate() {
+            for v in &part.interior {
+                self.positions.push(v.frame.position);
+                self.uvs.push(v.uv);
+                self.normals.push(v.frame.normal);
+            }
+            self.uv_counts.extend(std::iter::repeat_n(1, part.interior.len()));
+            self.normal_counts.extend(std::iter::repeat_n(1, part.interior.len()));
+            self.base_triangle.extend(std::iter::repeat_n((first + i) as u32, part.triangles.len()));
+            self.triangles.extend_from_slice(&part.triangles);
+        }
+    }
+
+    fn finish(self) -> Refined {
+        Refined {
+            positions: self.positions,
+            uvs: self.uvs,
+            uv_first: prefix_sums(self.uv_counts.into_iter()),
+            normals: self.normals,
+            normal_first: prefix_sums(self.normal_counts.into_iter()),
+            triangles: self.triangles,
+            base_triangle: self.base_triangle,
+        }
     }
 }
 
