@@ -51,6 +51,7 @@ pub mod error;
 pub mod height_map;
 pub mod io;
 pub mod lattice;
+pub mod memory;
 pub mod mesh;
 pub mod midpoint;
 pub mod normals;
@@ -334,6 +335,9 @@ pub fn displace_field(
         balance::balance(&base, &edges, &mut trees);
         clock.lap("balance");
     }
+    // Refinement's and the check's scratch is free now: give it back
+    // before the output grows (see `memory`).
+    memory::release();
     let leaves = trees.iter().map(|t| t.leaves.len()).sum();
     let settings = subdivide::Settings {
         midpoint: options.midpoint,
@@ -341,6 +345,7 @@ pub fn displace_field(
         max_triangles: options.max_triangles,
     };
     let refined = subdivide::subdivide_with(&base, &edges, trees, &settings, progress)?;
+    memory::release();
     clock.lap("subdivide");
     let params =
         displace::Displacement { strength: options.strength, midlevel: options.midlevel, crease: options.crease };
