@@ -93,6 +93,9 @@ pub fn subdivide_with(
         .collect();
     let layout = Layout::new(mesh, &base, &edge_verts, &trees);
     let mut out = Assembly::new(mesh, &base, &edge_verts, &trees);
+    // Copied into the output: freed now, so that the pages they share with
+    // the trees come free with the trees (see `memory`).
+    drop(edge_verts);
     let mut start = 0;
     while start < trees.len() {
         let end = round_end(&trees, start);
@@ -102,7 +105,7 @@ pub fn subdivide_with(
             .map(|(i, tree)| {
                 let tree = std::mem::take(tree);
                 let t = start + i;
-                TrianglePart::new(mesh, edges, &base, &points, &edge_verts, &layout, t, &tree, settings, butterfly)
+                TrianglePart::new(mesh, edges, &base, &points, &out, &layout, t, &tree, settings, butterfly)
             })
             .inspect(|_| progress.advance(1))
             .collect();
@@ -399,7 +402,7 @@ impl TrianglePart {
         edges: &EdgeTable,
         base: &BaseSlots,
         points: &[Vec<u32>],
-        edge_verts: &[EdgeVertices],
+        out: &Assembly,
         layout: &Layout,
         t: usize,
         tree: &Tree,
@@ -419,17 +422,22 @@ impl TrianglePart {
         for k in 0..3 {
             let side = edges.sides[t][k];
             let e = side.id();
-            let ev = &edge_verts[e];
-            let (uc, nc) = (edges.uv_class[t][k] as usize, edges.normal_class[t][k] as usize);
+            let (uv_classes, normal_classes) = (edges.uv_classes[e], edges.normal_classes[e]);
+            let (uc, nc) = (edges.uv_class[t][k], edges.normal_class[t][k]);
             for (i, &c) in points[e].iter().enumerate() {
                 let s = side_distance(side, c);
+                let i = i as u32;
                 let corner = Corner::new(
-                    layout.edge_position[e] + i as u32,
-                    layout.edge_uv[e] + (i * ev.uv_classes + uc) as u32,
-                    layout.edge_normal[e] + (i * ev.normal_classes + nc) as u32,
+                    layout.edge_position[e] + i,
+                    layout.edge_uv[e] + i * uv_classes + uc,
+                    layout.edge_normal[e] + i * normal_classes + nc,
                 );
-                let frame = Frame { position: ev.positions[i], normal: ev.normals[i * ev.normal_classes + nc] };
-                let uv = ev.uvs[i * ev.uv_classes + uc];
+                // The edge's vertices are in the output already.
+                let frame = Frame {
+                    position: out.positions[corner.position as usize],
+                    normal: out.normals[corner.normal as usize],
+                };
+                let uv = out.uvs[corner.uv as usize];
                 local.add(lattice::on_side(k, s), Vertex { corner, frame, uv });
             }
         }
