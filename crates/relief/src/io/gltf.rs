@@ -19,7 +19,6 @@
 //! textures and samplers are copied, and its images are embedded in the
 //! buffer so the output does not depend on files beside the input.
 
-use std::borrow::Cow;
 use std::path::Path;
 
 use base64::Engine;
@@ -376,59 +375,68 @@ pub fn write(path: &Path, document: &Document) -> Result<()> {
     let binary = super::extension(path) == "glb";
     let bin_name = path.with_extension("bin");
     let bin_uri = bin_name.file_name().map(|n| n.to_string_lossy().into_owned());
-    let (root, buffer) = build(&mesh, document, if binary { None } else { bin_uri })?;
+    let (root, buffer) = build(&mesh, document, if binary { None } else { bin_uri });
     let json = json::serialize::to_vec(&root).map_err(|e| Error::io(path, std::io::Error::other(e)))?;
     if binary {
-        let glb = glb(json, buffer).map_err(|e| Error::io(path, e))?;
-        super::write_atomically(path, |w| glb.to_writer(w).map_err(std::io::Error::other))
+        super::write_atomically(path, |w| write_glb(w, &json, &buffer))
     } else {
-        super::write_atomically(&bin_name, |w| std::io::Write::write_all(w, &buffer))?;
+        super::write_atomically(&bin_name, |w| buffer.write(w))?;
         super::write_atomically(path, |w| std::io::Write::write_all(w, &json))
     }
 }
 
 /// A document as the bytes of a `.glb`.
 pub fn glb_bytes(document: &Document) -> std::io::Result<Vec<u8>> {
-    let (root, buffer) = build(&document.combined(), document, None).map_err(std::io::Error::other)?;
+    let mesh = document.combined();
+    let (root, buffer) = build(&mesh, document, None);
     let json = json::serialize::to_vec(&root).map_err(std::io::Error::other)?;
-    glb(json, buffer)?.to_vec().map_err(std::io::Error::other)
+    let mut out = Vec::new();
+    write_glb(&mut out, &json, &buffer)?;
+    Ok(out)
 }
 
-fn glb(json: Vec<u8>, buffer: Vec<u8>) -> std::io::Result<gltf::binary::Glb<'static>> {
-    let length = 12 + 8 + pad4(json.len()) + 8 + buffer.len();
+/// The GLB container: header, JSON chunk (padded with spaces), binary
+/// chunk. Written here rather than by `gltf::binary::Glb`, which needs the
+/// whole binary chunk in memory: streamed, the buffer never exists (at 10M
+/// triangles it was 28 bytes per triangle on top of the mesh).
+fn write_glb(w: &mut impl std::io::Write, json: &[u8], buffer: &Buffer) -> std::io::Result<()> {
+    let json_length = pad4(json.len());
+    let length = 12 + 8 + json_length + 8 + buffer.length;
     let length = u32::try_from(length).map_err(|_| std::io::Error::other("the output exceeds GLB's 4 GiB limit"))?;
-    Ok(gltf::binary::Glb {
-        header: gltf::binary::Header { magic: *b"glTF", version: 2, length },
-        json: Cow::Owned(json),
-        bin: Some(Cow::Owned(buffer)),
-    })
+    w.write_all(b"glTF")?;
+    w.write_all(&2u32.to_le_bytes())?;
+    w.write_all(&length.to_le_bytes())?;
+    w.write_all(&(json_length as u32).to_le_bytes())?;
+    w.write_all(b"JSON")?;
+    w.write_all(json)?;
+    w.write_all(&b"   "[..json_length - json.len()])?;
+    w.write_all(&(buffer.length as u32).to_le_bytes())?;
+    w.write_all(b"BIN\0")?;
+    buffer.write(w)
 }
 
 fn pad4(n: usize) -> usize {
     n.div_ceil(4) * 4
 }
 
-/// Builds the output's JSON and its one buffer.
-fn build(mesh: &Mesh, document: &Document, bin_uri: Option<String>) -> Result<(json::Root, Vec<u8>)> {
+/// Builds the output's JSON and lays out its one buffer.
+fn build<'a>(mesh: &'a Mesh, document: &'a Document, bin_uri: Option<String>) -> (json::Root, Buffer<'a>) {
     let (vertices, triangles) = split_vertices(mesh);
     let mut out = Builder::default();
-    let attribute = |c: &Corner| {
-        let p = mesh.positions[c.position as usize];
-        let n = mesh.normals.get(c.normal as usize).copied().filter(|n| n.length_squared() > 0.0).unwrap_or(Vec3::Z);
-        let t = mesh.uvs.get(c.uv as usize).copied().unwrap_or(Vec2::ZERO);
-        (p, n.normalize(), Vec2::new(t.x, 1.0 - t.y))
-    };
-    // Each attribute goes straight into the buffer, with no copy between.
-    let values = || vertices.iter().map(attribute);
-    let positions = out.floats(values().flat_map(|v| v.0.to_array()), vertices.len(), json::accessor::Type::Vec3, true);
-    let normals = out.floats(values().flat_map(|v| v.1.to_array()), vertices.len(), json::accessor::Type::Vec3, false);
-    let uvs = out.floats(values().flat_map(|v| v.2.to_array()), vertices.len(), json::accessor::Type::Vec2, false);
+    let count = vertices.len();
+    let (vec2, vec3) = (json::accessor::Type::Vec2, json::accessor::Type::Vec3);
+    let bounds = position_bounds(mesh, &vertices);
+    let positions = out.floats(View::Positions, count, vec3, Some(bounds));
+    let normals = out.floats(View::Normals, count, vec3, None);
+    let uvs = out.floats(View::Uvs, count, vec2, None);
     let gltf_materials = document.gltf.clone().unwrap_or_default();
-    let primitives = by_material(mesh, &triangles)
-        .into_iter()
-        .map(|(material, tris)| {
-            let indices = out.indices(&tris);
-            let material = material_index(material, document, &gltf_materials, &mut out.root);
+    let groups = by_material(mesh, triangles);
+    let primitives = groups
+        .iter()
+        .enumerate()
+        .map(|(g, (material, tris))| {
+            let indices = out.indices(g, tris.len());
+            let material = material_index(*material, document, &gltf_materials, &mut out.root);
             let mut attributes = std::collections::BTreeMap::new();
             attributes.insert(Valid(json::mesh::Semantic::Positions), positions);
             attributes.insert(Valid(json::mesh::Semantic::Normals), normals);
@@ -445,20 +453,41 @@ fn build(mesh: &Mesh, document: &Document, bin_uri: Option<String>) -> Result<(j
         })
         .collect();
     out.copy_materials(&gltf_materials);
-    Ok(out.finish(primitives, bin_uri))
+    let images = document.gltf.as_ref().map(|m| m.images.iter().map(|i| &i.bytes[..]).collect()).unwrap_or_default();
+    let (root, views) = out.finish(primitives, bin_uri);
+    (root, Buffer { mesh, vertices, groups, images, views: views.0, length: views.1 })
+}
+
+/// The bounds glTF requires on positions.
+fn position_bounds(mesh: &Mesh, vertices: &[Corner]) -> (Vec3, Vec3) {
+    let mut bounds = (Vec3::INFINITY, Vec3::NEG_INFINITY);
+    for c in vertices {
+        let p = mesh.positions[c.position as usize];
+        bounds = (bounds.0.min(p), bounds.1.max(p));
+    }
+    bounds
+}
+
+/// One vertex's output attributes: position, unit normal (+Z for a
+/// missing or zero one), UV with glTF's top-left origin.
+fn attributes(mesh: &Mesh, c: &Corner) -> (Vec3, Vec3, Vec2) {
+    let p = mesh.positions[c.position as usize];
+    let n = mesh.normals.get(c.normal as usize).copied().filter(|n| n.length_squared() > 0.0).unwrap_or(Vec3::Z);
+    let t = mesh.uvs.get(c.uv as usize).copied().unwrap_or(Vec2::ZERO);
+    (p, n.normalize(), Vec2::new(t.x, 1.0 - t.y))
 }
 
 /// The triangles (as vertex index triples) of each material, in material
 /// order, each in mesh order.
-fn by_material<'a>(mesh: &Mesh, triangles: &'a [[u32; 3]]) -> Vec<(u32, Cow<'a, [[u32; 3]]>)> {
+fn by_material(mesh: &Mesh, triangles: Vec<[u32; 3]>) -> Vec<(u32, Vec<[u32; 3]>)> {
     let Some(materials) = &mesh.material else {
-        return vec![(NONE, Cow::Borrowed(triangles))];
+        return vec![(NONE, triangles)];
     };
     let mut groups: std::collections::BTreeMap<u32, Vec<[u32; 3]>> = Default::default();
     for (t, &m) in triangles.iter().zip(materials) {
         groups.entry(m).or_default().push(*t);
     }
-    groups.into_iter().map(|(m, t)| (m, Cow::Owned(t))).collect()
+    groups.into_iter().collect()
 }
 
 /// The output material of a document material: the glTF input's own, a
@@ -482,24 +511,78 @@ fn material_index(
     Some(root.push(json::Material { name: Some(name.clone()), ..Default::default() }))
 }
 
+/// What a buffer view holds.
+#[derive(Clone, Copy)]
+enum View {
+    Positions,
+    Normals,
+    Uvs,
+    /// The indices of one material's triangles.
+    Indices(usize),
+    /// An embedded image of the input.
+    Image(usize),
+}
+
+/// The output's one buffer, laid out but not yet made: its views are
+/// written straight from the mesh, in order, each padded to 4 bytes.
+struct Buffer<'a> {
+    mesh: &'a Mesh,
+    vertices: Vec<Corner>,
+    groups: Vec<(u32, Vec<[u32; 3]>)>,
+    images: Vec<&'a [u8]>,
+    views: Vec<(View, usize)>,
+    length: usize,
+}
+
+impl Buffer<'_> {
+    fn write(&self, w: &mut impl std::io::Write) -> std::io::Result<()> {
+        let mut chunk = Vec::with_capacity(1 << 16);
+        for &(view, length) in &self.views {
+            let mut put = |bytes: &[u8]| -> std::io::Result<()> {
+                chunk.extend_from_slice(bytes);
+                if chunk.len() >= 1 << 16 {
+                    w.write_all(&chunk)?;
+                    chunk.clear();
+                }
+                Ok(())
+            };
+            let vertex = |c| attributes(self.mesh, c);
+            match view {
+                View::Positions => self.vertices.iter().try_for_each(|c| floats(&mut put, &vertex(c).0.to_array()))?,
+                View::Normals => self.vertices.iter().try_for_each(|c| floats(&mut put, &vertex(c).1.to_array()))?,
+                View::Uvs => self.vertices.iter().try_for_each(|c| floats(&mut put, &vertex(c).2.to_array()))?,
+                View::Indices(g) => self.groups[g].1.iter().flatten().try_for_each(|i| put(&i.to_le_bytes()))?,
+                View::Image(i) => put(self.images[i])?,
+            }
+            put(&[0; 3][..pad4(length) - length])?;
+        }
+        w.write_all(&chunk)
+    }
+}
+
+/// Little-endian floats.
+fn floats(put: &mut impl FnMut(&[u8]) -> std::io::Result<()>, values: &[f32]) -> std::io::Result<()> {
+    values.iter().try_for_each(|x| put(&x.to_le_bytes()))
+}
+
 #[derive(Default)]
 struct Builder {
     root: json::Root,
-    buffer: Vec<u8>,
+    views: Vec<(View, usize)>,
+    length: usize,
 }
 
 impl Builder {
-    /// Appends bytes as a buffer view (4-byte aligned).
-    /// A view over what `fill` appends to the buffer (padded to 4 bytes).
+    /// A buffer view of `length` bytes of `content` (4-byte aligned).
     fn view(
         &mut self,
         target: Option<json::buffer::Target>,
-        fill: impl FnOnce(&mut Vec<u8>),
+        content: View,
+        length: usize,
     ) -> json::Index<json::buffer::View> {
-        let offset = self.buffer.len();
-        fill(&mut self.buffer);
-        let length = self.buffer.len() - offset;
-        self.buffer.resize(pad4(self.buffer.len()), 0);
+        let offset = self.length;
+        self.views.push((content, length));
+        self.length += pad4(length);
         self.root.push(json::buffer::View {
             buffer: json::Index::new(0),
             byte_length: USize64::from(length),
@@ -512,42 +595,32 @@ impl Builder {
         })
     }
 
-    /// An accessor of `count` elements of `kind` over `values`, with their
-    /// bounds when asked (glTF requires them for positions).
+    /// An accessor of `count` float elements of `kind`, with their bounds
+    /// when given (glTF requires them for positions).
     fn floats(
         &mut self,
-        values: impl Iterator<Item = f32>,
+        content: View,
         count: usize,
         kind: json::accessor::Type,
-        bounds: bool,
+        bounds: Option<(Vec3, Vec3)>,
     ) -> json::Index<json::Accessor> {
-        let width = kind.multiplicity();
-        let mut min = vec![f32::INFINITY; width];
-        let mut max = vec![f32::NEG_INFINITY; width];
-        let view = self.view(Some(json::buffer::Target::ArrayBuffer), |buffer| {
-            buffer.reserve(count * width * 4);
-            for (k, x) in values.enumerate() {
-                if bounds {
-                    let (lo, hi) = (&mut min[k % width], &mut max[k % width]);
-                    (*lo, *hi) = (lo.min(x), hi.max(x));
-                }
-                buffer.extend_from_slice(&x.to_le_bytes());
-            }
-        });
+        let length = count * kind.multiplicity() * 4;
+        let view = self.view(Some(json::buffer::Target::ArrayBuffer), content, length);
         let (min, max) = match bounds {
-            true => (Some(json::Value::from(min)), Some(json::Value::from(max))),
-            false => (None, None),
+            Some((lo, hi)) => {
+                (Some(json::Value::from(lo.to_array().to_vec())), Some(json::Value::from(hi.to_array().to_vec())))
+            }
+            None => (None, None),
         };
         self.accessor(view, count, json::accessor::ComponentType::F32, kind, min, max)
     }
 
-    fn indices(&mut self, triangles: &[[u32; 3]]) -> json::Index<json::Accessor> {
-        let view = self.view(Some(json::buffer::Target::ElementArrayBuffer), |buffer| {
-            buffer.reserve(triangles.len() * 12);
-            triangles.iter().flatten().for_each(|i| buffer.extend_from_slice(&i.to_le_bytes()));
-        });
+    /// The `u32` indices of material group `group`.
+    fn indices(&mut self, group: usize, triangles: usize) -> json::Index<json::Accessor> {
+        let target = Some(json::buffer::Target::ElementArrayBuffer);
+        let view = self.view(target, View::Indices(group), triangles * 12);
         let scalar = json::accessor::Type::Scalar;
-        self.accessor(view, triangles.len() * 3, json::accessor::ComponentType::U32, scalar, None, None)
+        self.accessor(view, triangles * 3, json::accessor::ComponentType::U32, scalar, None, None)
     }
 
     fn accessor(
@@ -584,8 +657,8 @@ impl Builder {
         self.root.materials = materials.materials.clone();
         self.root.textures = materials.textures.clone();
         self.root.samplers = materials.samplers.clone();
-        for image in &materials.images {
-            let view = self.view(None, |buffer| buffer.extend_from_slice(&image.bytes));
+        for (i, image) in materials.images.iter().enumerate() {
+            let view = self.view(None, View::Image(i), image.bytes.len());
             self.root.push(json::Image {
                 buffer_view: Some(view),
                 mime_type: Some(json::image::MimeType(image.mime_type.clone())),
@@ -599,9 +672,14 @@ impl Builder {
         self.root.extensions_required = materials.extensions_required.clone();
     }
 
-    fn finish(mut self, primitives: Vec<json::mesh::Primitive>, bin_uri: Option<String>) -> (json::Root, Vec<u8>) {
+    /// The JSON, and the views to write with the buffer's length.
+    fn finish(
+        mut self,
+        primitives: Vec<json::mesh::Primitive>,
+        bin_uri: Option<String>,
+    ) -> (json::Root, (Vec<(View, usize)>, usize)) {
         self.root.push(json::Buffer {
-            byte_length: USize64::from(self.buffer.len()),
+            byte_length: USize64::from(self.length),
             extensions: None,
             extras: Default::default(),
             name: None,
@@ -619,6 +697,6 @@ impl Builder {
             self.root.push(json::Scene { extensions: None, extras: Default::default(), name: None, nodes: vec![node] });
         self.root.scene = Some(scene);
         self.root.asset.generator = Some(format!("relief {}", env!("CARGO_PKG_VERSION")));
-        (self.root, self.buffer)
+        (self.root, (self.views, self.length))
     }
 }
