@@ -24,75 +24,66 @@ use crate::subdivide::{self, Chains};
 
 /// Balances `trees` in place.
 pub fn balance(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree]) {
-    balance_from(mesh, edges, trees, &neighbours(edges), vec![true; trees.len()]);
+    let points = subdivide::edge_points(edges, trees);
+    let mut keys = subdivide::all_vertex_keys(edges, &points, trees);
+    balance_from(mesh, edges, trees, &mut keys, points, vec![true; trees.len()]);
 }
 
 /// Balances `trees`, starting with the base triangles flagged in `dirty`;
-/// returns which base triangles changed. After the first round only the
-/// neighbours of triangles that changed are looked at again.
+/// `keys` are every triangle's [`subdivide::vertex_keys`] and `points` the
+/// edges' points, both kept up to date. Returns which base triangles
+/// changed or got new points on their sides, and the points. After the first round only the triangles whose
+/// sides got new points are looked at again.
 pub fn balance_from(
     mesh: &Mesh,
     edges: &EdgeTable,
     trees: &mut [Tree],
-    neighbours: &[Vec<u32>],
+    keys: &mut [FxHashSet<Key>],
+    mut points: Vec<Vec<u32>>,
     mut dirty: Vec<bool>,
-) -> Vec<bool> {
+) -> (Vec<bool>, Vec<Vec<u32>>) {
     let mut changed_any = vec![false; trees.len()];
     loop {
-        let points = subdivide::edge_points(edges, trees);
         let changed: Vec<bool> = trees
             .par_iter_mut()
+            .zip(keys.par_iter_mut())
             .enumerate()
-            .map(|(t, tree)| {
+            .map(|(t, (tree, keys))| {
                 if !dirty[t] {
                     return false;
                 }
                 let corners = mesh.triangles[t].map(|c| mesh.positions[c.position as usize]);
-                balance_tree(tree, subdivide::vertex_keys(edges, &points, t, tree), &corners)
+                balance_tree(tree, keys, &corners)
             })
             .collect();
         if !changed.contains(&true) {
-            return changed_any;
+            return (changed_any, points);
         }
-        dirty = spread(&changed, neighbours);
-        changed_any.iter_mut().zip(&changed).for_each(|(a, c)| *a |= c);
+        dirty.iter_mut().for_each(|d| *d = false);
+        points = subdivide::add_new_points(edges, trees, points, keys, &mut dirty);
+        changed_any.iter_mut().zip(changed.iter().zip(&dirty)).for_each(|(a, (c, d))| *a |= c | d);
     }
-}
-
-/// Per base triangle, the triangles sharing an edge with it.
-pub fn neighbours(edges: &EdgeTable) -> Vec<Vec<u32>> {
-    let others = |t: usize, e: usize| edges.faces(e).iter().map(|f| f.0).filter(move |&u| u as usize != t);
-    edges.sides.iter().enumerate().map(|(t, sides)| sides.iter().flat_map(|s| others(t, s.id())).collect()).collect()
-}
-
-/// The triangles flagged in `changed` and their neighbours.
-fn spread(changed: &[bool], neighbours: &[Vec<u32>]) -> Vec<bool> {
-    let mut out = changed.to_vec();
-    for (t, _) in changed.iter().enumerate().filter(|(_, c)| **c) {
-        neighbours[t].iter().for_each(|&u| out[u as usize] = true);
-    }
-    out
 }
 
 /// Splits leaves of one tree until none repairs into a sliver; `keys` are
 /// all the vertices the tree can see, `corners` the flat base triangle.
 /// True if anything split.
-fn balance_tree(tree: &mut Tree, mut keys: FxHashSet<Key>, corners: &[Vec3; 3]) -> bool {
-    let mut seen: FxHashSet<Key> = tree.interior.iter().map(|v| v[0]).collect();
+fn balance_tree(tree: &mut Tree, keys: &mut FxHashSet<Key>, corners: &[Vec3; 3]) -> bool {
     let mut changed = false;
     loop {
         let mut split_any = false;
         let mut next = Vec::with_capacity(tree.leaves.len());
         let (mut chains, mut pieces) = (Chains::default(), Vec::new());
         for leaf in std::mem::take(&mut tree.leaves) {
-            if !needs_split(&leaf, &keys, corners, &mut chains, &mut pieces) {
+            if !needs_split(&leaf, keys, corners, &mut chains, &mut pieces) {
                 next.push(leaf);
                 continue;
             }
             split_any = true;
             let node = Node { keys: leaf, uv: Default::default(), level: 0 };
             let (children, mid) = node.children();
-            tree.register_split(&mut seen, leaf, mid);
+            // The keys double as the set of interior vertices registered.
+            tree.register_split(keys, leaf, mid);
             keys.extend(mid);
             next.extend(children.iter().map(|c| c.keys));
         }

@@ -226,6 +226,38 @@ pub fn vertex_keys(edges: &EdgeTable, points: &[Vec<u32>], t: usize, tree: &Tree
     keys
 }
 
+/// [`vertex_keys`] of every base triangle, for stages that keep them up to
+/// date as trees split ([`Tree::register_split`] adds interior keys) and
+/// edges gain points ([`add_new_points`]) instead of rebuilding them.
+pub fn all_vertex_keys(edges: &EdgeTable, points: &[Vec<u32>], trees: &[Tree]) -> Vec<FxHashSet<Key>> {
+    trees.par_iter().enumerate().map(|(t, tree)| vertex_keys(edges, points, t, tree)).collect()
+}
+
+/// The edges' points now; where they differ from `before`, adds them to
+/// both faces' `keys` and flags the faces in `dirty` (a leaf is drawn anew
+/// only when a point appears on its side: a neighbour's change inside its
+/// own triangle changes nothing here).
+pub fn add_new_points(
+    edges: &EdgeTable,
+    trees: &[Tree],
+    before: Vec<Vec<u32>>,
+    keys: &mut [FxHashSet<Key>],
+    dirty: &mut [bool],
+) -> Vec<Vec<u32>> {
+    let after = edge_points(edges, trees);
+    for (e, (old, new)) in before.iter().zip(&after).enumerate() {
+        if old != new {
+            for &(t, k) in edges.faces(e) {
+                let (t, k) = (t as usize, k as usize);
+                let side = edges.sides[t][k];
+                keys[t].extend(new.iter().map(|&c| lattice::on_side(k, side_distance(side, c))));
+                dirty[t] = true;
+            }
+        }
+    }
+    after
+}
+
 /// A canonical edge parameter as a distance from the side's first corner.
 fn side_distance(side: crate::edges::SignedEdge, canonical: u32) -> u32 {
     if side.forward() {
@@ -521,14 +553,26 @@ pub(crate) fn repair_leaf(
     chains: &mut Chains,
     out: &mut Vec<[Key; 3]>,
 ) {
-    for (k, chain) in chains.0.iter_mut().enumerate() {
-        chain.clear();
-        side_chain(leaf[k], leaf[(k + 1) % 3], has, chain);
+    chains.find(leaf, has);
+    chains.repair(corners, repair, out);
+}
+
+impl Chains {
+    /// The vertices on each side of `leaf`, found through `has`.
+    pub(crate) fn find(&mut self, leaf: &[Key; 3], has: &impl Fn(Key) -> bool) {
+        for (k, chain) in self.0.iter_mut().enumerate() {
+            chain.clear();
+            side_chain(leaf[k], leaf[(k + 1) % 3], has, chain);
+        }
     }
-    let sides = [&chains.0[0][..], &chains.0[1], &chains.0[2]];
-    match repair {
-        Repair::Balanced => repair::triangulate_balanced(sides, |k| flat_position(corners, k), out),
-        Repair::Seed => repair::triangulate(sides, out),
+
+    /// The triangles (as keys) of the leaf whose chains these are.
+    pub(crate) fn repair(&self, corners: &[Vec3; 3], repair: Repair, out: &mut Vec<[Key; 3]>) {
+        let sides = [&self.0[0][..], &self.0[1], &self.0[2]];
+        match repair {
+            Repair::Balanced => repair::triangulate_balanced(sides, |k| flat_position(corners, k), out),
+            Repair::Seed => repair::triangulate(sides, out),
+        }
     }
 }
 

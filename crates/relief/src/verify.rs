@@ -54,28 +54,30 @@ pub fn verify_with(
         .iter()
         .map(|t| t.leaves.iter().map(|&l| (l, 0)).chain(t.cuts.iter().copied().filter(|_| trusted)).collect())
         .collect();
-    let neighbours = balance::neighbours(edges);
     let mut dirty = vec![true; trees.len()];
     let mut points = subdivide::edge_points(edges, trees);
+    // Every triangle's vertex keys, built once and kept up to date: they
+    // only ever grow (rebuilding them each round took a third of the check).
+    let mut keys = subdivide::all_vertex_keys(edges, &points, trees);
     loop {
         if repair == Repair::Balanced {
-            let balanced = balance::balance_from(mesh, edges, trees, &neighbours, dirty.clone());
+            let (balanced, after) = balance::balance_from(mesh, edges, trees, &mut keys, points, dirty.clone());
             dirty.iter_mut().zip(&balanced).for_each(|(d, b)| *d |= b);
-            points = mark_new_points(edges, trees, points, &mut dirty);
+            points = after;
         }
         progress.stage("repair check", dirty.iter().filter(|d| **d).count() as u64);
         let changed: Vec<bool> = trees
             .par_iter_mut()
             .zip(clean.par_iter_mut())
+            .zip(keys.par_iter_mut())
             .enumerate()
-            .map(|(t, (tree, clean))| {
+            .map(|(t, ((tree, clean), keys))| {
                 if !dirty[t] {
                     return false;
                 }
                 let tri = &mesh.triangles[t];
                 let corners: [Vec3; 3] = tri.map(|c| mesh.positions[c.position as usize]);
                 let uv: [Vec2; 3] = tri.map(|c| mesh.uvs[c.uv as usize] * scale);
-                let keys = subdivide::vertex_keys(edges, &points, t, tree);
                 let too_far = |n: &Node| test.estimate(t, n, true) > test.tolerance;
                 let changed =
                     verify_tree(tree, clean, keys, |k| texel_point(&uv, k), &corners, too_far, test.max_level, repair);
@@ -87,22 +89,8 @@ pub fn verify_with(
             return;
         }
         dirty = changed;
-        points = mark_new_points(edges, trees, points, &mut dirty);
+        points = subdivide::add_new_points(edges, trees, points, &mut keys, &mut dirty);
     }
-}
-
-/// Flags in `dirty` the triangles on each base edge whose split points
-/// differ from `before` (a leaf is drawn anew only when a point appears on
-/// its side: a neighbour's change inside its own triangle changes nothing
-/// here); returns the edges' points now.
-fn mark_new_points(edges: &EdgeTable, trees: &[Tree], before: Vec<Vec<u32>>, dirty: &mut [bool]) -> Vec<Vec<u32>> {
-    let after = subdivide::edge_points(edges, trees);
-    for (e, (old, new)) in before.iter().zip(&after).enumerate() {
-        if old != new {
-            edges.faces(e).iter().for_each(|f| dirty[f.0 as usize] = true);
-        }
-    }
-    after
 }
 
 /// A key's texel-space point.
@@ -116,26 +104,26 @@ fn texel_point(uv: &[Vec2; 3], k: Key) -> Vec2 {
 fn verify_tree(
     tree: &mut Tree,
     clean: &mut FxHashMap<[Key; 3], u8>,
-    mut keys: FxHashSet<Key>,
+    keys: &mut FxHashSet<Key>,
     texel: impl Fn(Key) -> Vec2,
     corners: &[Vec3; 3],
     too_far: impl Fn(&Node) -> bool,
     max_level: u32,
     repair: Repair,
 ) -> bool {
-    let mut seen: FxHashSet<Key> = tree.interior.iter().map(|v| v[0]).collect();
     let (mut chains, mut pieces) = (Chains::default(), Vec::new());
     let mut next = Vec::with_capacity(tree.leaves.len());
     let mut changed = false;
     for leaf in std::mem::take(&mut tree.leaves) {
         let level = level_of(&leaf);
-        pieces.clear();
-        subdivide::repair_leaf(&leaf, &|m| keys.contains(&m), corners, repair, &mut chains, &mut pieces);
+        chains.find(&leaf, &|m| keys.contains(&m));
         let drawn = midpoint_sides(&chains);
         if drawn.is_some() && clean.get(&leaf).copied() == drawn {
             next.push(leaf);
             continue;
         }
+        pieces.clear();
+        chains.repair(corners, repair, &mut pieces);
         // Not only leaves the repair cuts: leaves that balancing made were
         // never tested, and a child can stray further from the map than
         // its parent did.
@@ -149,7 +137,8 @@ fn verify_tree(
         }
         changed = true;
         let (children, mid) = Node { keys: leaf, uv: Default::default(), level }.children();
-        tree.register_split(&mut seen, leaf, mid);
+        // The keys double as the set of interior vertices registered.
+        tree.register_split(keys, leaf, mid);
         keys.extend(mid);
         next.extend(children.iter().map(|c| c.keys));
     }
