@@ -11,7 +11,9 @@
 //! height range over the triangle's bounding box (the linear interpolation
 //! of corner heights stays inside that range), so flat regions decide in
 //! O(1); only triangles near the tolerance are scanned, and a scan stops at
-//! the first texel over the threshold.
+//! the first texel over the threshold. Within one split decision, side
+//! scans and corner heights are remembered ([`ScanMemo`]): the cut
+//! candidates' pieces share most of them.
 
 use glam::{Vec2, Vec3};
 
@@ -165,38 +167,59 @@ impl<'a> Deviation<'a> {
         self.strength
     }
 
+    /// The map's heights at `p`, remembered in `memo` (corners recur
+    /// among a decision's pieces).
+    pub fn heights(&self, p: [Vec2; 3], memo: Option<&mut ScanMemo>) -> [f32; 3] {
+        let Some(memo) = memo else {
+            return p.map(|q| self.height(q));
+        };
+        p.map(|q| memo.height(q).unwrap_or_else(|| memo.put_height(q, self.height(q))))
+    }
+
     /// The map term: `|strength| * max |h - lerp|` over the places where
     /// the bilinear map can differ most from a plane — the texel centres
     /// inside the triangle and, since along a slanted edge the difference
     /// is quadratic between grid lines, points every half texel along its
-    /// sides. Stops early once it exceeds `stop`.
-    pub fn map_error(&self, p: [Vec2; 3], h: [f32; 3], stop: f32) -> f32 {
-        let edges = self.edge_error(p, h, stop);
-        if edges > stop {
-            return edges;
+    /// sides. Stops early once it exceeds `stop`. Side scans are looked up
+    /// in and added to `memo`.
+    pub fn map_error(&self, p: [Vec2; 3], h: [f32; 3], stop: f32, mut memo: Option<&mut ScanMemo>) -> f32 {
+        let mut edges = 0.0f32;
+        for k in 0..3 {
+            let (a, b) = ((p[k], h[k]), (p[(k + 1) % 3], h[(k + 1) % 3]));
+            edges = edges.max(match memo.as_deref_mut() {
+                Some(memo) => memo.side(a, b, stop).unwrap_or_else(|| {
+                    let (e, complete) = self.side_error(a, b, stop);
+                    memo.put_side(a, b, e, complete)
+                }),
+                None => self.side_error(a, b, stop).0,
+            });
+            if edges > stop {
+                return edges;
+            }
         }
         self.interior_error(p, h, stop).max(edges)
     }
 
-    /// The largest difference along the three sides.
-    fn edge_error(&self, p: [Vec2; 3], h: [f32; 3], stop: f32) -> f32 {
+    /// The largest difference along the side from `a` to `b` (points with
+    /// their heights), and whether the scan went to the end (it stops once
+    /// over `stop`). Scanned from the lesser end, so that a side shared by
+    /// two triangles gives the same bits either way.
+    fn side_error(&self, a: (Vec2, f32), b: (Vec2, f32), stop: f32) -> (f32, bool) {
+        let ((a, ha), (b, hb)) = if (b.0.x, b.0.y) < (a.0.x, a.0.y) { (b, a) } else { (a, b) };
+        let steps = ((b - a).length() * 2.0).ceil().min(1e6) as usize;
+        let inside = self.map.holds_inside(a, b);
         let mut worst = 0.0f32;
-        for k in 0..3 {
-            let (a, b) = (p[k], p[(k + 1) % 3]);
-            let steps = ((b - a).length() * 2.0).ceil().min(1e6) as usize;
-            let inside = self.map.holds_inside(a, b);
-            for s in 1..steps {
-                let t = s as f32 / steps as f32;
-                let lerp = h[k] + (h[(k + 1) % 3] - h[k]) * t;
-                let q = a + (b - a) * t;
-                let height = if inside { self.map.sample_inside(q) } else { self.height(q) };
-                worst = worst.max((height - lerp).abs() * self.strength);
-                if worst > stop {
-                    return worst;
-                }
+        for s in 1..steps {
+            let t = s as f32 / steps as f32;
+            let lerp = ha + (hb - ha) * t;
+            let q = a + (b - a) * t;
+            let height = if inside { self.map.sample_inside(q) } else { self.height(q) };
+            worst = worst.max((height - lerp).abs() * self.strength);
+            if worst > stop {
+                return (worst, false);
             }
         }
-        worst
+        (worst, true)
     }
 
     /// The largest difference at texel centres inside the triangle.
@@ -228,6 +251,66 @@ impl<'a> Deviation<'a> {
             }
         }
         worst
+    }
+}
+
+/// Side scans and heights already made during one decision, by their exact
+/// points: a node's cut candidates have twelve distinct pieces, which share
+/// most sides with each other and with the node (15 distinct sides among
+/// 39), and their corners are the node's corners and side midpoints.
+/// Fixed arrays searched linearly: a decision makes at most a few dozen.
+pub struct ScanMemo {
+    sides: [([u32; 4], f32, bool); 24],
+    side_count: usize,
+    heights: [([u32; 2], f32); 16],
+    height_count: usize,
+}
+
+impl Default for ScanMemo {
+    fn default() -> Self {
+        ScanMemo { sides: [([0; 4], 0.0, false); 24], side_count: 0, heights: [([0; 2], 0.0); 16], height_count: 0 }
+    }
+}
+
+impl ScanMemo {
+    fn point(p: Vec2) -> [u32; 2] {
+        [p.x.to_bits(), p.y.to_bits()]
+    }
+
+    /// The side's key, its ends in the order [`Deviation::side_error`]
+    /// scans them.
+    fn side_key(a: Vec2, b: Vec2) -> [u32; 4] {
+        let (a, b) = if (b.x, b.y) < (a.x, a.y) { (b, a) } else { (a, b) };
+        [a.x.to_bits(), a.y.to_bits(), b.x.to_bits(), b.y.to_bits()]
+    }
+
+    /// A known scan of side `a`-`b` that answers a scan stopping at `stop`:
+    /// a complete one, or one that stopped over `stop` already.
+    fn side(&self, a: (Vec2, f32), b: (Vec2, f32), stop: f32) -> Option<f32> {
+        let key = ScanMemo::side_key(a.0, b.0);
+        let found = self.sides[..self.side_count].iter().find(|s| s.0 == key)?;
+        (found.2 || found.1 > stop).then_some(found.1)
+    }
+
+    fn put_side(&mut self, a: (Vec2, f32), b: (Vec2, f32), e: f32, complete: bool) -> f32 {
+        if self.side_count < self.sides.len() {
+            self.sides[self.side_count] = (ScanMemo::side_key(a.0, b.0), e, complete);
+            self.side_count += 1;
+        }
+        e
+    }
+
+    fn height(&self, p: Vec2) -> Option<f32> {
+        let key = ScanMemo::point(p);
+        self.heights[..self.height_count].iter().find(|h| h.0 == key).map(|h| h.1)
+    }
+
+    fn put_height(&mut self, p: Vec2, h: f32) -> f32 {
+        if self.height_count < self.heights.len() {
+            self.heights[self.height_count] = (ScanMemo::point(p), h);
+            self.height_count += 1;
+        }
+        h
     }
 }
 
@@ -321,15 +404,38 @@ mod tests {
         let d = Deviation::new(&ramp, 2.0);
         let p = [Vec2::new(2.0, 2.0), Vec2::new(12.0, 3.0), Vec2::new(4.0, 13.0)];
         let h = p.map(|q| d.height(q));
-        assert!(d.map_error(p, h, f32::INFINITY) < 1e-5);
+        assert!(d.map_error(p, h, f32::INFINITY, None) < 1e-5);
         let bump = map(16, 16, |i, j| if (i, j) == (6, 6) { 1.0 } else { 0.0 });
         let d = Deviation::new(&bump, 2.0);
         let h = p.map(|q| d.height(q));
-        assert!((d.map_error(p, h, f32::INFINITY) - 2.0).abs() < 1e-6);
+        assert!((d.map_error(p, h, f32::INFINITY, None) - 2.0).abs() < 1e-6);
         assert!(d.bound(p) >= 2.0);
         // Far from the bump, the bound alone says flat.
         let far = [Vec2::new(10.0, 10.0), Vec2::new(14.0, 10.0), Vec2::new(10.0, 14.0)];
         assert_eq!(d.bound(far), 0.0);
+    }
+
+    #[test]
+    fn remembered_scans_give_the_scans_values_whichever_way_a_side_runs() {
+        let m = map(32, 32, |i, j| ((i * 7 + j * 13) % 11) as f32 / 11.0);
+        let d = Deviation::new(&m, 1.0);
+        let (a, b, c, e) = (Vec2::new(3.3, 4.1), Vec2::new(17.9, 6.2), Vec2::new(9.4, 19.7), Vec2::new(21.5, 22.0));
+        let mut memo = ScanMemo::default();
+        // Two triangles sharing the side b-c, which they run in opposite
+        // directions; then the first again with a stop the scans pass (a
+        // stopped scan returns the first value over the stop, a remembered
+        // complete one its largest: both say "over").
+        for (p, stop) in [([a, b, c], f32::INFINITY), ([c, b, e], f32::INFINITY), ([a, b, c], 0.05)] {
+            let h = d.heights(p, None);
+            assert_eq!(d.heights(p, Some(&mut memo)), h);
+            let plain = d.map_error(p, h, stop, None);
+            let remembered = d.map_error(p, h, stop, Some(&mut memo));
+            match stop.is_finite() {
+                true => assert!(plain > stop && remembered > stop),
+                false => assert_eq!(remembered, plain),
+            }
+        }
+        assert_eq!((memo.side_count, memo.height_count), (5, 4));
     }
 
     #[test]

@@ -36,7 +36,7 @@ use rayon::prelude::*;
 use rustc_hash::FxHashSet;
 
 use crate::derivative::DerivativeMap;
-use crate::deviation::Deviation;
+use crate::deviation::{Deviation, ScanMemo};
 use crate::error::{Error, Result};
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
@@ -209,18 +209,19 @@ impl ErrorTest<'_> {
     /// The estimated deviation of a node; `stop` ends a scan early (the
     /// caller only needs to know it exceeds the tolerance).
     pub fn estimate(&self, t: usize, node: &Node, stop: bool) -> f32 {
-        self.estimate_until(t, node, if stop { self.tolerance } else { f32::INFINITY })
+        self.estimate_until(t, node, if stop { self.tolerance } else { f32::INFINITY }, None)
     }
 
     /// The estimated deviation of a node, the scan ending early once it is
-    /// over `limit`.
-    fn estimate_until(&self, t: usize, node: &Node, limit: f32) -> f32 {
-        let mut worst = self.channel_estimate(&self.deviation, t, node, limit);
+    /// over `limit`; the map's scans are shared through `memo` (the other
+    /// channels of a vector map have their own heights, and are rare).
+    fn estimate_until(&self, t: usize, node: &Node, limit: f32, memo: Option<&mut ScanMemo>) -> f32 {
+        let mut worst = self.channel_estimate(&self.deviation, t, node, limit, memo);
         for channel in &self.extra {
             if worst > limit {
                 break;
             }
-            worst = worst.max(self.channel_estimate(channel, t, node, limit));
+            worst = worst.max(self.channel_estimate(channel, t, node, limit, None));
         }
         worst
     }
@@ -235,14 +236,15 @@ impl ErrorTest<'_> {
     pub fn decide(&self, t: usize, node: &Node) -> (Split, f32) {
         let can_split = node.level < self.max_level;
         let limit = if can_split { CUT_RANGE * self.tolerance } else { f32::INFINITY };
-        let e = self.estimate_until(t, node, limit);
+        let mut scans = ScanMemo::default();
+        let e = self.estimate_until(t, node, limit, Some(&mut scans));
         if !can_split || e <= self.tolerance {
             return (Split::Keep, e);
         }
         if e > limit {
             return (Split::Four, e);
         }
-        match self.first_cut(t, node) {
+        match self.first_cut(t, node, &mut scans) {
             Some((cut, worst)) => (Split::Cut(cut), worst),
             None => (Split::Four, e),
         }
@@ -250,7 +252,7 @@ impl ErrorTest<'_> {
 
     /// The first cut (single sides longest first, then pairs) whose pieces
     /// are all within the tolerance, with the worst piece's estimate.
-    fn first_cut(&self, t: usize, node: &Node) -> Option<([bool; 3], f32)> {
+    fn first_cut(&self, t: usize, node: &Node, scans: &mut ScanMemo) -> Option<([bool; 3], f32)> {
         let length = |s: usize| (node.uv[(s + 1) % 3] - node.uv[s]).length_squared();
         let mut sides = [0, 1, 2];
         sides.sort_by(|&a, &b| length(b).total_cmp(&length(a)));
@@ -270,7 +272,9 @@ impl ErrorTest<'_> {
             }
             let mut worst = 0.0f32;
             for piece in &pieces {
-                let e = memo.get(piece).unwrap_or_else(|| memo.put(piece, self.estimate(t, piece, true)));
+                let e = memo.get(piece).unwrap_or_else(|| {
+                    memo.put(piece, self.estimate_until(t, piece, self.tolerance, Some(&mut *scans)))
+                });
                 worst = worst.max(e);
                 if worst > self.tolerance {
                     break;
@@ -284,7 +288,14 @@ impl ErrorTest<'_> {
     }
 
     /// One channel's estimate.
-    fn channel_estimate(&self, deviation: &Deviation, t: usize, node: &Node, limit: f32) -> f32 {
+    fn channel_estimate(
+        &self,
+        deviation: &Deviation,
+        t: usize,
+        node: &Node,
+        limit: f32,
+        mut memo: Option<&mut ScanMemo>,
+    ) -> f32 {
         let shrink = 4f32.powi(node.level as i32);
         let uv = deviation.into_tile(node.uv);
         let (min, max) = deviation.height_range(uv);
@@ -298,8 +309,8 @@ impl ErrorTest<'_> {
         if bound <= self.tolerance.min(limit) && limit < f32::INFINITY {
             return bound;
         }
-        let h = uv.map(|p| deviation.height(p));
-        (deviation.map_error(uv, h, limit - curvature) + curvature).min(bound)
+        let h = deviation.heights(uv, memo.as_deref_mut());
+        (deviation.map_error(uv, h, limit - curvature, memo) + curvature).min(bound)
     }
 }
 
