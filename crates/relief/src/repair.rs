@@ -58,10 +58,12 @@ pub fn triangulate_balanced(sides: [&[Key]; 3], position: impl Fn(Key) -> Vec3, 
             let (a, b, apex) = (c[u], c[(u + 1) % 3], c[(u + 2) % 3]);
             let (mb, ma) = (m[(u + 1) % 3].unwrap(), m[(u + 2) % 3].unwrap());
             out.push([mb, apex, ma]);
-            let first = [[a, b, mb], [a, mb, ma]];
-            let second = [[a, b, ma], [b, mb, ma]];
-            let worst = |q: &[[Key; 3]; 2]| q.iter().map(|t| min_angle(t.map(&position))).fold(f32::INFINITY, f32::min);
-            out.extend(if worst(&second) > worst(&first) { second } else { first });
+            // The quad a, b, mb, ma split by either diagonal; its four
+            // points placed once (this runs for every cut tried).
+            let [pa, pb, pmb, pma] = [a, b, mb, ma].map(&position);
+            let first = min_angle([pa, pb, pmb]).min(min_angle([pa, pmb, pma]));
+            let second = min_angle([pa, pb, pma]).min(min_angle([pb, pmb, pma]));
+            out.extend(if second > first { [[a, b, ma], [b, mb, ma]] } else { [[a, b, mb], [a, mb, ma]] });
         }
         _ => {
             let [m0, m1, m2] = m.map(Option::unwrap);
