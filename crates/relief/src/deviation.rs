@@ -99,6 +99,8 @@ fn spans(wrap: Wrap, (a, b): (i64, i64), n: usize) -> impl Iterator<Item = (usiz
     let n = n as i64;
     let (first, second) = match wrap {
         Wrap::Clamp => ((a.clamp(0, n - 1), b.clamp(0, n - 1)), None),
+        // Most ranges of tiled corners lie on the map: no division there.
+        Wrap::Repeat if a >= 0 && b < n => ((a, b), None),
         Wrap::Repeat if b - a + 1 >= n => ((0, n - 1), None),
         Wrap::Repeat => {
             let (s, e) = (a.rem_euclid(n), a.rem_euclid(n) + (b - a));
