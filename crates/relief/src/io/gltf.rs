@@ -17,7 +17,9 @@
 //! `NORMAL`, `TEXCOORD_0` and `u32` indices in one buffer (the `.glb`'s
 //! binary chunk, or `NAME.bin` beside a `.gltf`). A glTF input's materials,
 //! textures and samplers are copied, and its images are embedded in the
-//! buffer so the output does not depend on files beside the input.
+//! buffer so the output does not depend on files beside the input. The
+//! buffer is laid out first and then written view by view straight from
+//! the mesh, so it never exists whole in memory.
 
 use std::path::Path;
 
