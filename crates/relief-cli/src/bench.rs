@@ -51,8 +51,8 @@ pub fn fidelity(dir: &Path, quick: bool) -> Result<()> {
     relief::io::write_atomically(&dir.join("fidelity.md"), |w| w.write_all(table.as_bytes()))?;
     let svg = plot(&points);
     relief::io::write_atomically(&dir.join("fidelity.svg"), |w| w.write_all(svg.as_bytes()))?;
-    print!("{table}");
-    println!("wrote {} and {}", dir.join("fidelity.md").display(), dir.join("fidelity.svg").display());
+    write!(std::io::stdout(), "{table}")?;
+    say!("wrote {} and {}", dir.join("fidelity.md").display(), dir.join("fidelity.svg").display());
     Ok(())
 }
 
@@ -441,7 +441,7 @@ pub fn speed(triangles: u64, runs: usize) -> Result<()> {
     let median = seconds[seconds.len() / 2];
     let stages = &timed[timed.len() / 2].1;
     let peak = peak_resident_bytes();
-    println!(
+    say!(
         "grid {n}x{n} ({} base triangles) -> {out} triangles: median {median:.3} s of {} runs, {:.2} M triangles/s, \
          peak resident {} MiB = {} bytes per output triangle, {} threads",
         2 * n * n,
@@ -453,7 +453,7 @@ pub fn speed(triangles: u64, runs: usize) -> Result<()> {
     );
     let stages: Vec<String> =
         stages.iter().filter(|s| s.seconds >= 0.005).map(|s| format!("{} {:.2} s", s.name, s.seconds)).collect();
-    println!("stages of the median run: {}", stages.join(", "));
+    say!("stages of the median run: {}", stages.join(", "));
     Ok(())
 }
 

@@ -438,7 +438,7 @@ fn example() -> Result<()> {
         quiet: false,
     };
     displace(&args)?;
-    println!("wrote the bundled example to {}", output.canonicalize().unwrap_or(output).display());
+    say!("wrote the bundled example to {}", output.canonicalize().unwrap_or(output).display());
     Ok(())
 }
 
@@ -540,7 +540,7 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
         relief::io::write_atomically(path, |w| std::io::Write::write_all(w, text.as_bytes()))?;
     }
     if !args.quiet {
-        print_summary(&done, unchanged, &stages, total);
+        print_summary(&done, unchanged, &stages, total)?;
     }
     Ok(())
 }
@@ -608,8 +608,8 @@ fn load_maps(args: &DisplaceArgs) -> Result<(Maps, Option<relief::udim::Tiles>)>
     Ok((maps, tiles))
 }
 
-fn print_summary(done: &relief::Displaced, unchanged: usize, stages: &[(&str, f64)], total: f64) {
-    println!(
+fn print_summary(done: &relief::Displaced, unchanged: usize, stages: &[(&str, f64)], total: f64) -> Result<()> {
+    say!(
         "{} triangles in, {} triangles and {} vertices out ({:.1}x) in {:.3} s",
         done.input_triangles,
         done.mesh.triangles.len(),
@@ -618,10 +618,11 @@ fn print_summary(done: &relief::Displaced, unchanged: usize, stages: &[(&str, f6
         total
     );
     if unchanged > 0 {
-        println!("{unchanged} triangles without UVs written unchanged");
+        say!("{unchanged} triangles without UVs written unchanged");
     }
     let line: Vec<String> = stages.iter().map(|(n, s)| format!("{n} {s:.3}")).collect();
-    println!("stages (s): {}", line.join(", "));
+    say!("stages (s): {}", line.join(", "));
+    Ok(())
 }
 
 fn derivative(args: &DerivativeArgs) -> Result<()> {
@@ -643,7 +644,7 @@ fn derivative(args: &DerivativeArgs) -> Result<()> {
     let der = relief::derivative::DerivativeMap::new(&map, scale);
     der.save(&args.output)?;
     if !args.quiet {
-        println!(
+        say!(
             "wrote {} ({}x{}, largest derivative {:.4} rad, height scale {:.4} texels per unit)",
             args.output.display(),
             der.width,
@@ -722,12 +723,12 @@ fn check(path: &Path, json: bool) -> Result<()> {
         let mut map: serde_json::Map<String, serde_json::Value> =
             fields.iter().map(|(k, v)| (k.to_string(), serde_json::json!(v))).collect();
         map.insert("watertight".into(), serde_json::json!(r.watertight()));
-        println!("{}", serde_json::to_string_pretty(&map)?);
+        say!("{}", serde_json::to_string_pretty(&map)?);
     } else {
         for (k, v) in fields {
-            println!("{k}: {v}");
+            say!("{k}: {v}");
         }
-        println!("watertight: {}", if r.watertight() { "yes" } else { "no" });
+        say!("watertight: {}", if r.watertight() { "yes" } else { "no" });
     }
     Ok(())
 }

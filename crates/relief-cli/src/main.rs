@@ -3,6 +3,16 @@
 //! A thin binary: flags are parsed by clap, validated once into
 //! `relief::Options`, and every error reaches the user as one line.
 
+/// `println!` that hands a closed pipe (`relief bench speed | head -1`) to
+/// the caller as an error, which `main` takes as the reader being done,
+/// instead of panicking.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout(), $($arg)*)?
+    }};
+}
+
 mod bench;
 mod cli;
 mod progress;

@@ -281,3 +281,24 @@ fn non_finite_texels_fail_unless_nan_replaces_them() {
     relief_ok(displace_args(&mesh, &map, &out, &["--nan", "0.5", "-q"]));
     assert!(out.exists());
 }
+
+#[test]
+fn a_reader_that_closes_the_pipe_ends_the_run_without_a_panic() {
+    // The read end is closed before the tool writes a line: every write
+    // fails as a closed pipe (`relief check ... | head -0`).
+    for args in [vec!["check".to_string(), example("spot_quadrangulated.obj").display().to_string()], {
+        let args = ["bench", "speed", "--triangles", "2000", "--runs", "1"];
+        args.map(String::from).to_vec()
+    }] {
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_relief"))
+            .args(&args)
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let out = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success() && !stderr.contains("panicked"), "{args:?}: {stderr}");
+    }
+}
