@@ -245,16 +245,16 @@ pub fn add_new_points(
     dirty: &mut [bool],
 ) -> Vec<Vec<u32>> {
     let after = edge_points(edges, trees);
-    for (e, (old, new)) in before.iter().zip(&after).enumerate() {
-        if old != new {
-            for &(t, k) in edges.faces(e) {
-                let (t, k) = (t as usize, k as usize);
-                let side = edges.sides[t][k];
-                keys[t].extend(new.iter().map(|&c| lattice::on_side(k, side_distance(side, c))));
-                dirty[t] = true;
+    let changed: Vec<bool> = before.par_iter().zip(&after).map(|(old, new)| old != new).collect();
+    // Per triangle, in parallel: early rounds change nearly every edge.
+    keys.par_iter_mut().zip(dirty.par_iter_mut()).enumerate().for_each(|(t, (keys, dirty))| {
+        for (k, side) in edges.sides[t].iter().enumerate() {
+            if changed[side.id()] {
+                keys.extend(after[side.id()].iter().map(|&c| lattice::on_side(k, side_distance(*side, c))));
+                *dirty = true;
             }
         }
-    }
+    });
     after
 }
 
