@@ -73,6 +73,13 @@ pub fn subdivide(mesh: &Mesh, edges: &EdgeTable, trees: Vec<Tree>, settings: &Se
 /// output, with the trees on top).
 const ROUND_LEAVES: usize = 1 << 18;
 
+/// Rounds between returns of freed memory to the system ([`crate::memory`]):
+/// after every round the next one faults its pages in anew; every fourth
+/// keeps most of the gain (bench speed 10M: peak 108 bytes per output
+/// triangle with none, 76-78 every round, 79-81 every fourth; subdivide
+/// 2.3-2.7 s every round, 2.0-2.2 s every fourth, on a noisy machine).
+const TRIM_EVERY: usize = 4;
+
 /// [`subdivide`], reporting each finished base triangle to `progress`.
 pub fn subdivide_with(
     mesh: &Mesh,
@@ -97,6 +104,7 @@ pub fn subdivide_with(
     // the trees come free with the trees (see `memory`).
     drop(edge_verts);
     let mut start = 0;
+    let mut round = 0;
     while start < trees.len() {
         let end = round_end(&trees, start);
         let parts: Vec<TrianglePart> = trees[start..end]
@@ -110,9 +118,10 @@ pub fn subdivide_with(
             .inspect(|_| progress.advance(1))
             .collect();
         out.append(start, parts);
-        // The round's trees and parts are free now (measured at 10M
-        // triangles: peak 109 -> 91 bytes per output triangle with this).
-        crate::memory::release();
+        round += 1;
+        if round % TRIM_EVERY == 0 {
+            crate::memory::release();
+        }
         if out.triangles.len() as u64 > settings.max_triangles {
             return Err(Error::TooManyTriangles { limit: settings.max_triangles });
         }
