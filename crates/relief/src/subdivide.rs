@@ -73,12 +73,14 @@ pub fn subdivide(mesh: &Mesh, edges: &EdgeTable, trees: Vec<Tree>, settings: &Se
 /// output, with the trees on top).
 const ROUND_LEAVES: usize = 1 << 18;
 
-/// Rounds between returns of freed memory to the system ([`crate::memory`]):
-/// after every round the next one faults its pages in anew; every fourth
-/// keeps most of the gain (bench speed 10M: peak 108 bytes per output
-/// triangle with none, 76-78 every round, 79-81 every fourth; subdivide
-/// 2.3-2.7 s every round, 2.0-2.2 s every fourth, on a noisy machine).
-const TRIM_EVERY: usize = 4;
+/// Freed memory goes back to the system ([`crate::memory`]) each time
+/// this share of all leaves has been made: the trees freed in between stay
+/// resident until then, and every return makes the next rounds fault their
+/// pages in anew, at a cost that grows with the heap. Measured, bench speed
+/// 10M: peak 104 bytes per output triangle with no returns, 76-78 after
+/// every round, 79-81 after every fourth; subdivide 1.7 s, 2.3-2.7 s and
+/// 2.0-2.6 s (noisy); at 50M every fourth round took subdivide to 16 s.
+const TRIM_SHARE: usize = 8;
 
 /// [`subdivide`], reporting each finished base triangle to `progress`.
 pub fn subdivide_with(
@@ -104,9 +106,11 @@ pub fn subdivide_with(
     // the trees come free with the trees (see `memory`).
     drop(edge_verts);
     let mut start = 0;
-    let mut round = 0;
+    let all_leaves: usize = trees.iter().map(|t| t.leaves.len()).sum();
+    let (trim_leaves, mut untrimmed) = ((all_leaves / TRIM_SHARE).max(ROUND_LEAVES), 0);
     while start < trees.len() {
         let end = round_end(&trees, start);
+        untrimmed += trees[start..end].iter().map(|t| t.leaves.len()).sum::<usize>();
         let parts: Vec<TrianglePart> = trees[start..end]
             .par_iter_mut()
             .enumerate()
@@ -118,9 +122,9 @@ pub fn subdivide_with(
             .inspect(|_| progress.advance(1))
             .collect();
         out.append(start, parts);
-        round += 1;
-        if round % TRIM_EVERY == 0 {
+        if untrimmed >= trim_leaves {
             crate::memory::release();
+            untrimmed = 0;
         }
         if out.triangles.len() as u64 > settings.max_triangles {
             return Err(Error::TooManyTriangles { limit: settings.max_triangles });
