@@ -105,22 +105,24 @@ pub fn subdivide_with(
     // Copied into the output: freed now, so that the pages they share with
     // the trees come free with the trees (see `memory`).
     drop(edge_verts);
+    let mut pool: Vec<TrianglePart> = Vec::new();
     let mut start = 0;
     let all_leaves: usize = trees.iter().map(|t| t.leaves.len()).sum();
     let (trim_leaves, mut untrimmed) = ((all_leaves / TRIM_SHARE).max(ROUND_LEAVES), 0);
     while start < trees.len() {
         let end = round_end(&trees, start);
         untrimmed += trees[start..end].iter().map(|t| t.leaves.len()).sum::<usize>();
-        let parts: Vec<TrianglePart> = trees[start..end]
-            .par_iter_mut()
-            .enumerate()
-            .map(|(i, tree)| {
+        pool.resize_with(pool.len().max(end - start), TrianglePart::default);
+        let parts = &mut pool[..end - start];
+        trees[start..end].par_iter_mut().zip(parts.par_iter_mut()).enumerate().for_each_init(
+            Local::default,
+            |local, (i, (tree, part))| {
                 let tree = std::mem::take(tree);
-                let t = start + i;
-                TrianglePart::new(mesh, edges, &base, &points, &out, &layout, t, &tree, settings, butterfly)
-            })
-            .inspect(|_| progress.advance(1))
-            .collect();
+                let inputs = (mesh, edges, &base, &points[..]);
+                part.fill(inputs, &out, &layout, (start + i, &tree), settings, butterfly, local);
+                progress.advance(1);
+            },
+        );
         out.append(start, parts);
         if untrimmed >= trim_leaves {
             crate::memory::release();
@@ -434,7 +436,9 @@ struct Vertex {
 }
 
 /// What one base triangle contributes: its interior vertices (in creation
-/// order) and its output triangles.
+/// order) and its output triangles. Parts are kept and refilled round
+/// after round, so that returning freed memory does not take theirs.
+#[derive(Default)]
 struct TrianglePart {
     interior: Vec<Vertex>,
     triangles: Vec<[Corner; 3]>,
@@ -442,21 +446,19 @@ struct TrianglePart {
 
 impl TrianglePart {
     #[allow(clippy::too_many_arguments)]
-    fn new(
-        mesh: &Mesh,
-        edges: &EdgeTable,
-        base: &BaseSlots,
-        points: &[Vec<u32>],
+    fn fill(
+        &mut self,
+        (mesh, edges, base, points): (&Mesh, &EdgeTable, &BaseSlots, &[Vec<u32>]),
         out: &Assembly,
         layout: &Layout,
-        t: usize,
-        tree: &Tree,
+        (t, tree): (usize, &Tree),
         settings: &Settings,
         butterfly: Option<&Butterfly>,
-    ) -> Self {
+        local: &mut Local,
+    ) {
         let rule = settings.midpoint;
         let mut memo = Memo::default();
-        let mut local = Local::default();
+        local.clear();
         for (k, &key) in lattice::CORNERS.iter().enumerate() {
             let c = mesh.triangles[t][k];
             let corner = Corner::new(c.position, base.corner_uv[t][k], base.corner_normal[t][k]);
@@ -505,8 +507,10 @@ impl TrianglePart {
             };
             local.add(m, Vertex { corner, frame, uv: (va.uv + vb.uv) * 0.5 });
         }
-        let triangles = triangulate_leaves(&tree.leaves, &local, settings.repair);
-        TrianglePart { interior: local.verts.split_off(first_interior), triangles }
+        self.triangles.clear();
+        triangulate_leaves(&tree.leaves, local, settings.repair, &mut self.triangles);
+        self.interior.clear();
+        self.interior.extend_from_slice(&local.verts[first_interior..]);
     }
 }
 
@@ -526,11 +530,15 @@ impl Local {
     fn get(&self, key: Key) -> Vertex {
         self.verts[self.index[&key] as usize]
     }
+
+    fn clear(&mut self) {
+        self.index.clear();
+        self.verts.clear();
+    }
 }
 
 /// Every leaf triangulated over the vertices on its sides.
-fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local, repair: Repair) -> Vec<[Corner; 3]> {
-    let mut out = Vec::with_capacity(leaves.len());
+fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local, repair: Repair, out: &mut Vec<[Corner; 3]>) {
     let mut keys: Vec<[Key; 3]> = Vec::new();
     let mut chains = Chains::default();
     let corners: [Vec3; 3] = std::array::from_fn(|k| local.verts[k].frame.position);
@@ -540,7 +548,6 @@ fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local, repair: Repair) -> Vec
         repair_leaf(leaf, &has, &corners, repair, &mut chains, &mut keys);
         out.extend(keys.iter().map(|t| t.map(|k| local.get(k).corner)));
     }
-    out
 }
 
 /// Reusable side chains of one leaf.
@@ -656,9 +663,9 @@ impl Assembly {
         out
     }
 
-    /// One round's parts, the first from base triangle `first`; frees them.
-    fn append(&mut self, first: usize, parts: Vec<TrianglePart>) {
-        for (i, part) in parts.into_iter().enumerate() {
+    /// One round's parts, the first from base triangle `first`.
+    fn append(&mut self, first: usize, parts: &[TrianglePart]) {
+        for (i, part) in parts.iter().enumerate() {
             for v in &part.interior {
                 self.positions.push(v.frame.position);
                 self.uvs.push(v.uv);
