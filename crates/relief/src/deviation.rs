@@ -207,7 +207,7 @@ impl<'a> Deviation<'a> {
     /// over `stop`). Scanned from the lesser end, so that a side shared by
     /// two triangles gives the same bits either way.
     fn side_error(&self, a: (Vec2, f32), b: (Vec2, f32), stop: f32) -> (f32, bool) {
-        let ((a, ha), (b, hb)) = if (b.0.x, b.0.y) < (a.0.x, a.0.y) { (b, a) } else { (a, b) };
+        let ((a, ha), (b, hb)) = lesser_first(a, b);
         let steps = ((b - a).length() * 2.0).ceil().min(1e6) as usize;
         let inside = self.map.holds_inside(a, b);
         let mut worst = 0.0f32;
@@ -256,6 +256,16 @@ impl<'a> Deviation<'a> {
     }
 }
 
+/// A side's ends (points with data), the lesser point (by x, then y)
+/// first: the order its scan runs in, whichever triangle asks.
+fn lesser_first<T>(a: (Vec2, T), b: (Vec2, T)) -> ((Vec2, T), (Vec2, T)) {
+    if (b.0.x, b.0.y) < (a.0.x, a.0.y) {
+        (b, a)
+    } else {
+        (a, b)
+    }
+}
+
 /// Side scans and heights already made during one decision, by their exact
 /// points: a node's cut candidates have twelve distinct pieces, which share
 /// most sides with each other and with the node (15 distinct sides among
@@ -282,7 +292,7 @@ impl ScanMemo {
     /// The side's key, its ends in the order [`Deviation::side_error`]
     /// scans them.
     fn side_key(a: Vec2, b: Vec2) -> [u32; 4] {
-        let (a, b) = if (b.x, b.y) < (a.x, a.y) { (b, a) } else { (a, b) };
+        let ((a, _), (b, _)) = lesser_first((a, ()), (b, ()));
         [a.x.to_bits(), a.y.to_bits(), b.x.to_bits(), b.y.to_bits()]
     }
 

@@ -6,7 +6,8 @@
 //! system only from the top of its heaps, so without a nudge the freed
 //! trees stay resident beside the output and set the peak (measured by
 //! `relief bench speed --triangles 10000000`: 119 bytes per output triangle
-//! without the calls, 91 with them). Other allocators
+//! without the calls when they were added, 77-82 with them and the later
+//! changes, 104 without the ones inside subdivision). Other allocators
 //! and systems return memory their own way; there this does nothing.
 
 /// Returns the allocator's free memory to the system (glibc's

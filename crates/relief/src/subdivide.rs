@@ -68,9 +68,9 @@ pub fn subdivide(mesh: &Mesh, edges: &EdgeTable, trees: Vec<Tree>, settings: &Se
 }
 
 /// Leaves per round of parallel part building: each round's parts are
-/// appended to the output and freed before the next, so the peak is the
-/// output plus one round (keeping every part to the end made it twice the
-/// output, with the trees on top).
+/// appended to the output and their buffers refilled by the next, so the
+/// peak is the output plus one round (keeping every part to the end made it
+/// twice the output, with the trees on top).
 const ROUND_LEAVES: usize = 1 << 18;
 
 /// Freed memory goes back to the system ([`crate::memory`]) each time
@@ -105,6 +105,7 @@ pub fn subdivide_with(
     // Copied into the output: freed now, so that the pages they share with
     // the trees come free with the trees (see `memory`).
     drop(edge_verts);
+    let inputs = PartInputs { mesh, edges, base: &base, points: &points, layout: &layout, settings, butterfly };
     let mut pool: Vec<TrianglePart> = Vec::new();
     let mut start = 0;
     let all_leaves: usize = trees.iter().map(|t| t.leaves.len()).sum();
@@ -118,8 +119,7 @@ pub fn subdivide_with(
             Local::default,
             |local, (i, (tree, part))| {
                 let tree = std::mem::take(tree);
-                let inputs = (mesh, edges, &base, &points[..]);
-                part.fill(inputs, &out, &layout, (start + i, &tree), settings, butterfly, local);
+                part.fill(&inputs, &out, start + i, &tree, local);
                 progress.advance(1);
             },
         );
@@ -444,18 +444,23 @@ struct TrianglePart {
     triangles: Vec<[Corner; 3]>,
 }
 
+/// What every part reads.
+#[derive(Clone, Copy)]
+struct PartInputs<'a> {
+    mesh: &'a Mesh,
+    edges: &'a EdgeTable,
+    base: &'a BaseSlots,
+    points: &'a [Vec<u32>],
+    layout: &'a Layout,
+    settings: &'a Settings,
+    butterfly: Option<&'a Butterfly<'a>>,
+}
+
 impl TrianglePart {
-    #[allow(clippy::too_many_arguments)]
-    fn fill(
-        &mut self,
-        (mesh, edges, base, points): (&Mesh, &EdgeTable, &BaseSlots, &[Vec<u32>]),
-        out: &Assembly,
-        layout: &Layout,
-        (t, tree): (usize, &Tree),
-        settings: &Settings,
-        butterfly: Option<&Butterfly>,
-        local: &mut Local,
-    ) {
+    /// Refills this part with base triangle `t`'s (its edge vertices read
+    /// from `out`, where they are already); `local` is scratch.
+    fn fill(&mut self, inputs: &PartInputs, out: &Assembly, t: usize, tree: &Tree, local: &mut Local) {
+        let PartInputs { mesh, edges, base, points, layout, settings, butterfly } = *inputs;
         let rule = settings.midpoint;
         let mut memo = Memo::default();
         local.clear();
@@ -624,10 +629,17 @@ struct Assembly {
     positions: Vec<Vec3>,
     uvs: Vec<Vec2>,
     normals: Vec<Vec3>,
-    uv_counts: Vec<u32>,
-    normal_counts: Vec<u32>,
+    /// [`Refined::uv_first`] and [`Refined::normal_first`] so far.
+    uv_first: Vec<u32>,
+    normal_first: Vec<u32>,
     triangles: Vec<[Corner; 3]>,
     base_triangle: Vec<u32>,
+}
+
+/// Appends `n` positions of `slots` slots each to a `first` array.
+fn extend_first(first: &mut Vec<u32>, slots: u32, n: usize) {
+    let last = *first.last().expect("a first array starts with 0");
+    first.extend((1..=n as u32).map(|i| last + i * slots));
 }
 
 impl Assembly {
@@ -643,22 +655,22 @@ impl Assembly {
             normals: Vec::with_capacity(
                 base.normals.len() + edge_verts.iter().map(|e| e.normals.len()).sum::<usize>() + interior,
             ),
-            uv_counts: Vec::with_capacity(mesh.positions.len() + edge + interior),
-            normal_counts: Vec::with_capacity(mesh.positions.len() + edge + interior),
+            uv_first: Vec::with_capacity(mesh.positions.len() + edge + interior + 1),
+            normal_first: Vec::with_capacity(mesh.positions.len() + edge + interior + 1),
             triangles: Vec::with_capacity(leaves),
             base_triangle: Vec::with_capacity(leaves),
         };
         out.positions.extend_from_slice(&mesh.positions);
         out.uvs.extend_from_slice(&base.uvs);
         out.normals.extend_from_slice(&base.normals);
-        out.uv_counts.extend(base.uv_first.windows(2).map(|w| w[1] - w[0]));
-        out.normal_counts.extend(base.normal_first.windows(2).map(|w| w[1] - w[0]));
+        out.uv_first.extend_from_slice(&base.uv_first);
+        out.normal_first.extend_from_slice(&base.normal_first);
         for ev in edge_verts {
             out.positions.extend_from_slice(&ev.positions);
             out.uvs.extend_from_slice(&ev.uvs);
             out.normals.extend_from_slice(&ev.normals);
-            out.uv_counts.extend(std::iter::repeat_n(ev.uv_classes as u32, ev.positions.len()));
-            out.normal_counts.extend(std::iter::repeat_n(ev.normal_classes as u32, ev.positions.len()));
+            extend_first(&mut out.uv_first, ev.uv_classes as u32, ev.positions.len());
+            extend_first(&mut out.normal_first, ev.normal_classes as u32, ev.positions.len());
         }
         out
     }
@@ -671,8 +683,8 @@ impl Assembly {
                 self.uvs.push(v.uv);
                 self.normals.push(v.frame.normal);
             }
-            self.uv_counts.extend(std::iter::repeat_n(1, part.interior.len()));
-            self.normal_counts.extend(std::iter::repeat_n(1, part.interior.len()));
+            extend_first(&mut self.uv_first, 1, part.interior.len());
+            extend_first(&mut self.normal_first, 1, part.interior.len());
             self.base_triangle.extend(std::iter::repeat_n((first + i) as u32, part.triangles.len()));
             self.triangles.extend_from_slice(&part.triangles);
         }
@@ -682,9 +694,9 @@ impl Assembly {
         Refined {
             positions: self.positions,
             uvs: self.uvs,
-            uv_first: prefix_sums(self.uv_counts.into_iter()),
+            uv_first: self.uv_first,
             normals: self.normals,
-            normal_first: prefix_sums(self.normal_counts.into_iter()),
+            normal_first: self.normal_first,
             triangles: self.triangles,
             base_triangle: self.base_triangle,
         }

@@ -470,13 +470,15 @@ fn position_bounds(mesh: &Mesh, vertices: &[Corner]) -> (Vec3, Vec3) {
     bounds
 }
 
-/// One vertex's output attributes: position, unit normal (+Z for a
-/// missing or zero one), UV with glTF's top-left origin.
-fn attributes(mesh: &Mesh, c: &Corner) -> (Vec3, Vec3, Vec2) {
-    let p = mesh.positions[c.position as usize];
-    let n = mesh.normals.get(c.normal as usize).copied().filter(|n| n.length_squared() > 0.0).unwrap_or(Vec3::Z);
+/// A vertex's output normal: unit, +Z for a missing or zero one.
+fn normal(mesh: &Mesh, c: &Corner) -> Vec3 {
+    mesh.normals.get(c.normal as usize).copied().filter(|n| n.length_squared() > 0.0).unwrap_or(Vec3::Z).normalize()
+}
+
+/// A vertex's output UV, with glTF's top-left origin.
+fn uv(mesh: &Mesh, c: &Corner) -> Vec2 {
     let t = mesh.uvs.get(c.uv as usize).copied().unwrap_or(Vec2::ZERO);
-    (p, n.normalize(), Vec2::new(t.x, 1.0 - t.y))
+    Vec2::new(t.x, 1.0 - t.y)
 }
 
 /// The triangles (as vertex index triples) of each material, in material
@@ -548,11 +550,13 @@ impl Buffer<'_> {
                 }
                 Ok(())
             };
-            let vertex = |c| attributes(self.mesh, c);
+            let (mesh, vertices) = (self.mesh, self.vertices.iter());
             match view {
-                View::Positions => self.vertices.iter().try_for_each(|c| floats(&mut put, &vertex(c).0.to_array()))?,
-                View::Normals => self.vertices.iter().try_for_each(|c| floats(&mut put, &vertex(c).1.to_array()))?,
-                View::Uvs => self.vertices.iter().try_for_each(|c| floats(&mut put, &vertex(c).2.to_array()))?,
+                View::Positions => vertices
+                    .map(|c| mesh.positions[c.position as usize])
+                    .try_for_each(|p| floats(&mut put, &p.to_array()))?,
+                View::Normals => vertices.map(|c| normal(mesh, c)).try_for_each(|n| floats(&mut put, &n.to_array()))?,
+                View::Uvs => vertices.map(|c| uv(mesh, c)).try_for_each(|t| floats(&mut put, &t.to_array()))?,
                 View::Indices(g) => self.groups[g].1.iter().flatten().try_for_each(|i| put(&i.to_le_bytes()))?,
                 View::Image(i) => put(self.images[i])?,
             }
