@@ -207,6 +207,11 @@ impl HeightMap {
         }
         let size = Vec2::new(self.width as f32, self.height as f32);
         let lo = p[0].min(p[1]).min(p[2]);
+        // Already on the map (UVs in [0, 1)): no division. `lo / size`
+        // stays below 1 there, so the general path gives zero too.
+        if lo.cmpge(Vec2::ZERO).all() && lo.cmplt(size).all() {
+            return p;
+        }
         let shift = (lo / size).floor() * size;
         if shift == Vec2::ZERO {
             return p;
