@@ -29,14 +29,77 @@ pub fn face_normal_and_angles(p: [Vec3; 3]) -> (Vec3, [f32; 3]) {
     if !(scale > 0.0 && scale.is_finite()) {
         return (Vec3::ZERO, [0.0; 3]);
     }
-    let q = [Vec3::ZERO, e1 / scale, e2 / scale];
-    let normal = q[1].cross(q[2]).normalize_or_zero();
+    let inverse = power_of_two_inverse(scale);
+    let q = [Vec3::ZERO, e1 * inverse, e2 * inverse];
+    let cross = q[1].cross(q[2]);
+    // |a x b| at every corner is twice the area: one cross product serves
+    // the normal and all three angles.
+    let twice_area = cross.length();
+    let normal = if twice_area > 0.0 { cross * (1.0 / twice_area) } else { Vec3::ZERO };
     let angles = std::array::from_fn(|k| {
         let a = q[(k + 1) % 3] - q[k];
         let b = q[(k + 2) % 3] - q[k];
-        a.cross(b).length().atan2(a.dot(b))
+        angle(twice_area, a.dot(b))
     });
     (normal, angles)
+}
+
+/// A power of two near `1 / scale` (`scale` positive and finite): scaling
+/// by it is exact and needs no division.
+fn power_of_two_inverse(scale: f32) -> f32 {
+    let exponent = scale.to_bits() >> 23;
+    if exponent < 254 {
+        f32::from_bits((254 - exponent) << 23)
+    } else {
+        1.0 / scale
+    }
+}
+
+/// `atan2(y, x)` for `y >= 0`: the angle between two edges from twice
+/// their triangle's area and their dot product, within 3e-7 radians.
+/// Written here rather than calling `f32::atan2`: this runs three times per
+/// output triangle, and the platform's atan2 (a libm call, not inlined)
+/// took a third of the normals stage (`relief displace ... --refine
+/// uniform --max-level 6` on Suzanne, 4M triangles); a polynomial is also
+/// the same on every platform, where libm's last bits are not.
+fn angle(y: f32, x: f32) -> f32 {
+    use std::f32::consts::{FRAC_PI_2, PI};
+    let ax = x.abs();
+    let (num, den) = if y > ax { (ax, y) } else { (y, ax) };
+    if den == 0.0 {
+        return 0.0;
+    }
+    let t = num / den;
+    let mut r = atan_unit(t);
+    if y > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    r
+}
+
+/// `atan(t)` for `t` in `[0, 1]`: an odd polynomial of degree 15 fitted to
+/// minimise the largest error (1.4e-7 evaluated in `f32`).
+#[inline]
+fn atan_unit(t: f32) -> f32 {
+    const C: [f32; 8] = [
+        0.999_999_34,
+        -0.333_298_6,
+        0.199_465_65,
+        -0.139_086_28,
+        0.096_421_94,
+        -0.055_912_275,
+        0.021_862_92,
+        -0.004_054_556_6,
+    ];
+    let s = t * t;
+    let mut p = C[7];
+    for &c in C[..7].iter().rev() {
+        p = p * s + c;
+    }
+    p * t
 }
 
 /// Gives every corner without a normal one, from smoothing groups when the
@@ -181,6 +244,34 @@ fn uv_tangents(mesh: &Mesh, tri: &[Corner; 3]) -> Option<[Vec3; 2]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn corner_angles_follow_atan2_and_sum_to_pi() {
+        // Every quadrant the folds cover, zero and a right angle included.
+        for (y, x) in
+            [(0.0, 1.0), (0.0, -1.0), (1.0, 0.0), (0.3, 2.0), (2.0, 0.3), (0.3, -2.0), (2.0, -0.3), (1e-6, 1.0)]
+        {
+            assert!((angle(y, x) - f32::atan2(y, x)).abs() < 3e-7, "{y} {x}");
+        }
+        for k in 0..=1000 {
+            let t = k as f32 / 1000.0;
+            assert!((atan_unit(t) - t.atan()).abs() < 2e-7, "{t}");
+        }
+        let p = [Vec3::ZERO, Vec3::new(3.0, 0.1, 0.0), Vec3::new(-0.5, 2.0, 0.2)];
+        let (n, a) = face_normal_and_angles(p);
+        assert!((a.iter().sum::<f32>() - std::f32::consts::PI).abs() < 1e-6);
+        assert!((n.length() - 1.0).abs() < 1e-6 && n.dot(p[1]).abs() < 1e-5 && n.dot(p[2]).abs() < 1e-5);
+        assert_eq!(face_normal_and_angles([Vec3::ONE; 3]), (Vec3::ZERO, [0.0; 3]));
+        // Far from unit size, the same normal and angles.
+        for scale in [1e-30, 1e30, 3e38 / 4.0] {
+            let (m, b) = face_normal_and_angles(p.map(|q| q * scale));
+            assert!((m - n).length() < 1e-6 && (0..3).all(|k| (a[k] - b[k]).abs() < 1e-6), "{scale}");
+        }
+        for scale in [1e-30, 0.7, 1.0, 5.0, 1e30, 3e38] {
+            let q = scale * power_of_two_inverse(scale);
+            assert!((0.5..=2.0).contains(&q), "{scale}: {q}");
+        }
+    }
     use glam::Vec2;
 
     /// Two triangles folded 90 degrees along the x axis.
