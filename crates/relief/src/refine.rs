@@ -310,7 +310,15 @@ impl ErrorTest<'_> {
             return bound;
         }
         let h = deviation.heights(uv, memo.as_deref_mut());
-        (deviation.map_error(uv, h, limit - curvature, memo) + curvature).min(bound)
+        // Every difference the scan can find is between a texel of the
+        // range and an interpolation of the corner heights, so the range's
+        // ends against the corners' bound it more tightly.
+        let (lo, hi) = (h[0].min(h[1]).min(h[2]), h[0].max(h[1]).max(h[2]));
+        let tight = (max - lo).max(hi - min).max(0.0) * deviation.strength() + curvature;
+        if tight <= self.tolerance.min(limit) && limit < f32::INFINITY {
+            return tight;
+        }
+        (deviation.map_error(uv, h, limit - curvature, memo) + curvature).min(tight)
     }
 }
 
