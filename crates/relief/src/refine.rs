@@ -263,10 +263,10 @@ impl ErrorTest<'_> {
         // estimated once, and a candidate holding a piece already known to
         // fail is passed over without a scan.
         let mut memo = Memo::default();
-        let mut scratch = Vec::with_capacity(4);
+        let points = node.cut_points(|k| crate::subdivide::flat_position(&self.corners[t], k));
         for cut in singles.into_iter().chain(pairs) {
             pieces.clear();
-            node.cut(cut, |k| crate::subdivide::flat_position(&self.corners[t], k), &mut scratch, &mut pieces);
+            node.cut(cut, &points, &mut pieces);
             if pieces.iter().any(|p| memo.get(p).is_some_and(|e| e > self.tolerance)) {
                 continue;
             }
@@ -385,38 +385,43 @@ impl Node {
         (children, m)
     }
 
-    /// The triangles the repair draws for this node with the midpoints of
-    /// the flagged sides as vertices (see [`repair::triangulate_balanced`]),
-    /// appended to `out` (`triangles` is scratch space). They keep the
-    /// node's level: each keeps one of its sides whole or nearly.
-    pub fn cut(
-        &self,
-        sides: [bool; 3],
-        position: impl Fn(Key) -> Vec3,
-        triangles: &mut Vec<[Key; 3]>,
-        out: &mut Vec<Node>,
-    ) {
+    /// The node's corners and side midpoints, as [`Node::cut`] draws from,
+    /// `position` placing them on the flat base triangle.
+    pub fn cut_points(&self, position: impl Fn(Key) -> Vec3) -> CutPoints {
         let (k, p) = (self.keys, self.uv);
-        let mut points: [(Key, Vec2); 6] = std::array::from_fn(|i| (k[i % 3], p[i % 3]));
-        let mut chains: [[Key; 3]; 3] = [[0; 3]; 3];
-        let mut lengths = [2; 3];
+        let mut keys = [0; 6];
+        let mut uv = [Vec2::ZERO; 6];
         for s in 0..3 {
             let (a, b) = (s, (s + 1) % 3);
-            chains[s][0] = k[a];
-            if sides[s] {
-                let m = lattice::midpoint(k[a], k[b]).expect("levels stay above the lattice's resolution");
-                points[3 + s] = (m, (p[a] + p[b]) * 0.5);
-                chains[s][1] = m;
-                lengths[s] = 3;
-            }
-            chains[s][lengths[s] - 1] = k[b];
+            (keys[s], uv[s]) = (k[s], p[s]);
+            keys[3 + s] = lattice::midpoint(k[a], k[b]).expect("levels stay above the lattice's resolution");
+            uv[3 + s] = (p[a] + p[b]) * 0.5;
         }
-        let uv = |key: Key| points.iter().find(|q| q.0 == key).map_or(Vec2::ZERO, |q| q.1);
-        triangles.clear();
-        let chain = |s: usize| &chains[s][..lengths[s]];
-        repair::triangulate_balanced([chain(0), chain(1), chain(2)], position, triangles);
-        out.extend(triangles.iter().map(|&keys: &[Key; 3]| Node { keys, uv: keys.map(uv), level: self.level }));
+        CutPoints { keys, uv, flat: keys.map(position) }
     }
+
+    /// The triangles the repair draws for this node with the midpoints of
+    /// the flagged sides as vertices (see [`repair::red_green`]), appended
+    /// to `out`; `points` are this node's [`Node::cut_points`]. They keep
+    /// the node's level: each keeps one of its sides whole or nearly.
+    pub fn cut(&self, sides: [bool; 3], points: &CutPoints, out: &mut Vec<Node>) {
+        let mut triangles = [[0; 3]; 4];
+        let n = repair::red_green(sides, |i| points.flat[i], &mut triangles);
+        out.extend(triangles[..n].iter().map(|t| Node {
+            keys: t.map(|i| points.keys[i]),
+            uv: t.map(|i| points.uv[i]),
+            level: self.level,
+        }));
+    }
+}
+
+/// A node's corners (0, 1, 2) and side midpoints (3 + side): lattice keys,
+/// texel-space points and flat positions, made once per decision for all
+/// the cuts it tries.
+pub struct CutPoints {
+    keys: [Key; 6],
+    uv: [Vec2; 6],
+    flat: [Vec3; 6],
 }
 
 /// Refines every base triangle of `mesh` by `criterion` (in parallel;

@@ -43,31 +43,51 @@ pub fn triangulate_balanced(sides: [&[Key]; 3], position: impl Fn(Key) -> Vec3, 
     if sides.iter().any(|s| s.len() > 3) {
         return triangulate_widest(sides, position, out);
     }
-    let c = [sides[0][0], sides[1][0], sides[2][0]];
-    let m: [Option<Key>; 3] = sides.map(|s| (s.len() == 3).then(|| s[1]));
-    match m.iter().flatten().count() {
-        0 => out.push(c),
+    // Corners 0, 1, 2 and side k's midpoint (if any) as point 3 + k.
+    let mut keys = [0; 6];
+    for (k, s) in sides.iter().enumerate() {
+        keys[k] = s[0];
+        keys[3 + k] = s[s.len() / 2];
+    }
+    let split = sides.map(|s| s.len() == 3);
+    let mut triangles = [[0; 3]; 4];
+    let n = red_green(split, |i| position(keys[i]), &mut triangles);
+    out.extend(triangles[..n].iter().map(|t| t.map(|i| keys[i])));
+}
+
+/// The red-green pattern of a triangle whose side `k` is split at its
+/// midpoint where `split[k]`: its triangles, as points 0, 1, 2 (the
+/// corners) and 3 + k (side k's midpoint), written to `out`; returns how
+/// many. `position` places a point, to choose a quad's diagonal by its
+/// smallest angle. The cut decisions of refinement draw their pieces with
+/// this too, so what they test is what the repair makes.
+pub fn red_green(split: [bool; 3], position: impl Fn(usize) -> Vec3, out: &mut [[usize; 3]; 4]) -> usize {
+    match split.iter().filter(|&&s| s).count() {
+        0 => {
+            out[0] = [0, 1, 2];
+            1
+        }
         1 => {
-            let s = m.iter().position(Option::is_some).unwrap();
-            let mid = m[s].unwrap();
-            out.push([c[s], mid, c[(s + 2) % 3]]);
-            out.push([mid, c[(s + 1) % 3], c[(s + 2) % 3]]);
+            let s = split.iter().position(|&s| s).unwrap();
+            out[0] = [s, 3 + s, (s + 2) % 3];
+            out[1] = [3 + s, (s + 1) % 3, (s + 2) % 3];
+            2
         }
         2 => {
-            let u = m.iter().position(Option::is_none).unwrap();
-            let (a, b, apex) = (c[u], c[(u + 1) % 3], c[(u + 2) % 3]);
-            let (mb, ma) = (m[(u + 1) % 3].unwrap(), m[(u + 2) % 3].unwrap());
-            out.push([mb, apex, ma]);
-            // The quad a, b, mb, ma split by either diagonal; its four
-            // points placed once (this runs for every cut tried).
+            let u = split.iter().position(|&s| !s).unwrap();
+            let (a, b, apex) = (u, (u + 1) % 3, (u + 2) % 3);
+            let (mb, ma) = (3 + (u + 1) % 3, 3 + (u + 2) % 3);
+            out[0] = [mb, apex, ma];
+            // The quad a, b, mb, ma split by either diagonal.
             let [pa, pb, pmb, pma] = [a, b, mb, ma].map(&position);
             let first = min_angle([pa, pb, pmb]).min(min_angle([pa, pmb, pma]));
             let second = min_angle([pa, pb, pma]).min(min_angle([pb, pmb, pma]));
-            out.extend(if second > first { [[a, b, ma], [b, mb, ma]] } else { [[a, b, mb], [a, mb, ma]] });
+            [out[1], out[2]] = if second > first { [[a, b, ma], [b, mb, ma]] } else { [[a, b, mb], [a, mb, ma]] };
+            3
         }
         _ => {
-            let [m0, m1, m2] = m.map(Option::unwrap);
-            out.extend([[c[0], m0, m2], [m0, c[1], m1], [m2, m1, c[2]], [m0, m1, m2]]);
+            *out = [[0, 3, 5], [3, 1, 4], [5, 4, 2], [3, 4, 5]];
+            4
         }
     }
 }
