@@ -51,8 +51,12 @@ pub fn verify_with(
     // draws two midpoints otherwise, so there they are looked at again.
     let trusted = repair == Repair::Balanced;
     let mut clean: Vec<FxHashMap<[Key; 3], u8>> = trees
-        .iter()
-        .map(|t| t.leaves.iter().map(|&l| (l, 0)).chain(t.cuts.iter().copied().filter(|_| trusted)).collect())
+        .par_iter()
+        .map(|t| {
+            let mut clean = FxHashMap::with_capacity_and_hasher(t.leaves.len(), Default::default());
+            clean.extend(t.leaves.iter().map(|&l| (l, 0)).chain(t.cuts.iter().copied().filter(|_| trusted)));
+            clean
+        })
         .collect();
     let mut dirty = vec![true; trees.len()];
     let mut points = subdivide::edge_points(edges, trees);
