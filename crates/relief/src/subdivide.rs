@@ -80,7 +80,12 @@ const ROUND_LEAVES: usize = 1 << 18;
 /// 10M: peak 104 bytes per output triangle with no returns, 76-78 after
 /// every round, 79-81 after every fourth; subdivide 1.7 s, 2.3-2.7 s and
 /// 2.0-2.6 s (noisy); at 50M every fourth round took subdivide to 16 s.
+/// Never more often than every [`TRIM_MIN_ROUNDS`] rounds: below ~8M
+/// leaves the memory kept is small, and the returns cost most there
+/// (Blender peer job, 1.4M triangles: subdivide 0.18-0.21 s returning
+/// after every round, 0.16-0.18 s without).
 const TRIM_SHARE: usize = 8;
+const TRIM_MIN_ROUNDS: usize = 4;
 
 /// [`subdivide`], reporting each finished base triangle to `progress`.
 pub fn subdivide_with(
@@ -109,7 +114,7 @@ pub fn subdivide_with(
     let mut pool: Vec<TrianglePart> = Vec::new();
     let mut start = 0;
     let all_leaves: usize = trees.iter().map(|t| t.leaves.len()).sum();
-    let (trim_leaves, mut untrimmed) = ((all_leaves / TRIM_SHARE).max(ROUND_LEAVES), 0);
+    let (trim_leaves, mut untrimmed) = ((all_leaves / TRIM_SHARE).max(TRIM_MIN_ROUNDS * ROUND_LEAVES), 0);
     while start < trees.len() {
         let end = round_end(&trees, start);
         untrimmed += trees[start..end].iter().map(|t| t.leaves.len()).sum::<usize>();
