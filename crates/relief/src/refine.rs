@@ -615,6 +615,44 @@ mod tests {
     }
 
     #[test]
+    fn cut_pieces_are_the_repairs_triangles() {
+        // What a cut is tested as must be what the repair draws: for every
+        // set of midpoints, on a slanted base triangle (so diagonals differ)
+        // and on a child of each orientation.
+        let corners = [Vec3::ZERO, Vec3::new(3.0, 0.2, 0.0), Vec3::new(0.7, 1.3, 0.4)];
+        let position = |k: Key| crate::subdivide::flat_position(&corners, k);
+        let root = Node::root([Vec2::ZERO, Vec2::new(8.0, 0.0), Vec2::new(0.0, 8.0)]);
+        let (children, _) = root.children();
+        for node in [root, children[1], children[3]] {
+            let points = node.cut_points(position);
+            for bits in 1..8u8 {
+                let sides: [bool; 3] = std::array::from_fn(|s| bits >> s & 1 == 1);
+                let mut pieces = Vec::new();
+                node.cut(sides, &points, &mut pieces);
+                let chains: Vec<Vec<Key>> = (0..3)
+                    .map(|s| {
+                        let (a, b) = (node.keys[s], node.keys[(s + 1) % 3]);
+                        match sides[s] {
+                            true => vec![a, lattice::midpoint(a, b).unwrap(), b],
+                            false => vec![a, b],
+                        }
+                    })
+                    .collect();
+                let mut drawn = Vec::new();
+                repair::triangulate_balanced([&chains[0], &chains[1], &chains[2]], position, &mut drawn);
+                assert_eq!(pieces.iter().map(|p| p.keys).collect::<Vec<_>>(), drawn, "{bits}");
+                for p in &pieces {
+                    let uv = p.keys.map(|k| {
+                        let w = lattice::weights(k);
+                        root.uv[0] * w[0] + root.uv[1] * w[1] + root.uv[2] * w[2]
+                    });
+                    assert!((0..3).all(|i| (uv[i] - p.uv[i]).length() < 1e-5));
+                }
+            }
+        }
+    }
+
+    #[test]
     fn a_uniform_split_makes_a_full_quadtree() {
         let der = DerivativeMap { values: vec![1.0; 16], ..spike() };
         let test = SplitTest::new(&der, 1e-9, 1.0, 2);
