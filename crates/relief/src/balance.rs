@@ -18,7 +18,7 @@ use rustc_hash::FxHashSet;
 use crate::edges::EdgeTable;
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
-use crate::refine::{Node, Tree};
+use crate::refine::{Node, Tree, UNTESTED};
 use crate::repair::{self, Repair};
 use crate::subdivide::{self, Chains};
 
@@ -73,10 +73,15 @@ fn balance_tree(tree: &mut Tree, keys: &mut FxHashSet<Key>, corners: &[Vec3; 3])
     loop {
         let mut split_any = false;
         let mut next = Vec::with_capacity(tree.leaves.len());
+        let mut next_tested = Vec::with_capacity(tree.leaves.len());
         let (mut chains, mut pieces) = (Chains::default(), Vec::new());
-        for leaf in std::mem::take(&mut tree.leaves) {
+        let mut tested = std::mem::take(&mut tree.tested);
+        // A tree built without test marks (not by refinement) is untested.
+        tested.resize(tree.leaves.len(), UNTESTED);
+        for (leaf, tested) in std::mem::take(&mut tree.leaves).into_iter().zip(tested) {
             if !needs_split(&leaf, keys, corners, &mut chains, &mut pieces) {
                 next.push(leaf);
+                next_tested.push(tested);
                 continue;
             }
             split_any = true;
@@ -86,8 +91,10 @@ fn balance_tree(tree: &mut Tree, keys: &mut FxHashSet<Key>, corners: &[Vec3; 3])
             tree.register_split(keys, leaf, mid);
             keys.extend(mid);
             next.extend(children.iter().map(|c| c.keys));
+            next_tested.extend([UNTESTED; 4]);
         }
         tree.leaves = next;
+        tree.tested = next_tested;
         if !split_any {
             return changed;
         }

@@ -52,14 +52,18 @@ pub struct Tree {
     pub interior: Vec<[Key; 3]>,
     /// Per side, the split points' distances from the side's first corner.
     pub side_points: [Vec<u32>; 3],
-    /// The leaves refinement cut (see [`Split::Cut`]), with the sides cut
-    /// as bits: tested as drawn so, they need no second look unless a
-    /// neighbour cuts them further.
-    pub cuts: Vec<([Key; 3], u8)>,
+    /// Per leaf (aligned with `leaves`), how it was last found within the
+    /// tolerance: the sides drawn with their midpoints, as bits (0 for a
+    /// whole leaf, the cut sides for a [`Split::Cut`]), or [`UNTESTED`].
+    /// A leaf still drawn so needs no second look in the repair check.
+    pub tested: Vec<u8>,
     /// The error mode's largest estimated deviation over the leaves (0 in
     /// the derivative mode).
     pub max_error: f32,
 }
+
+/// [`Tree::tested`] of a leaf never tested as it is drawn.
+pub const UNTESTED: u8 = u8::MAX;
 
 /// The seed's split test over a derivative map.
 pub struct SplitTest<'a> {
@@ -505,8 +509,9 @@ pub fn build_tree_with(uv: [Vec2; 3], budget: &Budget, mut split: impl FnMut(&No
     while let Some(node) = stack.pop() {
         let decision = split(&node);
         if decision != Split::Four {
+            let mut bits = 0;
             if let Split::Cut(sides) = decision {
-                tree.cuts.push((node.keys, (0..3).filter(|&s| sides[s]).map(|s| 1u8 << s).sum()));
+                bits = (0..3).filter(|&s| sides[s]).map(|s| 1u8 << s).sum();
                 for side in (0..3).filter(|&s| sides[s]) {
                     let (a, b) = (node.keys[side], node.keys[(side + 1) % 3]);
                     let m = lattice::midpoint(a, b).expect("levels stay above the lattice's resolution");
@@ -514,6 +519,7 @@ pub fn build_tree_with(uv: [Vec2; 3], budget: &Budget, mut split: impl FnMut(&No
                 }
             }
             tree.leaves.push(node.keys);
+            tree.tested.push(bits);
             pending += 1;
             if pending == 4096 {
                 budget.take(std::mem::take(&mut pending))?;
@@ -610,7 +616,7 @@ mod tests {
         assert!(left <= 0.1, "{left}");
         let tree = build_tree_with(uv, &Budget::new(100), |n| test.decide(0, n).0).unwrap();
         assert_eq!(tree.leaves.len(), 1);
-        assert_eq!(tree.cuts, vec![(node.keys, 1)]);
+        assert_eq!((&tree.leaves, &tree.tested), (&vec![node.keys], &vec![1]));
         assert_eq!(tree.side_points[0], vec![lattice::N / 2]);
     }
 

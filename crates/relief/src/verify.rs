@@ -19,13 +19,13 @@
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
-use rustc_hash::{FxHashMap, FxHashSet};
+use rustc_hash::FxHashSet;
 
 use crate::balance;
 use crate::edges::EdgeTable;
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
-use crate::refine::{ErrorTest, Node, Tree};
+use crate::refine::{ErrorTest, Node, Tree, UNTESTED};
 use crate::repair::Repair;
 use crate::subdivide::{self, Chains};
 
@@ -44,20 +44,15 @@ pub fn verify_with(
     progress: &dyn crate::progress::Progress,
 ) {
     let scale = Vec2::new(test.deviation.width() as f32, test.deviation.height_texels() as f32);
-    // Leaves known to be within the tolerance when drawn with the side
-    // midpoints flagged: refinement tested every one of its leaves, whole
-    // or cut, so only new leaves and leaves drawn otherwise need a look.
-    // Cuts were tested as balanced repair draws them; the seed's zigzag
-    // draws two midpoints otherwise, so there they are looked at again.
-    let trusted = repair == Repair::Balanced;
-    let mut clean: Vec<FxHashMap<[Key; 3], u8>> = trees
-        .par_iter()
-        .map(|t| {
-            let mut clean = FxHashMap::with_capacity_and_hasher(t.leaves.len(), Default::default());
-            clean.extend(t.leaves.iter().map(|&l| (l, 0)).chain(t.cuts.iter().copied().filter(|_| trusted)));
-            clean
-        })
-        .collect();
+    // Leaves are known to be within the tolerance when drawn as they were
+    // tested (`Tree::tested`): refinement tested every one of its leaves,
+    // whole or cut, so only new leaves and leaves drawn otherwise need a
+    // look. Cuts were tested as balanced repair draws them; the seed's
+    // zigzag draws two midpoints otherwise, so there they are looked at
+    // again.
+    if repair != Repair::Balanced {
+        trees.par_iter_mut().for_each(|t| t.tested.iter_mut().filter(|b| **b != 0).for_each(|b| *b = UNTESTED));
+    }
     let mut dirty = vec![true; trees.len()];
     let mut points = subdivide::edge_points(edges, trees);
     // Every triangle's vertex keys, built once and kept up to date: they
@@ -72,10 +67,9 @@ pub fn verify_with(
         progress.stage("repair check", dirty.iter().filter(|d| **d).count() as u64);
         let changed: Vec<bool> = trees
             .par_iter_mut()
-            .zip(clean.par_iter_mut())
             .zip(keys.par_iter_mut())
             .enumerate()
-            .map(|(t, ((tree, clean), keys))| {
+            .map(|(t, (tree, keys))| {
                 if !dirty[t] {
                     return false;
                 }
@@ -84,7 +78,7 @@ pub fn verify_with(
                 let uv: [Vec2; 3] = tri.map(|c| mesh.uvs[c.uv as usize] * scale);
                 let too_far = |n: &Node| test.estimate(t, n, true) > test.tolerance;
                 let changed =
-                    verify_tree(tree, clean, keys, |k| texel_point(&uv, k), &corners, too_far, test.max_level, repair);
+                    verify_tree(tree, keys, |k| texel_point(&uv, k), &corners, too_far, test.max_level, repair);
                 progress.advance(1);
                 changed
             })
@@ -107,7 +101,6 @@ fn texel_point(uv: &[Vec2; 3], k: Key) -> Vec2 {
 #[allow(clippy::too_many_arguments)]
 fn verify_tree(
     tree: &mut Tree,
-    clean: &mut FxHashMap<[Key; 3], u8>,
     keys: &mut FxHashSet<Key>,
     texel: impl Fn(Key) -> Vec2,
     corners: &[Vec3; 3],
@@ -117,13 +110,18 @@ fn verify_tree(
 ) -> bool {
     let (mut chains, mut pieces) = (Chains::default(), Vec::new());
     let mut next = Vec::with_capacity(tree.leaves.len());
+    let mut next_tested = Vec::with_capacity(tree.leaves.len());
     let mut changed = false;
-    for leaf in std::mem::take(&mut tree.leaves) {
+    let mut tested = std::mem::take(&mut tree.tested);
+    // A tree built without test marks (not by refinement) is untested.
+    tested.resize(tree.leaves.len(), UNTESTED);
+    for (leaf, tested) in std::mem::take(&mut tree.leaves).into_iter().zip(tested) {
         let level = level_of(&leaf);
         chains.find(&leaf, &|m| keys.contains(&m));
         let drawn = midpoint_sides(&chains);
-        if drawn.is_some() && clean.get(&leaf).copied() == drawn {
+        if drawn == Some(tested) {
             next.push(leaf);
+            next_tested.push(tested);
             continue;
         }
         pieces.clear();
@@ -133,10 +131,8 @@ fn verify_tree(
         // its parent did.
         let split = level < max_level && pieces.iter().any(|p| too_far(&Node { keys: *p, uv: p.map(&texel), level }));
         if !split {
-            if let Some(drawn) = drawn {
-                clean.insert(leaf, drawn);
-            }
             next.push(leaf);
+            next_tested.push(drawn.unwrap_or(tested));
             continue;
         }
         changed = true;
@@ -145,8 +141,10 @@ fn verify_tree(
         tree.register_split(keys, leaf, mid);
         keys.extend(mid);
         next.extend(children.iter().map(|c| c.keys));
+        next_tested.extend([UNTESTED; 4]);
     }
     tree.leaves = next;
+    tree.tested = next_tested;
     changed
 }
 
