@@ -18,7 +18,7 @@ use rustc_hash::FxHashSet;
 use crate::edges::EdgeTable;
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
-use crate::refine::{Node, Tree, UNTESTED};
+use crate::refine::Tree;
 use crate::repair::{self, Repair};
 use crate::subdivide::{self, Chains};
 
@@ -69,37 +69,14 @@ pub fn balance_from(
 /// all the vertices the tree can see, `corners` the flat base triangle.
 /// True if anything split.
 fn balance_tree(tree: &mut Tree, keys: &mut FxHashSet<Key>, corners: &[Vec3; 3]) -> bool {
+    let (mut chains, mut pieces) = (Chains::default(), Vec::new());
     let mut changed = false;
-    loop {
-        let mut split_any = false;
-        let mut next = Vec::with_capacity(tree.leaves.len());
-        let mut next_tested = Vec::with_capacity(tree.leaves.len());
-        let (mut chains, mut pieces) = (Chains::default(), Vec::new());
-        let mut tested = std::mem::take(&mut tree.tested);
-        // A tree built without test marks (not by refinement) is untested.
-        tested.resize(tree.leaves.len(), UNTESTED);
-        for (leaf, tested) in std::mem::take(&mut tree.leaves).into_iter().zip(tested) {
-            if !needs_split(&leaf, keys, corners, &mut chains, &mut pieces) {
-                next.push(leaf);
-                next_tested.push(tested);
-                continue;
-            }
-            split_any = true;
-            let node = Node { keys: leaf, uv: Default::default(), level: 0 };
-            let (children, mid) = node.children();
-            // The keys double as the set of interior vertices registered.
-            tree.register_split(keys, leaf, mid);
-            keys.extend(mid);
-            next.extend(children.iter().map(|c| c.keys));
-            next_tested.extend([UNTESTED; 4]);
-        }
-        tree.leaves = next;
-        tree.tested = next_tested;
-        if !split_any {
-            return changed;
-        }
+    while tree.split_leaves(keys, |leaf, mark, keys| {
+        (!needs_split(leaf, keys, corners, &mut chains, &mut pieces)).then_some(mark)
+    }) {
         changed = true;
     }
+    changed
 }
 
 /// Smallest angle (radians) a repaired leaf may have before it is split

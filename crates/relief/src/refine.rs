@@ -308,9 +308,10 @@ impl ErrorTest<'_> {
         // bending of displacement along turning normals.
         let curvature = (self.curvature[t] + lift * self.spread[t]) / shrink;
         let bound = (max - min) * deviation.strength() + curvature;
-        // The bound decides only a pass: over the tolerance, the scan says
+        // A bound decides only a pass: over the tolerance, the scan says
         // by how much (cuts are tried within a range of it).
-        if bound <= self.tolerance.min(limit) && limit < f32::INFINITY {
+        let passes = |bound: f32| bound <= self.tolerance.min(limit) && limit < f32::INFINITY;
+        if passes(bound) {
             return bound;
         }
         let h = deviation.heights(uv, memo.as_deref_mut());
@@ -319,7 +320,7 @@ impl ErrorTest<'_> {
         // ends against the corners' bound it more tightly.
         let (lo, hi) = (h[0].min(h[1]).min(h[2]), h[0].max(h[1]).max(h[2]));
         let tight = (max - lo).max(hi - min).max(0.0) * deviation.strength() + curvature;
-        if tight <= self.tolerance.min(limit) && limit < f32::INFINITY {
+        if passes(tight) {
             return tight;
         }
         (deviation.map_error(uv, h, limit - curvature, memo) + curvature).min(tight)
@@ -374,10 +375,7 @@ impl Node {
     /// of sides 0, 1, 2 are `mid[0..3]`.
     pub fn children(&self) -> ([Node; 4], [Key; 3]) {
         let (k, p) = (self.keys, self.uv);
-        let m: [Key; 3] = std::array::from_fn(|i| {
-            lattice::midpoint(k[i], k[(i + 1) % 3]).expect("levels stay above the lattice's resolution")
-        });
-        let q: [Vec2; 3] = std::array::from_fn(|i| (p[i] + p[(i + 1) % 3]) * 0.5);
+        let (m, q) = self.side_midpoints();
         let level = self.level + 1;
         let node = |keys, uv| Node { keys, uv, level };
         let children = [
@@ -389,18 +387,21 @@ impl Node {
         (children, m)
     }
 
+    /// The midpoints of sides 0, 1, 2: lattice keys and texel-space points.
+    fn side_midpoints(&self) -> ([Key; 3], [Vec2; 3]) {
+        let (k, p) = (self.keys, self.uv);
+        let m = std::array::from_fn(|i| {
+            lattice::midpoint(k[i], k[(i + 1) % 3]).expect("levels stay above the lattice's resolution")
+        });
+        (m, std::array::from_fn(|i| (p[i] + p[(i + 1) % 3]) * 0.5))
+    }
+
     /// The node's corners and side midpoints, as [`Node::cut`] draws from,
     /// `position` placing them on the flat base triangle.
     pub fn cut_points(&self, position: impl Fn(Key) -> Vec3) -> CutPoints {
-        let (k, p) = (self.keys, self.uv);
-        let mut keys = [0; 6];
-        let mut uv = [Vec2::ZERO; 6];
-        for s in 0..3 {
-            let (a, b) = (s, (s + 1) % 3);
-            (keys[s], uv[s]) = (k[s], p[s]);
-            keys[3 + s] = lattice::midpoint(k[a], k[b]).expect("levels stay above the lattice's resolution");
-            uv[3 + s] = (p[a] + p[b]) * 0.5;
-        }
+        let (m, q) = self.side_midpoints();
+        let keys: [Key; 6] = std::array::from_fn(|i| if i < 3 { self.keys[i] } else { m[i - 3] });
+        let uv = std::array::from_fn(|i| if i < 3 { self.uv[i] } else { q[i - 3] });
         CutPoints { keys, uv, flat: keys.map(position) }
     }
 
@@ -535,6 +536,41 @@ pub fn build_tree_with(uv: [Vec2; 3], budget: &Budget, mut split: impl FnMut(&No
 }
 
 impl Tree {
+    /// One pass over the leaves with their test marks: `keep(leaf, mark,
+    /// keys)` gives the mark a leaf keeps, or `None` to split it in four.
+    /// A split's children are untested, and its midpoints are registered
+    /// and join `keys` (all the vertices the tree can see; they double as
+    /// the set of interior vertices registered), so later leaves of the
+    /// pass see them. True if any leaf split.
+    pub(crate) fn split_leaves(
+        &mut self,
+        keys: &mut FxHashSet<Key>,
+        mut keep: impl FnMut(&[Key; 3], u8, &FxHashSet<Key>) -> Option<u8>,
+    ) -> bool {
+        let mut leaves = Vec::with_capacity(self.leaves.len());
+        let mut marks = Vec::with_capacity(self.leaves.len());
+        let mut tested = std::mem::take(&mut self.tested);
+        // A tree built without test marks (not by refinement) is untested.
+        tested.resize(self.leaves.len(), UNTESTED);
+        let mut split_any = false;
+        for (leaf, mark) in std::mem::take(&mut self.leaves).into_iter().zip(tested) {
+            if let Some(mark) = keep(&leaf, mark, keys) {
+                leaves.push(leaf);
+                marks.push(mark);
+                continue;
+            }
+            split_any = true;
+            let (children, mid) = Node { keys: leaf, uv: Default::default(), level: 0 }.children();
+            self.register_split(keys, leaf, mid);
+            keys.extend(mid);
+            leaves.extend(children.iter().map(|c| c.keys));
+            marks.extend([UNTESTED; 4]);
+        }
+        self.leaves = leaves;
+        self.tested = marks;
+        split_any
+    }
+
     /// Records the three midpoints `mid` of a split of the node `keys`.
     pub(crate) fn register_split(&mut self, seen: &mut FxHashSet<Key>, keys: [Key; 3], mid: [Key; 3]) {
         for (i, m) in mid.into_iter().enumerate() {

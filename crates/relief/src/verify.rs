@@ -109,20 +109,12 @@ fn verify_tree(
     repair: Repair,
 ) -> bool {
     let (mut chains, mut pieces) = (Chains::default(), Vec::new());
-    let mut next = Vec::with_capacity(tree.leaves.len());
-    let mut next_tested = Vec::with_capacity(tree.leaves.len());
-    let mut changed = false;
-    let mut tested = std::mem::take(&mut tree.tested);
-    // A tree built without test marks (not by refinement) is untested.
-    tested.resize(tree.leaves.len(), UNTESTED);
-    for (leaf, tested) in std::mem::take(&mut tree.leaves).into_iter().zip(tested) {
-        let level = level_of(&leaf);
-        chains.find(&leaf, &|m| keys.contains(&m));
+    tree.split_leaves(keys, |leaf, tested, keys| {
+        let level = level_of(leaf);
+        chains.find(leaf, &|m| keys.contains(&m));
         let drawn = midpoint_sides(&chains);
         if drawn == Some(tested) {
-            next.push(leaf);
-            next_tested.push(tested);
-            continue;
+            return Some(tested);
         }
         pieces.clear();
         chains.repair(corners, repair, &mut pieces);
@@ -130,22 +122,8 @@ fn verify_tree(
         // never tested, and a child can stray further from the map than
         // its parent did.
         let split = level < max_level && pieces.iter().any(|p| too_far(&Node { keys: *p, uv: p.map(&texel), level }));
-        if !split {
-            next.push(leaf);
-            next_tested.push(drawn.unwrap_or(tested));
-            continue;
-        }
-        changed = true;
-        let (children, mid) = Node { keys: leaf, uv: Default::default(), level }.children();
-        // The keys double as the set of interior vertices registered.
-        tree.register_split(keys, leaf, mid);
-        keys.extend(mid);
-        next.extend(children.iter().map(|c| c.keys));
-        next_tested.extend([UNTESTED; 4]);
-    }
-    tree.leaves = next;
-    tree.tested = next_tested;
-    changed
+        (!split).then(|| drawn.unwrap_or(tested))
+    })
 }
 
 /// The sides of a leaf holding just their midpoint, as bits, when no side
