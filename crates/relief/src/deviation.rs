@@ -61,7 +61,10 @@ impl MinMaxPyramid {
 
     /// (min, max) over an in-range rectangle, from at most 2x2 cells.
     fn range_inside(&self, (x0, x1): (usize, usize), (y0, y1): (usize, usize)) -> (f32, f32) {
-        let mut k = 0;
+        // The first level whose cells cover the span in two starts at most
+        // one above the span's binary logarithm.
+        let span = (x1 - x0).max(y1 - y0);
+        let mut k = if span > 1 { (span.ilog2() as usize).min(self.levels.len() - 1) } else { 0 };
         while k + 1 < self.levels.len() && ((x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1) {
             k += 1;
         }
@@ -208,7 +211,8 @@ impl<'a> Deviation<'a> {
     /// two triangles gives the same bits either way.
     fn side_error(&self, a: (Vec2, f32), b: (Vec2, f32), stop: f32) -> (f32, bool) {
         let ((a, ha), (b, hb)) = lesser_first(a, b);
-        let steps = ((b - a).length() * 2.0).ceil().min(1e6) as usize;
+        // u32 steps: their conversions to f32 are one instruction.
+        let steps = ((b - a).length() * 2.0).ceil().min(1e6) as u32;
         let inside = self.map.holds_inside(a, b);
         let mut worst = 0.0f32;
         for s in 1..steps {

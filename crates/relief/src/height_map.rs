@@ -160,6 +160,15 @@ impl HeightMap {
     #[inline]
     pub fn sample_texel(&self, p: Vec2) -> f32 {
         let (x, y) = (p.x - 0.5, p.y - 0.5);
+        // Most points are on the map, where nothing wraps.
+        if x >= 0.0 && y >= 0.0 && x < (self.width - 1) as f32 && y < (self.height - 1) as f32 {
+            return self.blend_inside(x, y);
+        }
+        self.blend_wrapped(x, y)
+    }
+
+    /// The blend at texel offsets `(x, y)` anywhere: indices wrap or clamp.
+    fn blend_wrapped(&self, x: f32, y: f32) -> f32 {
         let (x0, y0) = (floor(x as f64) as f32, floor(y as f64) as f32);
         let (fx, fy) = (x - x0, y - y0);
         let (i0, i1) = self.wrap.pair(x0 as i64, self.width);
@@ -173,20 +182,28 @@ impl HeightMap {
     /// error test samples every half texel along triangle sides).
     #[inline]
     pub fn sample_inside(&self, p: Vec2) -> f32 {
-        let (x, y) = (p.x - 0.5, p.y - 0.5);
-        let (i, j) = (x as usize, y as usize);
-        self.blend((i, i + 1), (j, j + 1), (x - i as f32, y - j as f32))
+        self.blend_inside(p.x - 0.5, p.y - 0.5)
+    }
+
+    /// The blend at texel offsets `0 <= x < W - 1`, `0 <= y < H - 1`.
+    #[inline(always)]
+    fn blend_inside(&self, x: f32, y: f32) -> f32 {
+        // Truncated through i32, exact here: Rust's saturating casts make
+        // one to usize (and back to f32) a dozen instructions, to i32 a few.
+        let (i, j) = (x as i32, y as i32);
+        let k = j as usize * self.width + i as usize;
+        // The two rows' pairs as slices: two bounds checks, not four.
+        let (r0, r1) = (&self.texels[k..k + 2], &self.texels[k + self.width..k + self.width + 2]);
+        bilinear([r0[0], r0[1]], [r1[0], r1[1]], (x - i as f32, y - j as f32))
     }
 
     /// The bilinear blend of texels `i0, i1` in rows `j0, j1` (already
     /// wrapped) at fractions `f`: the samplers differ only in how they find
     /// those.
     #[inline]
-    fn blend(&self, (i0, i1): (usize, usize), (j0, j1): (usize, usize), (fx, fy): (f32, f32)) -> f32 {
+    fn blend(&self, (i0, i1): (usize, usize), (j0, j1): (usize, usize), f: (f32, f32)) -> f32 {
         let (r0, r1) = (&self.texels[j0 * self.width..], &self.texels[j1 * self.width..]);
-        let bottom = r0[i0] * (1.0 - fx) + r0[i1] * fx;
-        let top = r1[i0] * (1.0 - fx) + r1[i1] * fx;
-        bottom * (1.0 - fy) + top * fy
+        bilinear([r0[i0], r0[i1]], [r1[i0], r1[i1]], f)
     }
 
     /// True when the segment `a`-`b` lies where [`HeightMap::sample_inside`]
@@ -249,6 +266,15 @@ impl HeightMap {
             }
         }
     }
+}
+
+/// The bilinear blend of a bottom and a top pair of texels at fractions
+/// `(fx, fy)`: one formula for every sampler, so they agree to the bit.
+#[inline(always)]
+fn bilinear(bottom: [f32; 2], top: [f32; 2], (fx, fy): (f32, f32)) -> f32 {
+    let bottom = bottom[0] * (1.0 - fx) + bottom[1] * fx;
+    let top = top[0] * (1.0 - fx) + top[1] * fx;
+    bottom * (1.0 - fy) + top * fy
 }
 
 /// `x.floor()` without the library call that baseline x86-64 (no SSE4.1
@@ -421,7 +447,8 @@ mod tests {
         for k in 0..400 {
             let p = Vec2::new(0.52 + (k % 20) as f32 * 0.297, 0.52 + (k / 20) as f32 * 0.197);
             if map.holds_inside(p, p) {
-                assert_eq!(map.sample_inside(p), map.sample_texel(p), "{p}");
+                assert_eq!(map.sample_inside(p), map.blend_wrapped(p.x - 0.5, p.y - 0.5), "{p}");
+                assert_eq!(map.sample_texel(p), map.blend_wrapped(p.x - 0.5, p.y - 0.5), "{p}");
             }
         }
         assert!(!map.holds_inside(Vec2::new(0.6, 0.6), Vec2::new(6.6, 0.6)));
