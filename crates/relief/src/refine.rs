@@ -23,7 +23,9 @@
 //! T-junction and the repair cuts it too, so a cut costs one or two
 //! triangles where a split costs three plus up to three more in the
 //! neighbours: measured by the scorer, a third fewer triangles at equal
-//! error on the noise and bricks planes.
+//! error on the noise and bricks planes. A cut whose midpoints move the
+//! interpolation by less than the node is over the tolerance cannot bring
+//! it within, and is passed over unscanned.
 //!
 //! Invariants: the work per base triangle is independent (run in parallel,
 //! results in triangle order); the total number of leaves never exceeds the
@@ -248,15 +250,16 @@ impl ErrorTest<'_> {
         if e > limit {
             return (Split::Four, e);
         }
-        match self.first_cut(t, node, &mut scans) {
+        match self.first_cut(t, node, e, &mut scans) {
             Some((cut, worst)) => (Split::Cut(cut), worst),
             None => (Split::Four, e),
         }
     }
 
     /// The first cut (single sides longest first, then pairs) whose pieces
-    /// are all within the tolerance, with the worst piece's estimate.
-    fn first_cut(&self, t: usize, node: &Node, scans: &mut ScanMemo) -> Option<([bool; 3], f32)> {
+    /// are all within the tolerance, with the worst piece's estimate; `e`
+    /// is the node's.
+    fn first_cut(&self, t: usize, node: &Node, e: f32, scans: &mut ScanMemo) -> Option<([bool; 3], f32)> {
         let length = |s: usize| (node.uv[(s + 1) % 3] - node.uv[s]).length_squared();
         let mut sides = [0, 1, 2];
         sides.sort_by(|&a, &b| length(b).total_cmp(&length(a)));
@@ -268,7 +271,19 @@ impl ErrorTest<'_> {
         // fail is passed over without a scan.
         let mut memo = Memo::default();
         let points = node.cut_points(|k| crate::subdivide::flat_position(&self.corners[t], k));
+        let fixes = self.midpoint_fixes(node, &points, scans);
         for cut in singles.into_iter().chain(pairs) {
+            // A cut moves the node's interpolation by at most its largest
+            // fix, so where the node differs most a piece still differs by
+            // `e - fix` or more: over the tolerance, the cut cannot pass and
+            // is not scanned (a fifth of the bench's piece scans). Pieces
+            // sample halved sides at other points than the node, so now and
+            // then (a few in 10^5 cuts tried) theirs would have missed that
+            // difference and passed: such a cut is rightly passed over.
+            let fix = (0..3).filter(|&s| cut[s]).fold(0.0f32, |a, s| a.max(fixes[s]));
+            if e - fix > self.tolerance {
+                continue;
+            }
             pieces.clear();
             node.cut(cut, &points, &mut pieces);
             if pieces.iter().any(|p| memo.get(p).is_some_and(|e| e > self.tolerance)) {
@@ -289,6 +304,22 @@ impl ErrorTest<'_> {
             }
         }
         None
+    }
+
+    /// Per side, how far using its midpoint as a vertex moves the node's
+    /// interpolation there: `|h(mid) - mean of the side's ends|` times the
+    /// strength (the largest move anywhere, since the cut's interpolation
+    /// is the node's plus hat functions scaled by these). `f32::INFINITY`
+    /// for a vector map, whose other channels move too (no cut is passed
+    /// over). The heights come from, and go to, the decision's `scans`.
+    fn midpoint_fixes(&self, node: &Node, points: &CutPoints, scans: &mut ScanMemo) -> [f32; 3] {
+        if !self.extra.is_empty() {
+            return [f32::INFINITY; 3];
+        }
+        let d = &self.deviation;
+        let corners = d.heights(d.into_tile(node.uv), Some(&mut *scans));
+        let mids = d.heights(d.into_tile(std::array::from_fn(|s| points.uv[3 + s])), Some(scans));
+        std::array::from_fn(|s| (mids[s] - (corners[s] + corners[(s + 1) % 3]) * 0.5).abs() * d.strength())
     }
 
     /// One channel's estimate.
@@ -654,6 +685,32 @@ mod tests {
         assert_eq!(tree.leaves.len(), 1);
         assert_eq!((&tree.leaves, &tree.tested), (&vec![node.keys], &vec![1]));
         assert_eq!(tree.side_points[0], vec![lattice::N / 2]);
+    }
+
+    #[test]
+    fn midpoint_fixes_are_the_midpoints_distances_from_the_interpolation() {
+        // A bump under side 0's midpoint: only that side's midpoint moves
+        // the interpolation, by the bump's height (strength 1).
+        let w = 16usize;
+        let texels = (0..w * w).map(|k| if (k % w, k / w) == (7, 7) { 0.8 } else { 0.0 }).collect();
+        let map = HeightMap::new(w, w, texels, Wrap::Clamp).unwrap();
+        let test = error_test(&map, 0.1);
+        // Side 0 runs from (4.5, 10.5) to (10.5, 4.5): its midpoint is the
+        // bump's texel centre (7.5, 7.5); the other sides stay on zeros.
+        let node = Node::root([Vec2::new(4.5, 10.5), Vec2::new(10.5, 4.5), Vec2::new(14.5, 14.5)]);
+        let points = node.cut_points(|k| crate::subdivide::flat_position(&test.corners[0], k));
+        let fixes = test.midpoint_fixes(&node, &points, &mut ScanMemo::default());
+        assert_eq!(fixes, [0.8, 0.0, 0.0]);
+        // The node is 0.8 off; cuts at sides 1 or 2 move nothing, so they
+        // are passed over, and rightly: a piece of each is still 0.8 off.
+        let e = test.estimate(0, &node, false);
+        assert!((e - 0.8).abs() < 1e-6, "{e}");
+        for side in [1, 2] {
+            let mut pieces = Vec::new();
+            node.cut(std::array::from_fn(|s| s == side), &points, &mut pieces);
+            let worst = pieces.iter().map(|p| test.estimate(0, p, false)).fold(0.0f32, f32::max);
+            assert!(worst >= e - fixes[side] - 1e-6, "{side}: {worst}");
+        }
     }
 
     #[test]
