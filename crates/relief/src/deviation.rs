@@ -316,6 +316,27 @@ impl ScanMemo {
         e
     }
 
+    /// Copies what this memo knows of side `a`-`b` and its ends' heights
+    /// into `to`.
+    pub fn hand_on(&self, a: Vec2, b: Vec2, to: &mut ScanMemo) {
+        let key = ScanMemo::side_key(a, b);
+        if let Some(&(_, e, complete)) = self.sides[..self.side_count].iter().find(|s| s.0 == key) {
+            if to.sides[..to.side_count].iter().all(|s| s.0 != key) {
+                to.put_side((a, 0.0), (b, 0.0), e, complete);
+            }
+        }
+        for p in [a, b] {
+            if let (Some(h), None) = (self.height(p), to.height(p)) {
+                to.put_height(p, h);
+            }
+        }
+    }
+
+    /// How many side scans it holds.
+    pub fn side_count(&self) -> usize {
+        self.side_count
+    }
+
     fn height(&self, p: Vec2) -> Option<f32> {
         let key = ScanMemo::point(p);
         self.heights[..self.height_count].iter().find(|h| h.0 == key).map(|h| h.1)

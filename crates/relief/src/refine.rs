@@ -239,18 +239,26 @@ impl ErrorTest<'_> {
     /// piece within the tolerance (one or two triangles more, and one cut
     /// in each neighbour across, instead of three and up to three);
     /// otherwise it splits in four.
-    pub fn decide(&self, t: usize, node: &Node) -> (Split, f32) {
+    /// `siblings` carries scans between the children of one node.
+    pub fn decide(&self, t: usize, node: &Node, siblings: &mut Siblings) -> (Split, f32) {
+        let mut scans = siblings.start(node);
+        let decision = self.decide_with(t, node, &mut scans);
+        siblings.hand_on(node, self.deviation.into_tile(node.uv), &scans);
+        decision
+    }
+
+    /// [`ErrorTest::decide`] with the decision's memo.
+    fn decide_with(&self, t: usize, node: &Node, scans: &mut ScanMemo) -> (Split, f32) {
         let can_split = node.level < self.max_level;
         let limit = if can_split { CUT_RANGE * self.tolerance } else { f32::INFINITY };
-        let mut scans = ScanMemo::default();
-        let e = self.estimate_until(t, node, limit, Some(&mut scans));
+        let e = self.estimate_until(t, node, limit, Some(&mut *scans));
         if !can_split || e <= self.tolerance {
             return (Split::Keep, e);
         }
         if e > limit {
             return (Split::Four, e);
         }
-        match self.first_cut(t, node, e, &mut scans) {
+        match self.first_cut(t, node, e, scans) {
             Some((cut, worst)) => (Split::Cut(cut), worst),
             None => (Split::Four, e),
         }
@@ -358,6 +366,45 @@ impl ErrorTest<'_> {
     }
 }
 
+/// Scans handed from decision to decision within one base triangle: a
+/// node's centre child has for sides the corner children's sides opposite
+/// their corners, and depth first those are decided just before it, so
+/// what they found of those sides (and of their ends' heights) starts the
+/// centre child's memo. One carry per level, as the corner children's own
+/// subtrees come in between.
+#[derive(Default)]
+pub struct Siblings {
+    levels: Vec<ScanMemo>,
+}
+
+impl Siblings {
+    /// The memo `node`'s decision starts with.
+    fn start(&mut self, node: &Node) -> ScanMemo {
+        match (node.child, self.levels.get_mut(node.level as usize)) {
+            (3, Some(carry)) => std::mem::take(carry),
+            _ => ScanMemo::default(),
+        }
+    }
+
+    /// After a corner child's decision: hands on its side opposite its
+    /// corner from its memo `scans` (keyed by the tiled corners `uv`).
+    fn hand_on(&mut self, node: &Node, uv: [Vec2; 3], scans: &ScanMemo) {
+        let k = node.child as usize;
+        if k == 3 || node.level == 0 {
+            return;
+        }
+        let level = node.level as usize;
+        if self.levels.len() <= level {
+            self.levels.resize_with(level + 1, ScanMemo::default);
+        }
+        let carry = &mut self.levels[level];
+        if k == 0 {
+            *carry = ScanMemo::default();
+        }
+        scans.hand_on(uv[(k + 1) % 3], uv[(k + 2) % 3], carry);
+    }
+}
+
 /// The estimates of one decision's cut pieces, by their corner keys.
 #[derive(Default)]
 struct Memo {
@@ -394,12 +441,15 @@ pub struct Node {
     /// Texel-space corners (`uv * (W, H)`).
     pub uv: [Vec2; 3],
     pub level: u32,
+    /// Which of its parent's children it is (0, 1, 2 at the corners, 3 the
+    /// centre; 0 for a root or a cut's piece).
+    pub child: u8,
 }
 
 impl Node {
     /// The whole base triangle with texel-space corners `uv`.
     pub fn root(uv: [Vec2; 3]) -> Self {
-        Node { keys: lattice::CORNERS, uv, level: 0 }
+        Node { keys: lattice::CORNERS, uv, level: 0, child: 0 }
     }
 
     /// The four children: corners 0, 1, 2, then the centre; the midpoints
@@ -408,12 +458,12 @@ impl Node {
         let (k, p) = (self.keys, self.uv);
         let (m, q) = self.side_midpoints();
         let level = self.level + 1;
-        let node = |keys, uv| Node { keys, uv, level };
+        let node = |keys, uv, child| Node { keys, uv, level, child };
         let children = [
-            node([k[0], m[0], m[2]], [p[0], q[0], q[2]]),
-            node([m[0], k[1], m[1]], [q[0], p[1], q[1]]),
-            node([m[2], m[1], k[2]], [q[2], q[1], p[2]]),
-            node([m[0], m[1], m[2]], [q[0], q[1], q[2]]),
+            node([k[0], m[0], m[2]], [p[0], q[0], q[2]], 0),
+            node([m[0], k[1], m[1]], [q[0], p[1], q[1]], 1),
+            node([m[2], m[1], k[2]], [q[2], q[1], p[2]], 2),
+            node([m[0], m[1], m[2]], [q[0], q[1], q[2]], 3),
         ];
         (children, m)
     }
@@ -447,6 +497,7 @@ impl Node {
             keys: t.map(|i| points.keys[i]),
             uv: t.map(|i| points.uv[i]),
             level: self.level,
+            child: 0,
         }));
     }
 }
@@ -497,8 +548,9 @@ pub fn refine_with(
                 Criterion::Uniform { max_level, .. } => build_tree(uv, &budget, |node| node.level < *max_level),
                 Criterion::Error(test) => {
                     let mut worst = 0.0f32;
+                    let mut siblings = Siblings::default();
                     let mut tree = build_tree_with(uv, &budget, |node| {
-                        let (split, e) = test.decide(t, node);
+                        let (split, e) = test.decide(t, node, &mut siblings);
                         if split != Split::Four {
                             worst = worst.max(e);
                         }
@@ -591,7 +643,7 @@ impl Tree {
                 continue;
             }
             split_any = true;
-            let (children, mid) = Node { keys: leaf, uv: Default::default(), level: 0 }.children();
+            let (children, mid) = Node { keys: leaf, uv: Default::default(), level: 0, child: 0 }.children();
             self.register_split(keys, leaf, mid);
             keys.extend(mid);
             leaves.extend(children.iter().map(|c| c.keys));
@@ -678,13 +730,39 @@ mod tests {
         let uv = [Vec2::new(16.0, 0.0), Vec2::new(0.0, 16.0), Vec2::new(0.0, 0.0)];
         let node = Node::root(uv);
         assert!(test.estimate(0, &node, false) > 0.5);
-        let (split, left) = test.decide(0, &node);
+        let (split, left) = test.decide(0, &node, &mut Siblings::default());
         assert_eq!(split, Split::Cut([true, false, false]));
         assert!(left <= 0.1, "{left}");
-        let tree = build_tree_with(uv, &Budget::new(100), |n| test.decide(0, n).0).unwrap();
+        let mut siblings = Siblings::default();
+        let tree = build_tree_with(uv, &Budget::new(100), |n| test.decide(0, n, &mut siblings).0).unwrap();
         assert_eq!(tree.leaves.len(), 1);
         assert_eq!((&tree.leaves, &tree.tested), (&vec![node.keys], &vec![1]));
         assert_eq!(tree.side_points[0], vec![lattice::N / 2]);
+    }
+
+    #[test]
+    fn siblings_carried_scans_change_no_decision() {
+        // On a noisy map, a tree whose centre children start from their
+        // siblings' scans is the tree made with every decision scanning
+        // afresh, and the carry is used (the centre children scan less).
+        let w = 64usize;
+        let texels = (0..w * w).map(|k| ((k * 7919 + k / w * 104_729) % 97) as f32 / 97.0).collect();
+        let map = HeightMap::new(w, w, texels, Wrap::Repeat).unwrap();
+        let test = error_test(&map, 0.05);
+        let uv = [Vec2::new(3.0, 2.0), Vec2::new(60.0, 9.0), Vec2::new(20.0, 61.0)];
+        let mut siblings = Siblings::default();
+        let carried = build_tree_with(uv, &Budget::new(1 << 20), |n| test.decide(0, n, &mut siblings).0).unwrap();
+        let fresh =
+            build_tree_with(uv, &Budget::new(1 << 20), |n| test.decide(0, n, &mut Siblings::default()).0).unwrap();
+        assert!(carried.leaves.len() > 100, "{}", carried.leaves.len());
+        assert_eq!(carried, fresh);
+        // A centre child's memo starts with what its siblings scanned.
+        let (children, _) = Node::root(uv).children();
+        let mut siblings = Siblings::default();
+        for child in &children[..3] {
+            test.decide(0, child, &mut siblings);
+        }
+        assert!(siblings.start(&children[3]).side_count() > 0);
     }
 
     #[test]

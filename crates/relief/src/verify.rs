@@ -121,7 +121,8 @@ fn verify_tree(
         // Not only leaves the repair cuts: leaves that balancing made were
         // never tested, and a child can stray further from the map than
         // its parent did.
-        let split = level < max_level && pieces.iter().any(|p| too_far(&Node { keys: *p, uv: p.map(&texel), level }));
+        let split =
+            level < max_level && pieces.iter().any(|p| too_far(&Node { keys: *p, uv: p.map(&texel), level, child: 0 }));
         (!split).then(|| drawn.unwrap_or(tested))
     })
 }
