@@ -15,7 +15,7 @@
 //! scans and corner heights are remembered ([`ScanMemo`]): the cut
 //! candidates' pieces share most of them.
 
-use glam::{Vec2, Vec3};
+use glam::{Vec2, Vec3, Vec4};
 
 use crate::height_map::{HeightMap, Wrap};
 use crate::midpoint::{self, Frame, MidpointRule};
@@ -215,7 +215,33 @@ impl<'a> Deviation<'a> {
         let steps = ((b - a).length() * 2.0).ceil().min(1e6) as u32;
         let inside = self.map.holds_inside(a, b);
         let mut worst = 0.0f32;
-        for s in 1..steps {
+        let mut first = 1;
+        if inside {
+            // Four samples at a time, each lane computed as the loop below
+            // computes one: the same values, and the same answer (over the
+            // stop, the lanes are taken in order). A last group short of
+            // four repeats the last sample, which changes no maximum.
+            let (d, dh, n) = (b - a, hb - ha, Vec4::splat(steps as f32));
+            let (mut s, last) = (Vec4::new(1.0, 2.0, 3.0, 4.0), Vec4::splat(steps as f32 - 1.0));
+            while first < steps {
+                let t = s.min(last) / n;
+                let lerp = Vec4::splat(ha) + Vec4::splat(dh) * t;
+                let (x, y) = (Vec4::splat(a.x) + Vec4::splat(d.x) * t, Vec4::splat(a.y) + Vec4::splat(d.y) * t);
+                let diff = (self.map.sample_inside4(x, y) - lerp).abs() * Vec4::splat(self.strength);
+                if diff.max_element() > stop {
+                    for e in diff.to_array() {
+                        worst = worst.max(e);
+                        if worst > stop {
+                            return (worst, false);
+                        }
+                    }
+                }
+                worst = worst.max(diff.max_element());
+                first += 4;
+                s += Vec4::splat(4.0);
+            }
+        }
+        for s in first..steps {
             let t = s as f32 / steps as f32;
             let lerp = ha + (hb - ha) * t;
             let q = a + (b - a) * t;
@@ -473,6 +499,41 @@ mod tests {
             }
         }
         assert_eq!((memo.side_count, memo.height_count), (5, 4));
+    }
+
+    #[test]
+    fn side_scans_four_wide_give_the_one_at_a_time_answers() {
+        // Against the plain loop (every sample through the general sampler,
+        // one at a time), to the bit: complete scans and stopped ones, on
+        // sides of every length class, inside the map and across its edge.
+        let m = map(48, 40, |i, j| ((i * 7919 + j * 104_729) % 101) as f32 / 101.0);
+        let d = Deviation::new(&m, 0.7);
+        let plain = |(a, ha): (Vec2, f32), (b, hb): (Vec2, f32), stop: f32| {
+            let ((a, ha), (b, hb)) = lesser_first((a, ha), (b, hb));
+            let steps = ((b - a).length() * 2.0).ceil() as u32;
+            let mut worst = 0.0f32;
+            for s in 1..steps {
+                let t = s as f32 / steps as f32;
+                worst = worst.max((m.sample_texel(a + (b - a) * t) - (ha + (hb - ha) * t)).abs() * 0.7);
+                if worst > stop {
+                    return (worst, false);
+                }
+            }
+            (worst, true)
+        };
+        let mut checked = [0; 2];
+        for k in 0..400u32 {
+            let f = |n: u32| (n.wrapping_mul(2_654_435_761) >> 8) as f32 / (1u32 << 24) as f32;
+            let a = Vec2::new(0.6 + 46.0 * f(k), 0.6 + 38.0 * f(k + 1000));
+            let len = [0.3, 1.2, 2.1, 3.4, 7.7, 20.0][k as usize % 6];
+            let b = a + Vec2::new(f(k + 2000) - 0.5, f(k + 3000) - 0.5).normalize_or_zero() * len;
+            let (ha, hb) = (f(k + 4000), f(k + 5000));
+            let stop = [f32::INFINITY, 0.3, 0.05][k as usize % 3];
+            let got = d.side_error((a, ha), (b, hb), stop);
+            assert_eq!(got, plain((a, ha), (b, hb), stop), "{a} {b} {stop}");
+            checked[m.holds_inside(a, b) as usize] += 1;
+        }
+        assert!(checked[0] > 20 && checked[1] > 200, "{checked:?}");
     }
 
     #[test]

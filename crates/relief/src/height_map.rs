@@ -12,7 +12,7 @@
 
 use std::path::Path;
 
-use glam::Vec2;
+use glam::{Vec2, Vec4};
 
 use crate::error::{Error, Result};
 
@@ -197,6 +197,34 @@ impl HeightMap {
         bilinear([r0[0], r0[1]], [r1[0], r1[1]], (x - i as f32, y - j as f32))
     }
 
+    /// [`HeightMap::sample_inside`] at four points (`x`, `y` their
+    /// coordinates), lane by lane the same operations, so the same bits;
+    /// the arithmetic runs four wide.
+    #[inline]
+    pub fn sample_inside4(&self, x: Vec4, y: Vec4) -> Vec4 {
+        let (x, y) = (x - Vec4::splat(0.5), y - Vec4::splat(0.5));
+        // Non-negative here, so the floor is the scalar path's truncation.
+        let (x0, y0) = (x.floor(), y.floor());
+        let (fx, fy) = (x - x0, y - y0);
+        let (i, j) = (exact_index(x0), exact_index(y0));
+        let w = self.width;
+        let mut corners = [[0.0f32; 4]; 4];
+        for lane in 0..4 {
+            // One slice from the lower pair to the upper: one bounds check.
+            let k = j[lane] * w + i[lane];
+            let quad = &self.texels[k..k + w + 2];
+            corners[0][lane] = quad[0];
+            corners[1][lane] = quad[1];
+            corners[2][lane] = quad[w];
+            corners[3][lane] = quad[w + 1];
+        }
+        let [b0, b1, t0, t1] = corners.map(Vec4::from_array);
+        let (gx, gy) = (Vec4::ONE - fx, Vec4::ONE - fy);
+        let bottom = b0 * gx + b1 * fx;
+        let top = t0 * gx + t1 * fx;
+        bottom * gy + top * fy
+    }
+
     /// The bilinear blend of texels `i0, i1` in rows `j0, j1` (already
     /// wrapped) at fractions `f`: the samplers differ only in how they find
     /// those.
@@ -266,6 +294,14 @@ impl HeightMap {
             }
         }
     }
+}
+
+/// Whole numbers `0 <= v < 2^23` as indices: adding 2^23 puts `v` in the
+/// mantissa's low bits, which a saturating cast per lane would cost a dozen
+/// instructions to find.
+#[inline(always)]
+fn exact_index(v: Vec4) -> [usize; 4] {
+    (v + Vec4::splat(8_388_608.0)).to_array().map(|f| (f.to_bits() & 0x7f_ffff) as usize)
 }
 
 /// The bilinear blend of a bottom and a top pair of texels at fractions
