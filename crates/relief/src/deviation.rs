@@ -49,10 +49,12 @@ impl MinMaxPyramid {
     /// wrapped or clamped by `wrap`).
     pub fn range(&self, wrap: Wrap, i: (i64, i64), j: (i64, i64)) -> (f32, f32) {
         let base = &self.levels[0];
-        let mut out = (f32::INFINITY, f32::NEG_INFINITY);
-        for (x0, x1) in spans(wrap, i, base.width) {
-            for (y0, y1) in spans(wrap, j, base.height) {
-                let r = self.range_inside((x0, x1), (y0, y1));
+        let (xs, ys) = (spans(wrap, i, base.width), spans(wrap, j, base.height));
+        // Most rectangles lie on the map: one piece.
+        let mut out = self.range_inside(xs[0], ys[0]);
+        for (x, y) in [(xs[1], ys[0]), (xs[0], ys[1]), (xs[1], ys[1])] {
+            if let (Some(x), Some(y)) = (x, y) {
+                let r = self.range_inside(Some(x), Some(y));
                 out = (out.0.min(r.0), out.1.max(r.1));
             }
         }
@@ -60,23 +62,26 @@ impl MinMaxPyramid {
     }
 
     /// (min, max) over an in-range rectangle, from at most 2x2 cells.
-    fn range_inside(&self, (x0, x1): (usize, usize), (y0, y1): (usize, usize)) -> (f32, f32) {
-        // The first level whose cells cover the span in two starts at most
-        // one above the span's binary logarithm.
+    #[inline]
+    fn range_inside(&self, x: Option<(usize, usize)>, y: Option<(usize, usize)>) -> (f32, f32) {
+        let (Some((x0, x1)), Some((y0, y1))) = (x, y) else {
+            return (f32::INFINITY, f32::NEG_INFINITY);
+        };
+        // The first level whose cells cover the span in two is at the
+        // span's binary logarithm or one above.
         let span = (x1 - x0).max(y1 - y0);
-        let mut k = if span > 1 { (span.ilog2() as usize).min(self.levels.len() - 1) } else { 0 };
-        while k + 1 < self.levels.len() && ((x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1) {
+        let top = self.levels.len() - 1;
+        let mut k = if span > 1 { (span.ilog2() as usize).min(top) } else { 0 };
+        if k < top && ((x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1) {
             k += 1;
         }
         let level = &self.levels[k];
-        let mut out = (f32::INFINITY, f32::NEG_INFINITY);
-        for cj in (y0 >> k)..=(y1 >> k).min(level.height - 1) {
-            for ci in (x0 >> k)..=(x1 >> k).min(level.width - 1) {
-                let c = cj * level.width + ci;
-                out = (out.0.min(level.min[c]), out.1.max(level.max[c]));
-            }
-        }
-        out
+        // The 2x2 cells, a cell twice where the rectangle covers one.
+        let (cx, cy) = ([x0 >> k, x1 >> k], [y0 >> k, y1 >> k]);
+        let cells = [(0, 0), (1, 0), (0, 1), (1, 1)].map(|(a, b)| cy[b] * level.width + cx[a]);
+        let min = cells.iter().fold(f32::INFINITY, |m, &c| m.min(level.min[c]));
+        let max = cells.iter().fold(f32::NEG_INFINITY, |m, &c| m.max(level.max[c]));
+        (min, max)
     }
 }
 
@@ -96,9 +101,9 @@ impl Level {
     }
 }
 
-/// An unwrapped index range as at most two in-range spans (the second
-/// empty when unused); no allocation, as this runs for every estimate.
-fn spans(wrap: Wrap, (a, b): (i64, i64), n: usize) -> impl Iterator<Item = (usize, usize)> {
+/// An unwrapped index range as one or two in-range spans (the second
+/// `None` when unused); no allocation, as this runs for every estimate.
+fn spans(wrap: Wrap, (a, b): (i64, i64), n: usize) -> [Option<(usize, usize)>; 2] {
     let n = n as i64;
     let (first, second) = match wrap {
         Wrap::Clamp => ((a.clamp(0, n - 1), b.clamp(0, n - 1)), None),
@@ -114,7 +119,7 @@ fn spans(wrap: Wrap, (a, b): (i64, i64), n: usize) -> impl Iterator<Item = (usiz
             }
         }
     };
-    std::iter::once(first).chain(second).map(|(x, y)| (x as usize, y as usize))
+    [Some(first), second].map(|s| s.map(|(x, y)| (x as usize, y as usize)))
 }
 
 /// The error-driven test over one height map.
