@@ -77,8 +77,8 @@ impl MinMaxPyramid {
         }
         let level = &self.levels[k];
         // The 2x2 cells, a cell twice where the rectangle covers one.
-        let (cx, cy) = ([x0 >> k, x1 >> k], [y0 >> k, y1 >> k]);
-        let cells = [(0, 0), (1, 0), (0, 1), (1, 1)].map(|(a, b)| cy[b] * level.width + cx[a]);
+        let (rows, cx) = ([(y0 >> k) * level.width, (y1 >> k) * level.width], [x0 >> k, x1 >> k]);
+        let cells = [rows[0] + cx[0], rows[0] + cx[1], rows[1] + cx[0], rows[1] + cx[1]];
         let min = cells.iter().fold(f32::INFINITY, |m, &c| m.min(level.min[c]));
         let max = cells.iter().fold(f32::NEG_INFINITY, |m, &c| m.max(level.max[c]));
         (min, max)

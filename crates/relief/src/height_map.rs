@@ -161,7 +161,8 @@ impl HeightMap {
     pub fn sample_texel(&self, p: Vec2) -> f32 {
         let (x, y) = (p.x - 0.5, p.y - 0.5);
         // Most points are on the map, where nothing wraps.
-        if x >= 0.0 && y >= 0.0 && x < (self.width - 1) as f32 && y < (self.height - 1) as f32 {
+        let last = self.size() - Vec2::ONE;
+        if x >= 0.0 && y >= 0.0 && x < last.x && y < last.y {
             return self.blend_inside(x, y);
         }
         self.blend_wrapped(x, y)
@@ -234,12 +235,21 @@ impl HeightMap {
         bilinear([r0[i0], r0[i1]], [r1[i0], r1[i1]], f)
     }
 
+    /// The map's size in texels. Through u32: a cast from usize to f32 is
+    /// a branchy sequence, and this runs for every sample on the error
+    /// test's slow paths (maps are far narrower than 2^24 texels, past
+    /// which f32 texel coordinates would not hold a texel anyway).
+    #[inline]
+    fn size(&self) -> Vec2 {
+        Vec2::new(self.width as u32 as f32, self.height as u32 as f32)
+    }
+
     /// True when the segment `a`-`b` lies where [`HeightMap::sample_inside`]
     /// applies, with a hundredth of a texel to spare for the rounding of
     /// points between them.
     pub fn holds_inside(&self, a: Vec2, b: Vec2) -> bool {
         let (lo, hi) = (a.min(b), a.max(b));
-        let top = Vec2::new(self.width as f32 - 0.51, self.height as f32 - 0.51);
+        let top = self.size() - Vec2::splat(0.51);
         lo.cmpge(Vec2::splat(0.51)).all() && hi.cmplt(top).all()
     }
 
@@ -250,7 +260,7 @@ impl HeightMap {
         if self.wrap == Wrap::Clamp {
             return p;
         }
-        let size = Vec2::new(self.width as f32, self.height as f32);
+        let size = self.size();
         let lo = p[0].min(p[1]).min(p[2]);
         // Already on the map (UVs in [0, 1)): no division. `lo / size`
         // stays below 1 there, so the general path gives zero too.
