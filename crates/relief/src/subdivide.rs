@@ -221,18 +221,24 @@ fn prefix_sums(counts: impl Iterator<Item = u32>) -> Vec<u32> {
 /// Per base edge, the sorted split points in lattice units from its `lo`
 /// end, merged from all its faces.
 pub fn edge_points(edges: &EdgeTable, trees: &[Tree]) -> Vec<Vec<u32>> {
-    let mut points: Vec<Vec<u32>> = vec![Vec::new(); edges.len()];
-    for (sides, tree) in edges.sides.iter().zip(trees) {
-        for (side, ts) in sides.iter().zip(&tree.side_points) {
-            let canonical = |t: u32| if side.forward() { t } else { lattice::N - t };
-            points[side.id()].extend(ts.iter().map(|&t| canonical(t)));
-        }
-    }
-    points.par_iter_mut().for_each(|p| {
-        p.sort_unstable();
-        p.dedup();
-    });
-    points
+    // Per edge, in parallel, from its faces: the balance and the repair
+    // check call this every round, where a serial gather over the trees
+    // held the other core idle.
+    (0..edges.len())
+        .into_par_iter()
+        .map(|e| {
+            let faces = &edges.face_sides[edges.face_first[e] as usize..edges.face_first[e + 1] as usize];
+            let side_points =
+                |&(t, k): &(u32, u8)| (edges.sides[t as usize][k as usize], &trees[t as usize].side_points[k as usize]);
+            let mut points = Vec::with_capacity(faces.iter().map(|f| side_points(f).1.len()).sum());
+            for (side, ts) in faces.iter().map(side_points) {
+                points.extend(ts.iter().map(|&t| if side.forward() { t } else { lattice::N - t }));
+            }
+            points.sort_unstable();
+            points.dedup();
+            points
+        })
+        .collect()
 }
 
 /// Every vertex key base triangle `t` sees: its corners, its interior
