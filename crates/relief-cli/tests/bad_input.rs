@@ -91,6 +91,8 @@ fn options_out_of_range_are_refused() {
     fails(&mesh, &map, &["--budget", "0"], &["budget", "at least 1"]);
     fails(&mesh, &map, &["--budget", "1000", "--refine", "derivative"], &["budget", "error refinement"]);
     fails(&mesh, &map, &["--budget", "100", "--max-triangles", "50"], &["budget", "max-triangles"]);
+    // Below the base mesh: nothing coarser exists, and an empty mesh is no answer.
+    fails(&mesh, &map, &["--budget", "1"], &["budget", "1 is below the", "of the unrefined mesh"]);
 }
 
 #[test]

@@ -64,7 +64,13 @@ pub fn refine(
     // Nothing splits at the worst root's deviation: the coarsest answer.
     let mut hi = run(f32::MAX)?;
     if !hi.fits(target) {
-        return Ok(finish(hi));
+        // Refinement stopped at the budget only when the base mesh alone
+        // has more triangles, which is then the count.
+        let least = hi.count.unwrap_or(mesh.triangles.len() as u64);
+        return Err(Error::Option {
+            name: "budget",
+            message: format!("{target} is below the {least} triangles of the unrefined mesh: nothing coarser is made"),
+        });
     }
     let mut lo = None;
     if floor > 0.0 {
