@@ -261,13 +261,19 @@ impl<'a> Deviation<'a> {
 
     /// The largest difference at texel centres inside the triangle.
     fn interior_error(&self, p: [Vec2; 3], h: [f32; 3], stop: f32) -> f32 {
+        let ymin = p[0].y.min(p[1].y).min(p[2].y);
+        let ymax = p[0].y.max(p[1].y).max(p[2].y);
+        let rows = (ymin - 0.5).ceil() as i64..=(ymax - 0.5).floor() as i64;
+        // No row of texel centres crosses it: nothing to interpolate (and
+        // no barycentric inverse, four divisions, to make).
+        if rows.is_empty() {
+            return 0.0;
+        }
         let Some(bary) = Barycentric::new(p) else {
             return 0.0;
         };
-        let ymin = p[0].y.min(p[1].y).min(p[2].y);
-        let ymax = p[0].y.max(p[1].y).max(p[2].y);
         let mut worst = 0.0f32;
-        for j in (ymin - 0.5).ceil() as i64..=(ymax - 0.5).floor() as i64 {
+        for j in rows {
             let y = j as f32 + 0.5;
             let Some((x0, x1)) = row_span(p, y) else {
                 continue;
