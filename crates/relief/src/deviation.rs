@@ -49,13 +49,20 @@ impl MinMaxPyramid {
     /// wrapped or clamped by `wrap`).
     pub fn range(&self, wrap: Wrap, i: (i64, i64), j: (i64, i64)) -> (f32, f32) {
         let base = &self.levels[0];
-        let (xs, ys) = (spans(wrap, i, base.width), spans(wrap, j, base.height));
+        let ((x0, x1), (y0, y1)) = (spans(wrap, i, base.width), spans(wrap, j, base.height));
         // Most rectangles lie on the map: one piece.
-        let mut out = self.range_inside(xs[0], ys[0]);
-        for (x, y) in [(xs[1], ys[0]), (xs[0], ys[1]), (xs[1], ys[1])] {
-            if let (Some(x), Some(y)) = (x, y) {
-                let r = self.range_inside(Some(x), Some(y));
-                out = (out.0.min(r.0), out.1.max(r.1));
+        let mut out = self.range_inside(x0, y0);
+        let mut add = |x, y| {
+            let r = self.range_inside(x, y);
+            out = (out.0.min(r.0), out.1.max(r.1));
+        };
+        if let Some(x1) = x1 {
+            add(x1, y0);
+        }
+        if let Some(y1) = y1 {
+            add(x0, y1);
+            if let Some(x1) = x1 {
+                add(x1, y1);
             }
         }
         out
@@ -63,10 +70,7 @@ impl MinMaxPyramid {
 
     /// (min, max) over an in-range rectangle, from at most 2x2 cells.
     #[inline]
-    fn range_inside(&self, x: Option<(usize, usize)>, y: Option<(usize, usize)>) -> (f32, f32) {
-        let (Some((x0, x1)), Some((y0, y1))) = (x, y) else {
-            return (f32::INFINITY, f32::NEG_INFINITY);
-        };
+    fn range_inside(&self, (x0, x1): (usize, usize), (y0, y1): (usize, usize)) -> (f32, f32) {
         // The first level whose cells cover the span in two is at the
         // span's binary logarithm or one above.
         let span = (x1 - x0).max(y1 - y0);
@@ -103,7 +107,7 @@ impl Level {
 
 /// An unwrapped index range as one or two in-range spans (the second
 /// `None` when unused); no allocation, as this runs for every estimate.
-fn spans(wrap: Wrap, (a, b): (i64, i64), n: usize) -> [Option<(usize, usize)>; 2] {
+fn spans(wrap: Wrap, (a, b): (i64, i64), n: usize) -> ((usize, usize), Option<(usize, usize)>) {
     let n = n as i64;
     let (first, second) = match wrap {
         Wrap::Clamp => ((a.clamp(0, n - 1), b.clamp(0, n - 1)), None),
@@ -119,7 +123,8 @@ fn spans(wrap: Wrap, (a, b): (i64, i64), n: usize) -> [Option<(usize, usize)>; 2
             }
         }
     };
-    [Some(first), second].map(|s| s.map(|(x, y)| (x as usize, y as usize)))
+    let span = |(x, y): (i64, i64)| (x as usize, y as usize);
+    (span(first), second.map(span))
 }
 
 /// The error-driven test over one height map.

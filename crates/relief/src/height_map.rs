@@ -195,7 +195,7 @@ impl HeightMap {
         let k = j as usize * self.width + i as usize;
         // The two rows' pairs as slices: two bounds checks, not four.
         let (r0, r1) = (&self.texels[k..k + 2], &self.texels[k + self.width..k + self.width + 2]);
-        bilinear([r0[0], r0[1]], [r1[0], r1[1]], (x - i as f32, y - j as f32))
+        bilinear(1.0, [r0[0], r0[1]], [r1[0], r1[1]], (x - i as f32, y - j as f32))
     }
 
     /// [`HeightMap::sample_inside`] at four points (`x`, `y` their
@@ -220,10 +220,7 @@ impl HeightMap {
             corners[3][lane] = quad[w + 1];
         }
         let [b0, b1, t0, t1] = corners.map(Vec4::from_array);
-        let (gx, gy) = (Vec4::ONE - fx, Vec4::ONE - fy);
-        let bottom = b0 * gx + b1 * fx;
-        let top = t0 * gx + t1 * fx;
-        bottom * gy + top * fy
+        bilinear(Vec4::ONE, [b0, b1], [t0, t1], (fx, fy))
     }
 
     /// The bilinear blend of texels `i0, i1` in rows `j0, j1` (already
@@ -232,7 +229,7 @@ impl HeightMap {
     #[inline]
     fn blend(&self, (i0, i1): (usize, usize), (j0, j1): (usize, usize), f: (f32, f32)) -> f32 {
         let (r0, r1) = (&self.texels[j0 * self.width..], &self.texels[j1 * self.width..]);
-        bilinear([r0[i0], r0[i1]], [r1[i0], r1[i1]], f)
+        bilinear(1.0, [r0[i0], r0[i1]], [r1[i0], r1[i1]], f)
     }
 
     /// The map's size in texels. Through u32: a cast from usize to f32 is
@@ -315,12 +312,16 @@ fn exact_index(v: Vec4) -> [usize; 4] {
 }
 
 /// The bilinear blend of a bottom and a top pair of texels at fractions
-/// `(fx, fy)`: one formula for every sampler, so they agree to the bit.
+/// `(fx, fy)`, for one sample (`f32`) or four (`Vec4`, lane by lane): one
+/// formula for every sampler, so they agree to the bit.
 #[inline(always)]
-fn bilinear(bottom: [f32; 2], top: [f32; 2], (fx, fy): (f32, f32)) -> f32 {
-    let bottom = bottom[0] * (1.0 - fx) + bottom[1] * fx;
-    let top = top[0] * (1.0 - fx) + top[1] * fx;
-    bottom * (1.0 - fy) + top * fy
+fn bilinear<T>(one: T, bottom: [T; 2], top: [T; 2], (fx, fy): (T, T)) -> T
+where
+    T: Copy + std::ops::Add<Output = T> + std::ops::Sub<Output = T> + std::ops::Mul<Output = T>,
+{
+    let bottom = bottom[0] * (one - fx) + bottom[1] * fx;
+    let top = top[0] * (one - fx) + top[1] * fx;
+    bottom * (one - fy) + top * fy
 }
 
 /// `x.floor()` without the library call that baseline x86-64 (no SSE4.1

@@ -242,13 +242,16 @@ impl ErrorTest<'_> {
     /// `siblings` carries scans between the children of one node.
     pub fn decide(&self, t: usize, node: &Node, siblings: &mut Siblings) -> (Split, f32) {
         let mut scans = siblings.start(node);
-        let decision = self.decide_with(t, node, &mut scans);
-        siblings.hand_on(node, self.deviation.into_tile(node.uv), &scans);
+        // The corners the memo's keys are made of, placed once.
+        let tiled = self.deviation.into_tile(node.uv);
+        let decision = self.decide_with(t, node, tiled, &mut scans);
+        siblings.hand_on(node, tiled, &scans);
         decision
     }
 
-    /// [`ErrorTest::decide`] with the decision's memo.
-    fn decide_with(&self, t: usize, node: &Node, scans: &mut ScanMemo) -> (Split, f32) {
+    /// [`ErrorTest::decide`] with the decision's memo and the node's tiled
+    /// corners.
+    fn decide_with(&self, t: usize, node: &Node, tiled: [Vec2; 3], scans: &mut ScanMemo) -> (Split, f32) {
         let can_split = node.level < self.max_level;
         let limit = if can_split { CUT_RANGE * self.tolerance } else { f32::INFINITY };
         let e = self.estimate_until(t, node, limit, Some(&mut *scans));
@@ -258,7 +261,7 @@ impl ErrorTest<'_> {
         if e > limit {
             return (Split::Four, e);
         }
-        match self.first_cut(t, node, e, scans) {
+        match self.first_cut(t, node, e, tiled, scans) {
             Some((cut, worst)) => (Split::Cut(cut), worst),
             None => (Split::Four, e),
         }
@@ -266,8 +269,15 @@ impl ErrorTest<'_> {
 
     /// The first cut (single sides longest first, then pairs) whose pieces
     /// are all within the tolerance, with the worst piece's estimate; `e`
-    /// is the node's.
-    fn first_cut(&self, t: usize, node: &Node, e: f32, scans: &mut ScanMemo) -> Option<([bool; 3], f32)> {
+    /// is the node's, `tiled` its tiled corners.
+    fn first_cut(
+        &self,
+        t: usize,
+        node: &Node,
+        e: f32,
+        tiled: [Vec2; 3],
+        scans: &mut ScanMemo,
+    ) -> Option<([bool; 3], f32)> {
         let length = |s: usize| (node.uv[(s + 1) % 3] - node.uv[s]).length_squared();
         let mut sides = [0, 1, 2];
         sides.sort_by(|&a, &b| length(b).total_cmp(&length(a)));
@@ -279,7 +289,7 @@ impl ErrorTest<'_> {
         // fail is passed over without a scan.
         let mut memo = Memo::default();
         let points = node.cut_points(|k| crate::subdivide::flat_position(&self.corners[t], k));
-        let fixes = self.midpoint_fixes(node, &points, scans);
+        let fixes = self.midpoint_fixes(tiled, &points, scans);
         for cut in singles.into_iter().chain(pairs) {
             // A cut moves the node's interpolation by at most its largest
             // fix, so where the node differs most a piece still differs by
@@ -319,13 +329,14 @@ impl ErrorTest<'_> {
     /// strength (the largest move anywhere, since the cut's interpolation
     /// is the node's plus hat functions scaled by these). `f32::INFINITY`
     /// for a vector map, whose other channels move too (no cut is passed
-    /// over). The heights come from, and go to, the decision's `scans`.
-    fn midpoint_fixes(&self, node: &Node, points: &CutPoints, scans: &mut ScanMemo) -> [f32; 3] {
+    /// over). `tiled` are the node's tiled corners; the heights come from,
+    /// and go to, the decision's `scans`.
+    fn midpoint_fixes(&self, tiled: [Vec2; 3], points: &CutPoints, scans: &mut ScanMemo) -> [f32; 3] {
         if !self.extra.is_empty() {
             return [f32::INFINITY; 3];
         }
         let d = &self.deviation;
-        let corners = d.heights(d.into_tile(node.uv), Some(&mut *scans));
+        let corners = d.heights(tiled, Some(&mut *scans));
         let mids = d.heights(d.into_tile(std::array::from_fn(|s| points.uv[3 + s])), Some(scans));
         std::array::from_fn(|s| (mids[s] - (corners[s] + corners[(s + 1) % 3]) * 0.5).abs() * d.strength())
     }
@@ -777,7 +788,7 @@ mod tests {
         // bump's texel centre (7.5, 7.5); the other sides stay on zeros.
         let node = Node::root([Vec2::new(4.5, 10.5), Vec2::new(10.5, 4.5), Vec2::new(14.5, 14.5)]);
         let points = node.cut_points(|k| crate::subdivide::flat_position(&test.corners[0], k));
-        let fixes = test.midpoint_fixes(&node, &points, &mut ScanMemo::default());
+        let fixes = test.midpoint_fixes(test.deviation.into_tile(node.uv), &points, &mut ScanMemo::default());
         assert_eq!(fixes, [0.8, 0.0, 0.0]);
         // The node is 0.8 off; cuts at sides 1 or 2 move nothing, so they
         // are passed over, and rightly: a piece of each is still 0.8 off.

@@ -233,7 +233,7 @@ pub fn edge_points(edges: &EdgeTable, trees: &[Tree]) -> Vec<Vec<u32>> {
                 |&(t, k): &(u32, u8)| (edges.sides[t as usize][k as usize], &trees[t as usize].side_points[k as usize]);
             let mut points = Vec::with_capacity(faces.iter().map(|f| side_points(f).1.len()).sum());
             for (side, ts) in faces.iter().map(side_points) {
-                points.extend(ts.iter().map(|&t| if side.forward() { t } else { lattice::N - t }));
+                points.extend(ts.iter().map(|&t| side_distance(side, t)));
             }
             points.sort_unstable();
             points.dedup();
@@ -285,7 +285,8 @@ pub fn add_new_points(
     after
 }
 
-/// A canonical edge parameter as a distance from the side's first corner.
+/// A canonical edge parameter as a distance from the side's first corner,
+/// and back (the mapping is its own inverse).
 fn side_distance(side: crate::edges::SignedEdge, canonical: u32) -> u32 {
     if side.forward() {
         canonical
