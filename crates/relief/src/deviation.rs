@@ -202,29 +202,31 @@ impl<'a> Deviation<'a> {
         for k in 0..3 {
             let (a, b) = ((p[k], h[k]), (p[(k + 1) % 3], h[(k + 1) % 3]));
             edges = edges.max(match memo.as_deref_mut() {
-                Some(memo) => memo.side(a, b, stop).unwrap_or_else(|| {
-                    let (e, complete) = self.side_error(a, b, stop);
-                    memo.put_side(a, b, e, complete)
-                }),
-                None => self.side_error(a, b, stop).0,
+                Some(memo) => memo.side(a, b, stop).unwrap_or_else(|| memo.put_side(a, b, self.side_error(a, b, stop))),
+                None => self.side_error(a, b, stop).worst,
             });
             if edges > stop {
                 return edges;
             }
         }
-        self.interior_error(p, h, stop).max(edges)
+        let (e, peak) = self.interior_error(p, h, stop);
+        if let Some(memo) = memo {
+            memo.interior = peak;
+        }
+        e.max(edges)
     }
 
     /// The largest difference along the side from `a` to `b` (points with
-    /// their heights), and whether the scan went to the end (it stops once
-    /// over `stop`). Scanned from the lesser end, so that a side shared by
-    /// two triangles gives the same bits either way.
-    fn side_error(&self, a: (Vec2, f32), b: (Vec2, f32), stop: f32) -> (f32, bool) {
+    /// their heights), whether the scan went to the end (it stops once
+    /// over `stop`), and where it was found. Scanned from the lesser end,
+    /// so that a side shared by two triangles gives the same bits either
+    /// way.
+    fn side_error(&self, a: (Vec2, f32), b: (Vec2, f32), stop: f32) -> SideScan {
         let ((a, ha), (b, hb)) = lesser_first(a, b);
         // u32 steps: their conversions to f32 are one instruction.
         let steps = ((b - a).length() * 2.0).ceil().min(1e6) as u32;
         let inside = self.map.holds_inside(a, b);
-        let mut worst = 0.0f32;
+        let mut scan = SideScan { worst: 0.0, complete: false, t: 0.0, delta: 0.0 };
         let mut first = 1;
         if inside {
             // Four samples at a time, each lane computed as the loop below
@@ -237,16 +239,24 @@ impl<'a> Deviation<'a> {
                 let t = s.min(last) / n;
                 let lerp = Vec4::splat(ha) + Vec4::splat(dh) * t;
                 let (x, y) = (Vec4::splat(a.x) + Vec4::splat(d.x) * t, Vec4::splat(a.y) + Vec4::splat(d.y) * t);
-                let diff = (self.map.sample_inside4(x, y) - lerp).abs() * Vec4::splat(self.strength);
-                if diff.max_element() > stop {
-                    for e in diff.to_array() {
-                        worst = worst.max(e);
-                        if worst > stop {
-                            return (worst, false);
-                        }
+                let signed = self.map.sample_inside4(x, y) - lerp;
+                let diff = signed.abs() * Vec4::splat(self.strength);
+                let most = diff.max_element();
+                // Over the stop is over the worst so far, which is not.
+                if most > scan.worst {
+                    let diff = diff.to_array();
+                    if most > stop {
+                        scan.worst = diff.into_iter().find(|&e| e > stop).unwrap_or(most);
+                        return scan;
                     }
+                    let lane = diff.iter().position(|&e| e == most).unwrap_or(0);
+                    scan = SideScan {
+                        worst: most,
+                        complete: false,
+                        t: t.to_array()[lane],
+                        delta: signed.to_array()[lane],
+                    };
                 }
-                worst = worst.max(diff.max_element());
                 first += 4;
                 s += Vec4::splat(4.0);
             }
@@ -256,28 +266,33 @@ impl<'a> Deviation<'a> {
             let lerp = ha + (hb - ha) * t;
             let q = a + (b - a) * t;
             let height = if inside { self.map.sample_inside(q) } else { self.height(q) };
-            worst = worst.max((height - lerp).abs() * self.strength);
-            if worst > stop {
-                return (worst, false);
+            let e = (height - lerp).abs() * self.strength;
+            if e > scan.worst {
+                scan = SideScan { worst: e, complete: false, t, delta: height - lerp };
+                if e > stop {
+                    return scan;
+                }
             }
         }
-        (worst, true)
+        scan.complete = true;
+        scan
     }
 
-    /// The largest difference at texel centres inside the triangle.
-    fn interior_error(&self, p: [Vec2; 3], h: [f32; 3], stop: f32) -> f32 {
+    /// The largest difference at texel centres inside the triangle, and
+    /// where it was found.
+    fn interior_error(&self, p: [Vec2; 3], h: [f32; 3], stop: f32) -> (f32, Option<Peak>) {
         let ymin = p[0].y.min(p[1].y).min(p[2].y);
         let ymax = p[0].y.max(p[1].y).max(p[2].y);
         let rows = (ymin - 0.5).ceil() as i64..=(ymax - 0.5).floor() as i64;
         // No row of texel centres crosses it: nothing to interpolate (and
         // no barycentric inverse, four divisions, to make).
         if rows.is_empty() {
-            return 0.0;
+            return (0.0, None);
         }
         let Some(bary) = Barycentric::new(p) else {
-            return 0.0;
+            return (0.0, None);
         };
-        let mut worst = 0.0f32;
+        let (mut worst, mut peak) = (0.0f32, None);
         for j in rows {
             let y = j as f32 + 0.5;
             let Some((x0, x1)) = row_span(p, y) else {
@@ -291,15 +306,41 @@ impl<'a> Deviation<'a> {
                 let c = Vec2::new(i as f32 + 0.5, y);
                 let w = bary.weights(c);
                 let lerp = w[0] * h[0] + w[1] * h[1] + w[2] * h[2];
-                worst = worst.max((row[column] - lerp).abs() * self.strength);
-                if worst > stop {
-                    return worst;
+                let e = (row[column] - lerp).abs() * self.strength;
+                if e > worst {
+                    (worst, peak) = (e, Some(Peak { weights: w, delta: row[column] - lerp, side: None }));
+                    if e > stop {
+                        return (worst, peak);
+                    }
                 }
                 column = self.map.wrap.step(column, i + 1, self.map.width);
             }
         }
-        worst
+        (worst, peak)
     }
+}
+
+/// One side scan: its largest difference (scaled by the strength), whether
+/// it went to the end, and where that difference was found: at `t` from
+/// the lesser end, the height minus the side's interpolation being `delta`.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct SideScan {
+    worst: f32,
+    complete: bool,
+    t: f32,
+    delta: f32,
+}
+
+/// A point where a scan found a difference: its weights on the scanned
+/// triangle's corners, the map's height there less their interpolation
+/// (unscaled), and the side it lies on (`None` inside). Any such point
+/// bounds, from below, how far another interpolation over the same
+/// triangle strays (see the cut trials of [`crate::refine`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Peak {
+    pub weights: [f32; 3],
+    pub delta: f32,
+    pub side: Option<usize>,
 }
 
 /// A side's ends (points with data), the lesser point (by x, then y)
@@ -318,15 +359,23 @@ fn lesser_first<T>(a: (Vec2, T), b: (Vec2, T)) -> ((Vec2, T), (Vec2, T)) {
 /// 39), and their corners are the node's corners and side midpoints.
 /// Fixed arrays searched linearly: a decision makes at most a few dozen.
 pub struct ScanMemo {
-    sides: [([u32; 4], f32, bool); 24],
+    sides: [([u32; 4], SideScan); 24],
     side_count: usize,
     heights: [([u32; 2], f32); 16],
     height_count: usize,
+    /// The last interior scan's largest difference.
+    interior: Option<Peak>,
 }
 
 impl Default for ScanMemo {
     fn default() -> Self {
-        ScanMemo { sides: [([0; 4], 0.0, false); 24], side_count: 0, heights: [([0; 2], 0.0); 16], height_count: 0 }
+        ScanMemo {
+            sides: [([0; 4], SideScan::default()); 24],
+            side_count: 0,
+            heights: [([0; 2], 0.0); 16],
+            height_count: 0,
+            interior: None,
+        }
     }
 }
 
@@ -345,26 +394,50 @@ impl ScanMemo {
     /// A known scan of side `a`-`b` that answers a scan stopping at `stop`:
     /// a complete one, or one that stopped over `stop` already.
     fn side(&self, a: (Vec2, f32), b: (Vec2, f32), stop: f32) -> Option<f32> {
-        let key = ScanMemo::side_key(a.0, b.0);
-        let found = self.sides[..self.side_count].iter().find(|s| s.0 == key)?;
-        (found.2 || found.1 > stop).then_some(found.1)
+        let found = self.find_side(a.0, b.0)?;
+        (found.complete || found.worst > stop).then_some(found.worst)
     }
 
-    fn put_side(&mut self, a: (Vec2, f32), b: (Vec2, f32), e: f32, complete: bool) -> f32 {
+    fn find_side(&self, a: Vec2, b: Vec2) -> Option<&SideScan> {
+        let key = ScanMemo::side_key(a, b);
+        self.sides[..self.side_count].iter().find(|s| s.0 == key).map(|s| &s.1)
+    }
+
+    fn put_side(&mut self, a: (Vec2, f32), b: (Vec2, f32), scan: SideScan) -> f32 {
         if self.side_count < self.sides.len() {
-            self.sides[self.side_count] = (ScanMemo::side_key(a.0, b.0), e, complete);
+            self.sides[self.side_count] = (ScanMemo::side_key(a.0, b.0), scan);
             self.side_count += 1;
         }
-        e
+        scan.worst
+    }
+
+    /// The points where the scans of triangle `p` (tiled corners) found
+    /// their largest differences: each side's and the interior's, as far
+    /// as this memo holds them; the last interior scan must be `p`'s.
+    pub fn peaks(&self, p: [Vec2; 3]) -> impl Iterator<Item = Peak> + '_ {
+        let sides = (0..3).filter_map(move |k| {
+            let (a, b) = (p[k], p[(k + 1) % 3]);
+            let scan = self.find_side(a, b)?;
+            // `t` runs from the lesser end.
+            let t = if lesser_first((a, ()), (b, ())).0 .0 == a { scan.t } else { 1.0 - scan.t };
+            let mut weights = [0.0; 3];
+            (weights[k], weights[(k + 1) % 3]) = (1.0 - t, t);
+            Some(Peak { weights, delta: scan.delta, side: Some(k) })
+        });
+        sides.chain(self.interior)
+    }
+
+    /// Forgets the last interior scan.
+    pub fn forget_interior(&mut self) {
+        self.interior = None;
     }
 
     /// Copies what this memo knows of side `a`-`b` and its ends' heights
     /// into `to`.
     pub fn hand_on(&self, a: Vec2, b: Vec2, to: &mut ScanMemo) {
-        let key = ScanMemo::side_key(a, b);
-        if let Some(&(_, e, complete)) = self.sides[..self.side_count].iter().find(|s| s.0 == key) {
-            if to.sides[..to.side_count].iter().all(|s| s.0 != key) {
-                to.put_side((a, 0.0), (b, 0.0), e, complete);
+        if let Some(&scan) = self.find_side(a, b) {
+            if to.find_side(a, b).is_none() {
+                to.put_side((a, 0.0), (b, 0.0), scan);
             }
         }
         for p in [a, b] {
@@ -546,7 +619,7 @@ mod tests {
             let (ha, hb) = (f(k + 4000), f(k + 5000));
             let stop = [f32::INFINITY, 0.3, 0.05][k as usize % 3];
             let got = d.side_error((a, ha), (b, hb), stop);
-            assert_eq!(got, plain((a, ha), (b, hb), stop), "{a} {b} {stop}");
+            assert_eq!((got.worst, got.complete), plain((a, ha), (b, hb), stop), "{a} {b} {stop}");
             checked[m.holds_inside(a, b) as usize] += 1;
         }
         assert!(checked[0] > 20 && checked[1] > 200, "{checked:?}");

@@ -38,7 +38,7 @@ use rayon::prelude::*;
 use rustc_hash::FxHashSet;
 
 use crate::derivative::DerivativeMap;
-use crate::deviation::{Deviation, ScanMemo};
+use crate::deviation::{Deviation, Peak, ScanMemo};
 use crate::error::{Error, Result};
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
@@ -254,6 +254,8 @@ impl ErrorTest<'_> {
     fn decide_with(&self, t: usize, node: &Node, tiled: [Vec2; 3], scans: &mut ScanMemo) -> (Split, f32) {
         let can_split = node.level < self.max_level;
         let limit = if can_split { CUT_RANGE * self.tolerance } else { f32::INFINITY };
+        // The peaks the cut trials read are this estimate's.
+        scans.forget_interior();
         let e = self.estimate_until(t, node, limit, Some(&mut *scans));
         if !can_split || e <= self.tolerance {
             return (Split::Keep, e);
@@ -289,21 +291,42 @@ impl ErrorTest<'_> {
         // fail is passed over without a scan.
         let mut memo = Memo::default();
         let points = node.cut_points(|k| crate::subdivide::flat_position(&self.corners[t], k));
+        // Where the node's scans found their largest differences (each
+        // side's and the interior's), before the pieces' scans follow.
+        let (mut peaks, mut found) = ([Peak::default(); 4], 0);
+        for (slot, peak) in peaks.iter_mut().zip(scans.peaks(tiled)) {
+            (*slot, found) = (peak, found + 1);
+        }
+        let peaks = &peaks[..found];
         let fixes = self.midpoint_fixes(tiled, &points, scans);
+        let strength = self.deviation.strength();
         for cut in singles.into_iter().chain(pairs) {
-            // A cut moves the node's interpolation by at most its largest
-            // fix, so where the node differs most a piece still differs by
-            // `e - fix` or more: over the tolerance, the cut cannot pass and
-            // is not scanned (a fifth of the bench's piece scans). Pieces
-            // sample halved sides at other points than the node, so now and
-            // then (a few in 10^5 cuts tried) theirs would have missed that
-            // difference and passed: such a cut is rightly passed over.
-            let fix = (0..3).filter(|&s| cut[s]).fold(0.0f32, |a, s| a.max(fixes[s]));
-            if e - fix > self.tolerance {
-                continue;
-            }
             pieces.clear();
             node.cut(cut, &points, &mut pieces);
+            // Passed over unscanned: a cut whose interpolation is still
+            // over the tolerance at a point where the node's scans found a
+            // difference. A cut moves the node's interpolation by hat
+            // functions scaled by its midpoints' fixes (`cut_lift`); first
+            // by at most its largest fix anywhere (a fifth of the bench's
+            // piece scans), then by exactly its lift at those points (two
+            // thirds of the failing cuts' scans that remain). Pieces sample
+            // halved sides at other points than the node, so now and then
+            // (a few in 10^5 cuts tried) theirs would have missed such a
+            // difference and passed: such a cut is rightly passed over.
+            if let Some(fixes) = fixes {
+                let fix = (0..3).filter(|&s| cut[s]).fold(0.0f32, |a, s| a.max(fixes[s].abs() * strength));
+                if e - fix > self.tolerance {
+                    continue;
+                }
+                let off = off_diagonal(cut, &pieces, &points);
+                let strays = |p: &Peak| {
+                    p.side.is_none_or(|k| !cut[k])
+                        && (p.delta - cut_lift(cut, off, fixes, p.weights)).abs() * strength > self.tolerance
+                };
+                if peaks.iter().any(strays) {
+                    continue;
+                }
+            }
             if pieces.iter().any(|p| memo.get(p).is_some_and(|e| e > self.tolerance)) {
                 continue;
             }
@@ -325,20 +348,20 @@ impl ErrorTest<'_> {
     }
 
     /// Per side, how far using its midpoint as a vertex moves the node's
-    /// interpolation there: `|h(mid) - mean of the side's ends|` times the
-    /// strength (the largest move anywhere, since the cut's interpolation
-    /// is the node's plus hat functions scaled by these). `f32::INFINITY`
+    /// interpolation there: `h(mid) - mean of the side's ends` (unscaled;
+    /// the cut's interpolation is the node's plus hat functions scaled by
+    /// these, so the largest move anywhere is the largest of them). `None`
     /// for a vector map, whose other channels move too (no cut is passed
     /// over). `tiled` are the node's tiled corners; the heights come from,
     /// and go to, the decision's `scans`.
-    fn midpoint_fixes(&self, tiled: [Vec2; 3], points: &CutPoints, scans: &mut ScanMemo) -> [f32; 3] {
+    fn midpoint_fixes(&self, tiled: [Vec2; 3], points: &CutPoints, scans: &mut ScanMemo) -> Option<[f32; 3]> {
         if !self.extra.is_empty() {
-            return [f32::INFINITY; 3];
+            return None;
         }
         let d = &self.deviation;
         let corners = d.heights(tiled, Some(&mut *scans));
         let mids = d.heights(d.into_tile(std::array::from_fn(|s| points.uv[3 + s])), Some(scans));
-        std::array::from_fn(|s| (mids[s] - (corners[s] + corners[(s + 1) % 3]) * 0.5).abs() * d.strength())
+        Some(std::array::from_fn(|s| mids[s] - (corners[s] + corners[(s + 1) % 3]) * 0.5))
     }
 
     /// One channel's estimate.
@@ -375,6 +398,46 @@ impl ErrorTest<'_> {
         }
         (deviation.map_error(uv, h, limit - curvature, memo) + curvature).min(tight)
     }
+}
+
+/// For a cut of two sides, the side whose midpoint the quad's diagonal
+/// leaves out, as [`repair::red_green`] chose it for `pieces` (the second
+/// piece is the diagonal's triangle on the unsplit side).
+fn off_diagonal(cut: [bool; 3], pieces: &[Node], points: &CutPoints) -> Option<usize> {
+    if cut.iter().filter(|&&c| c).count() != 2 {
+        return None;
+    }
+    let u = cut.iter().position(|&c| !c)?;
+    // Pieces [a, b, ma] (diagonal b-ma: side u + 1's midpoint left out)
+    // or [a, b, mb] (diagonal a-mb: side u + 2's).
+    let ma = points.keys[3 + (u + 2) % 3];
+    Some(if pieces[1].keys[2] == ma { (u + 1) % 3 } else { (u + 2) % 3 })
+}
+
+/// How far a cut's interpolation lies above the node's at the point with
+/// node weights `w`: its midpoints' hat functions scaled by their `fixes`.
+/// A midpoint's hat is `2 min` of its side's end weights, except for the
+/// one a two-side cut's diagonal leaves out (`off`), whose hat stops at
+/// the diagonal: `2 clamp(w_apex - w_diagonal_end, 0, w_far_end)`.
+fn cut_lift(cut: [bool; 3], off: Option<usize>, fixes: [f32; 3], w: [f32; 3]) -> f32 {
+    let mut lift = 0.0;
+    for s in (0..3).filter(|&s| cut[s]) {
+        let (near, far) = (w[s], w[(s + 1) % 3]);
+        let hat = match off {
+            // Side s runs near -> far; for the off side, of the two cut
+            // sides the apex is their shared corner.
+            Some(o) if o == s => {
+                let (apex, end, diagonal) =
+                    if cut[(s + 2) % 3] { (near, far, w[(s + 2) % 3]) } else { (far, near, w[(s + 2) % 3]) };
+                // Not `clamp`: weights a rounding below 0 would make its
+                // bounds cross.
+                (apex - diagonal).max(0.0).min(end)
+            }
+            _ => near.min(far),
+        };
+        lift += 2.0 * hat * fixes[s];
+    }
+    lift
 }
 
 /// Scans handed from decision to decision within one base triangle: a
@@ -788,7 +851,7 @@ mod tests {
         // bump's texel centre (7.5, 7.5); the other sides stay on zeros.
         let node = Node::root([Vec2::new(4.5, 10.5), Vec2::new(10.5, 4.5), Vec2::new(14.5, 14.5)]);
         let points = node.cut_points(|k| crate::subdivide::flat_position(&test.corners[0], k));
-        let fixes = test.midpoint_fixes(test.deviation.into_tile(node.uv), &points, &mut ScanMemo::default());
+        let fixes = test.midpoint_fixes(test.deviation.into_tile(node.uv), &points, &mut ScanMemo::default()).unwrap();
         assert_eq!(fixes, [0.8, 0.0, 0.0]);
         // The node is 0.8 off; cuts at sides 1 or 2 move nothing, so they
         // are passed over, and rightly: a piece of each is still 0.8 off.
@@ -800,6 +863,59 @@ mod tests {
             let worst = pieces.iter().map(|p| test.estimate(0, p, false)).fold(0.0f32, f32::max);
             assert!(worst >= e - fixes[side] - 1e-6, "{side}: {worst}");
         }
+    }
+
+    #[test]
+    fn cut_lifts_are_the_pieces_interpolations() {
+        // At points all over a node, the node's interpolation plus a cut's
+        // lift is what the cut's piece holding the point interpolates, for
+        // every cut of one or two sides and both diagonals of the latter
+        // (two base triangles, slanted either way).
+        let bases = [
+            [Vec3::ZERO, Vec3::new(3.0, 0.2, 0.0), Vec3::new(0.7, 1.3, 0.4)],
+            [Vec3::ZERO, Vec3::new(0.8, 0.1, 0.0), Vec3::new(1.9, 2.3, 0.4)],
+        ];
+        let heights = [0.3, -0.2, 0.9, 0.15, 0.6, -0.4];
+        let (mut offs, mut checked) = (FxHashSet::default(), 0);
+        for corners in bases {
+            let node = Node::root([Vec2::new(1.0, 2.0), Vec2::new(9.0, 3.0), Vec2::new(4.0, 8.0)]);
+            let points = node.cut_points(|k| crate::subdivide::flat_position(&corners, k));
+            let height = |uv: Vec2| points.uv.iter().position(|&q| q == uv).map(|i| heights[i]).unwrap();
+            let fixes = std::array::from_fn(|s| heights[3 + s] - (heights[s] + heights[(s + 1) % 3]) * 0.5);
+            for bits in 1..7u8 {
+                let cut: [bool; 3] = std::array::from_fn(|s| bits & (1 << s) != 0);
+                if cut.iter().all(|&c| c) {
+                    continue;
+                }
+                let mut pieces = Vec::new();
+                node.cut(cut, &points, &mut pieces);
+                let off = off_diagonal(cut, &pieces, &points);
+                offs.insert((bits, off));
+                for i in 0..=20 {
+                    for j in 0..=20 - i {
+                        let w = [i as f32 / 20.0, j as f32 / 20.0, (20 - i - j) as f32 / 20.0];
+                        let p = node.uv[0] * w[0] + node.uv[1] * w[1] + node.uv[2] * w[2];
+                        let flat = heights[0] * w[0] + heights[1] * w[1] + heights[2] * w[2];
+                        let lifted = flat + cut_lift(cut, off, fixes, w);
+                        // The piece holding p (all its weights >= 0).
+                        let piece = pieces.iter().find_map(|piece| {
+                            let [a, b, c] = piece.uv;
+                            let det = (b - a).perp_dot(c - a);
+                            let (v, w) = ((p - a).perp_dot(c - a) / det, (b - a).perp_dot(p - a) / det);
+                            let b = [1.0 - v - w, v, w];
+                            b.iter()
+                                .all(|&x| x > -1e-5)
+                                .then(|| (0..3).map(|k| b[k] * height(piece.uv[k])).sum::<f32>())
+                        });
+                        assert!((lifted - piece.unwrap()).abs() < 1e-5, "cut {cut:?} off {off:?} at {w:?}");
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        // Both diagonals of some two-side cut were drawn.
+        assert!(offs.len() > 6, "{offs:?}");
+        assert!(checked > 2000);
     }
 
     #[test]
