@@ -300,9 +300,10 @@ impl ErrorTest<'_> {
         let peaks = &peaks[..found];
         let fixes = self.midpoint_fixes(tiled, &points, scans);
         let strength = self.deviation.strength();
+        // Each pair's diagonal, chosen once and only if asked for.
+        let mut diagonals = [None; 3];
+        let mut second = |u: usize| *diagonals[u].get_or_insert_with(|| repair::second_diagonal(u, |i| points.flat[i]));
         for cut in singles.into_iter().chain(pairs) {
-            pieces.clear();
-            node.cut(cut, &points, &mut pieces);
             // Passed over unscanned: a cut whose interpolation is still
             // over the tolerance at a point where the node's scans found a
             // difference. A cut moves the node's interpolation by hat
@@ -318,7 +319,7 @@ impl ErrorTest<'_> {
                 if e - fix > self.tolerance {
                     continue;
                 }
-                let off = off_diagonal(cut, &pieces, &points);
+                let off = off_diagonal(cut, &mut second);
                 let strays = |p: &Peak| {
                     p.side.is_none_or(|k| !cut[k])
                         && (p.delta - cut_lift(cut, off, fixes, p.weights)).abs() * strength > self.tolerance
@@ -327,6 +328,8 @@ impl ErrorTest<'_> {
                     continue;
                 }
             }
+            pieces.clear();
+            node.cut_with(cut, &points, &mut second, &mut pieces);
             if pieces.iter().any(|p| memo.get(p).is_some_and(|e| e > self.tolerance)) {
                 continue;
             }
@@ -401,17 +404,14 @@ impl ErrorTest<'_> {
 }
 
 /// For a cut of two sides, the side whose midpoint the quad's diagonal
-/// leaves out, as [`repair::red_green`] chose it for `pieces` (the second
-/// piece is the diagonal's triangle on the unsplit side).
-fn off_diagonal(cut: [bool; 3], pieces: &[Node], points: &CutPoints) -> Option<usize> {
+/// leaves out; `second` as [`repair::red_green_with`] asks it.
+fn off_diagonal(cut: [bool; 3], second: impl FnOnce(usize) -> bool) -> Option<usize> {
     if cut.iter().filter(|&&c| c).count() != 2 {
         return None;
     }
     let u = cut.iter().position(|&c| !c)?;
-    // Pieces [a, b, ma] (diagonal b-ma: side u + 1's midpoint left out)
-    // or [a, b, mb] (diagonal a-mb: side u + 2's).
-    let ma = points.keys[3 + (u + 2) % 3];
-    Some(if pieces[1].keys[2] == ma { (u + 1) % 3 } else { (u + 2) % 3 })
+    // Diagonal b-ma leaves out side u + 1's midpoint, a-mb side u + 2's.
+    Some(if second(u) { (u + 1) % 3 } else { (u + 2) % 3 })
 }
 
 /// How far a cut's interpolation lies above the node's at the point with
@@ -565,8 +565,14 @@ impl Node {
     /// to `out`; `points` are this node's [`Node::cut_points`]. They keep
     /// the node's level: each keeps one of its sides whole or nearly.
     pub fn cut(&self, sides: [bool; 3], points: &CutPoints, out: &mut Vec<Node>) {
+        self.cut_with(sides, points, |u| repair::second_diagonal(u, |i| points.flat[i]), out);
+    }
+
+    /// [`Node::cut`] with a two-side cut's diagonal given by `second` (as
+    /// [`repair::second_diagonal`] answers for these points).
+    fn cut_with(&self, sides: [bool; 3], points: &CutPoints, second: impl FnOnce(usize) -> bool, out: &mut Vec<Node>) {
         let mut triangles = [[0; 3]; 4];
-        let n = repair::red_green(sides, |i| points.flat[i], &mut triangles);
+        let n = repair::red_green_with(sides, second, &mut triangles);
         out.extend(triangles[..n].iter().map(|t| Node {
             keys: t.map(|i| points.keys[i]),
             uv: t.map(|i| points.uv[i]),
@@ -889,7 +895,7 @@ mod tests {
                 }
                 let mut pieces = Vec::new();
                 node.cut(cut, &points, &mut pieces);
-                let off = off_diagonal(cut, &pieces, &points);
+                let off = off_diagonal(cut, |u| repair::second_diagonal(u, |i| points.flat[i]));
                 offs.insert((bits, off));
                 for i in 0..=20 {
                     for j in 0..=20 - i {

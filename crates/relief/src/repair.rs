@@ -62,6 +62,26 @@ pub fn triangulate_balanced(sides: [&[Key]; 3], position: impl Fn(Key) -> Vec3, 
 /// smallest angle. The cut decisions of refinement draw their pieces with
 /// this too, so what they test is what the repair makes.
 pub fn red_green(split: [bool; 3], position: impl Fn(usize) -> Vec3, out: &mut [[usize; 3]; 4]) -> usize {
+    red_green_with(split, |u| second_diagonal(u, &position), out)
+}
+
+/// For a triangle split at the midpoints of its two sides other than `u`:
+/// whether the quad `a = u, b = u + 1`, then the midpoints `mb` of side
+/// `u + 1` and `ma` of side `u + 2`, takes the diagonal `b-ma` (true) or
+/// `a-mb` (false): the one whose triangles' smallest angle is larger
+/// (`a-mb` on ties). `position` places the points as [`red_green`]'s.
+pub fn second_diagonal(u: usize, position: impl Fn(usize) -> Vec3) -> bool {
+    let (a, b) = (u, (u + 1) % 3);
+    let (mb, ma) = (3 + (u + 1) % 3, 3 + (u + 2) % 3);
+    let [pa, pb, pmb, pma] = [a, b, mb, ma].map(&position);
+    let first = min_angle([pa, pb, pmb]).min(min_angle([pa, pmb, pma]));
+    let second = min_angle([pa, pb, pma]).min(min_angle([pb, pmb, pma]));
+    second > first
+}
+
+/// [`red_green`] with the quad's diagonal given: `second(u)` as
+/// [`second_diagonal`] answers (asked only for a split of two sides).
+pub fn red_green_with(split: [bool; 3], second: impl FnOnce(usize) -> bool, out: &mut [[usize; 3]; 4]) -> usize {
     match split.iter().filter(|&&s| s).count() {
         0 => {
             out[0] = [0, 1, 2];
@@ -79,10 +99,7 @@ pub fn red_green(split: [bool; 3], position: impl Fn(usize) -> Vec3, out: &mut [
             let (mb, ma) = (3 + (u + 1) % 3, 3 + (u + 2) % 3);
             out[0] = [mb, apex, ma];
             // The quad a, b, mb, ma split by either diagonal.
-            let [pa, pb, pmb, pma] = [a, b, mb, ma].map(&position);
-            let first = min_angle([pa, pb, pmb]).min(min_angle([pa, pmb, pma]));
-            let second = min_angle([pa, pb, pma]).min(min_angle([pb, pmb, pma]));
-            [out[1], out[2]] = if second > first { [[a, b, ma], [b, mb, ma]] } else { [[a, b, mb], [a, mb, ma]] };
+            [out[1], out[2]] = if second(u) { [[a, b, ma], [b, mb, ma]] } else { [[a, b, mb], [a, mb, ma]] };
             3
         }
         _ => {
