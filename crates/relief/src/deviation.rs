@@ -427,6 +427,11 @@ impl ScanMemo {
         sides.chain(self.interior)
     }
 
+    /// Forgets everything.
+    pub fn clear(&mut self) {
+        (self.side_count, self.height_count, self.interior) = (0, 0, None);
+    }
+
     /// Forgets the last interior scan.
     pub fn forget_interior(&mut self) {
         self.interior = None;

@@ -241,11 +241,11 @@ impl ErrorTest<'_> {
     /// otherwise it splits in four.
     /// `siblings` carries scans between the children of one node.
     pub fn decide(&self, t: usize, node: &Node, siblings: &mut Siblings) -> (Split, f32) {
-        let mut scans = siblings.start(node);
+        siblings.start(node);
         // The corners the memo's keys are made of, placed once.
         let tiled = self.deviation.into_tile(node.uv);
-        let decision = self.decide_with(t, node, tiled, &mut scans);
-        siblings.hand_on(node, tiled, &scans);
+        let decision = self.decide_with(t, node, tiled, &mut siblings.scans);
+        siblings.hand_on(node, tiled);
         decision
     }
 
@@ -446,23 +446,29 @@ fn cut_lift(cut: [bool; 3], off: Option<usize>, fixes: [f32; 3], w: [f32; 3]) ->
 /// what they found of those sides (and of their ends' heights) starts the
 /// centre child's memo. One carry per level, as the corner children's own
 /// subtrees come in between.
+/// The decisions' memo lives here too, emptied for each decision rather
+/// than made anew (its arrays are most of a kilobyte).
 #[derive(Default)]
 pub struct Siblings {
+    scans: ScanMemo,
     levels: Vec<ScanMemo>,
 }
 
 impl Siblings {
-    /// The memo `node`'s decision starts with.
-    fn start(&mut self, node: &Node) -> ScanMemo {
+    /// Starts `node`'s decision's memo: its carry, or empty.
+    fn start(&mut self, node: &Node) {
         match (node.child, self.levels.get_mut(node.level as usize)) {
-            (3, Some(carry)) => std::mem::take(carry),
-            _ => ScanMemo::default(),
+            (3, Some(carry)) => {
+                std::mem::swap(&mut self.scans, carry);
+                carry.clear();
+            }
+            _ => self.scans.clear(),
         }
     }
 
     /// After a corner child's decision: hands on its side opposite its
-    /// corner from its memo `scans` (keyed by the tiled corners `uv`).
-    fn hand_on(&mut self, node: &Node, uv: [Vec2; 3], scans: &ScanMemo) {
+    /// corner from the decision's memo (keyed by the tiled corners `uv`).
+    fn hand_on(&mut self, node: &Node, uv: [Vec2; 3]) {
         let k = node.child as usize;
         if k == 3 || node.level == 0 {
             return;
@@ -473,9 +479,9 @@ impl Siblings {
         }
         let carry = &mut self.levels[level];
         if k == 0 {
-            *carry = ScanMemo::default();
+            carry.clear();
         }
-        scans.hand_on(uv[(k + 1) % 3], uv[(k + 2) % 3], carry);
+        self.scans.hand_on(uv[(k + 1) % 3], uv[(k + 2) % 3], carry);
     }
 }
 
@@ -842,7 +848,8 @@ mod tests {
         for child in &children[..3] {
             test.decide(0, child, &mut siblings);
         }
-        assert!(siblings.start(&children[3]).side_count() > 0);
+        siblings.start(&children[3]);
+        assert!(siblings.scans.side_count() > 0);
     }
 
     #[test]
