@@ -13,7 +13,9 @@
 //! O(1); only triangles near the tolerance are scanned, and a scan stops at
 //! the first texel over the threshold. Within one split decision, side
 //! scans and corner heights are remembered ([`ScanMemo`]): the cut
-//! candidates' pieces share most of them.
+//! candidates' pieces share most of them. Scans also keep where they found
+//! their largest difference ([`Peak`]), for the cut trials to check cuts
+//! there before scanning them.
 
 use glam::{Vec2, Vec3, Vec4};
 

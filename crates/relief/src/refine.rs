@@ -307,13 +307,15 @@ impl ErrorTest<'_> {
             // Passed over unscanned: a cut whose interpolation is still
             // over the tolerance at a point where the node's scans found a
             // difference. A cut moves the node's interpolation by hat
-            // functions scaled by its midpoints' fixes (`cut_lift`); first
+            // functions scaled by its midpoints' fixes (`cut_lift`): first
             // by at most its largest fix anywhere (a fifth of the bench's
-            // piece scans), then by exactly its lift at those points (two
-            // thirds of the failing cuts' scans that remain). Pieces sample
-            // halved sides at other points than the node, so now and then
-            // (a few in 10^5 cuts tried) theirs would have missed such a
-            // difference and passed: such a cut is rightly passed over.
+            // piece scans), then by exactly its lift at the node's peaks
+            // inside it or on sides the cut keeps whole, points its pieces'
+            // scans see too (nine tenths of the failing cuts' samples that
+            // remained). Pieces sample halved sides at other points than
+            // the node, so now and then (a few in 10^5 cuts tried) theirs
+            // would have missed the first test's difference and passed:
+            // such a cut is rightly passed over.
             if let Some(fixes) = fixes {
                 let fix = (0..3).filter(|&s| cut[s]).fold(0.0f32, |a, s| a.max(fixes[s].abs() * strength));
                 if e - fix > self.tolerance {
