@@ -434,11 +434,6 @@ impl ScanMemo {
         (self.side_count, self.height_count, self.interior) = (0, 0, None);
     }
 
-    /// Forgets the last interior scan.
-    pub fn forget_interior(&mut self) {
-        self.interior = None;
-    }
-
     /// Copies what this memo knows of side `a`-`b` and its ends' heights
     /// into `to`.
     pub fn hand_on(&self, a: Vec2, b: Vec2, to: &mut ScanMemo) {

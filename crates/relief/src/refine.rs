@@ -254,8 +254,6 @@ impl ErrorTest<'_> {
     fn decide_with(&self, t: usize, node: &Node, tiled: [Vec2; 3], scans: &mut ScanMemo) -> (Split, f32) {
         let can_split = node.level < self.max_level;
         let limit = if can_split { CUT_RANGE * self.tolerance } else { f32::INFINITY };
-        // The peaks the cut trials read are this estimate's.
-        scans.forget_interior();
         let e = self.estimate_until(t, node, limit, Some(&mut *scans));
         if !can_split || e <= self.tolerance {
             return (Split::Keep, e);
@@ -292,7 +290,9 @@ impl ErrorTest<'_> {
         let mut memo = Memo::default();
         let points = node.cut_points(|k| crate::subdivide::flat_position(&self.corners[t], k));
         // Where the node's scans found their largest differences (each
-        // side's and the interior's), before the pieces' scans follow.
+        // side's and the interior's), before the pieces' scans follow: the
+        // memo started empty of interior scans ([`Siblings::start`] clears
+        // it and hands on sides only), so the interior's is the node's.
         let (mut peaks, mut found) = ([Peak::default(); 4], 0);
         for (slot, peak) in peaks.iter_mut().zip(scans.peaks(tiled)) {
             (*slot, found) = (peak, found + 1);
@@ -429,8 +429,8 @@ fn cut_lift(cut: [bool; 3], off: Option<usize>, fixes: [f32; 3], w: [f32; 3]) ->
             // Side s runs near -> far; for the off side, of the two cut
             // sides the apex is their shared corner.
             Some(o) if o == s => {
-                let (apex, end, diagonal) =
-                    if cut[(s + 2) % 3] { (near, far, w[(s + 2) % 3]) } else { (far, near, w[(s + 2) % 3]) };
+                let (apex, end) = if cut[(s + 2) % 3] { (near, far) } else { (far, near) };
+                let diagonal = w[(s + 2) % 3];
                 // Not `clamp`: weights a rounding below 0 would make its
                 // bounds cross.
                 (apex - diagonal).max(0.0).min(end)
@@ -734,32 +734,30 @@ impl Tree {
         if first == self.leaves.len() {
             return false;
         }
-        let (old_leaves, old_marks) = (std::mem::take(&mut self.leaves), std::mem::take(&mut self.tested));
-        let mut leaves = Vec::with_capacity(old_leaves.len() + 3);
-        let mut marks = Vec::with_capacity(old_leaves.len() + 3);
-        leaves.extend_from_slice(&old_leaves[..first]);
-        marks.extend_from_slice(&old_marks[..first]);
+        // The kept prefix stays; the rest is redrawn after it.
+        let (rest, marks) = (self.leaves.split_off(first), self.tested.split_off(first));
         // `keep` said no to leaf `first` already.
-        let mut split = |leaf: [Key; 3], keys: &mut FxHashSet<Key>, leaves: &mut Vec<[Key; 3]>, marks: &mut Vec<u8>| {
-            let (children, mid) = Node { keys: leaf, uv: Default::default(), level: 0, child: 0 }.children();
-            self.register_split(keys, leaf, mid);
-            keys.extend(mid);
-            leaves.extend(children.iter().map(|c| c.keys));
-            marks.extend([UNTESTED; 4]);
-        };
-        split(old_leaves[first], keys, &mut leaves, &mut marks);
-        for (&leaf, &mark) in old_leaves[first + 1..].iter().zip(&old_marks[first + 1..]) {
+        self.split_leaf(keys, rest[0]);
+        for (&leaf, &mark) in rest[1..].iter().zip(&marks[1..]) {
             match keep(&leaf, mark, keys) {
                 Some(mark) => {
-                    leaves.push(leaf);
-                    marks.push(mark);
+                    self.leaves.push(leaf);
+                    self.tested.push(mark);
                 }
-                None => split(leaf, keys, &mut leaves, &mut marks),
+                None => self.split_leaf(keys, leaf),
             }
         }
-        self.leaves = leaves;
-        self.tested = marks;
         true
+    }
+
+    /// Appends `leaf`'s four untested children, registering its midpoints
+    /// and adding them to `keys`.
+    fn split_leaf(&mut self, keys: &mut FxHashSet<Key>, leaf: [Key; 3]) {
+        let (children, mid) = Node { keys: leaf, uv: Default::default(), level: 0, child: 0 }.children();
+        self.register_split(keys, leaf, mid);
+        keys.extend(mid);
+        self.leaves.extend(children.iter().map(|c| c.keys));
+        self.tested.extend([UNTESTED; 4]);
     }
 
     /// Records the three midpoints `mid` of a split of the node `keys`.
