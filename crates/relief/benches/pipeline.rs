@@ -82,6 +82,14 @@ fn bench(c: &mut Criterion) {
             sink
         })
     });
+    group.bench_function("split_vertices", |b| b.iter(|| relief::io::split_vertices(&out.mesh)));
+    group.bench_function("write_ply", |b| {
+        b.iter(|| {
+            let mut sink = Vec::with_capacity(64 << 20);
+            relief::io::ply::write_to(&mut sink, &out.mesh, false).unwrap();
+            sink
+        })
+    });
     group.finish();
 }
 
