@@ -10,12 +10,14 @@
 //! Rounds: merge every edge's split points, balance each base triangle on
 //! its own (in parallel), repeat until no side point changes. Splits only
 //! ever follow from finer neighbours, so this ends within `MAX_LEVEL` rounds.
+//! A pass looks only at the leaves next to vertices added since the last
+//! balance pass began ([`crate::keys`]).
 
 use glam::Vec3;
 use rayon::prelude::*;
-use rustc_hash::FxHashSet;
 
 use crate::edges::EdgeTable;
+use crate::keys::{Pass, VertexKeys};
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
 use crate::refine::Tree;
@@ -38,7 +40,7 @@ pub fn balance_from(
     mesh: &Mesh,
     edges: &EdgeTable,
     trees: &mut [Tree],
-    keys: &mut [FxHashSet<Key>],
+    keys: &mut [VertexKeys],
     mut points: Vec<Vec<u32>>,
     mut dirty: Vec<bool>,
 ) -> (Vec<bool>, Vec<Vec<u32>>) {
@@ -68,10 +70,10 @@ pub fn balance_from(
 /// Splits leaves of one tree until none repairs into a sliver; `keys` are
 /// all the vertices the tree can see, `corners` the flat base triangle.
 /// True if anything split.
-fn balance_tree(tree: &mut Tree, keys: &mut FxHashSet<Key>, corners: &[Vec3; 3]) -> bool {
+fn balance_tree(tree: &mut Tree, keys: &mut VertexKeys, corners: &[Vec3; 3]) -> bool {
     let (mut chains, mut pieces) = (Chains::default(), Vec::new());
     let mut changed = false;
-    while tree.split_leaves(keys, |leaf, mark, keys| {
+    while tree.split_leaves(keys, Pass::Balance, |leaf, mark, keys| {
         (!needs_split(leaf, keys, corners, &mut chains, &mut pieces)).then_some(mark)
     }) {
         changed = true;
@@ -95,12 +97,12 @@ fn min_angle_measure() -> f32 {
 /// [`MIN_ANGLE`] on the flat base triangle (and holds more than midpoints).
 fn needs_split(
     leaf: &[Key; 3],
-    keys: &FxHashSet<Key>,
+    keys: &VertexKeys,
     corners: &[Vec3; 3],
     chains: &mut Chains,
     pieces: &mut Vec<[Key; 3]>,
 ) -> bool {
-    let has = |a: Key, b: Key| lattice::midpoint(a, b).filter(|m| keys.contains(m));
+    let has = |a: Key, b: Key| lattice::midpoint(a, b).filter(|&m| keys.contains(m));
     let crowded = (0..3).any(|k| {
         let (a, b) = (leaf[k], leaf[(k + 1) % 3]);
         has(a, b).is_some_and(|m| has(a, m).is_some() || has(m, b).is_some())
@@ -109,6 +111,6 @@ fn needs_split(
         return false;
     }
     pieces.clear();
-    subdivide::repair_leaf(leaf, &|m| keys.contains(&m), corners, Repair::Balanced, chains, pieces);
+    subdivide::repair_leaf(leaf, &|m| keys.contains(m), corners, Repair::Balanced, chains, pieces);
     pieces.iter().any(|p| repair::min_angle(p.map(|k| subdivide::flat_position(corners, k))) < min_angle_measure())
 }

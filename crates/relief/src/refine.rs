@@ -40,6 +40,7 @@ use rustc_hash::FxHashSet;
 use crate::derivative::DerivativeMap;
 use crate::deviation::{Deviation, Peak, ScanMemo};
 use crate::error::{Error, Result};
+use crate::keys::{Pass, VertexKeys};
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
 use crate::repair;
@@ -715,11 +716,19 @@ impl Tree {
     /// pass see them. True if any leaf split.
     pub(crate) fn split_leaves(
         &mut self,
-        keys: &mut FxHashSet<Key>,
-        mut keep: impl FnMut(&[Key; 3], u8, &FxHashSet<Key>) -> Option<u8>,
+        keys: &mut VertexKeys,
+        pass: Pass,
+        mut keep: impl FnMut(&[Key; 3], u8, &VertexKeys) -> Option<u8>,
     ) -> bool {
         // A tree built without test marks (not by refinement) is untested.
         self.tested.resize(self.leaves.len(), UNTESTED);
+        // A leaf whose sides got no vertex since this kind of pass last
+        // began would be decided as it was then: it keeps its mark.
+        keys.begin(pass);
+        let mut keep = |leaf: &[Key; 3], mark: u8, keys: &VertexKeys| match keys.touched(leaf) {
+            true => keep(leaf, mark, keys),
+            false => Some(mark),
+        };
         // In place up to the first split: most passes (the last of every
         // balance and check) split nothing, and copying every leaf for them
         // cost (criterion: balance 55 -> 48 ms, repair check 115 -> 102).
@@ -752,10 +761,10 @@ impl Tree {
 
     /// Appends `leaf`'s four untested children, registering its midpoints
     /// and adding them to `keys`.
-    fn split_leaf(&mut self, keys: &mut FxHashSet<Key>, leaf: [Key; 3]) {
+    fn split_leaf(&mut self, keys: &mut VertexKeys, leaf: [Key; 3]) {
         let (children, mid) = Node { keys: leaf, uv: Default::default(), level: 0, child: 0 }.children();
-        self.register_split(keys, leaf, mid);
-        keys.extend(mid);
+        self.register_split(keys.set_mut(), leaf, mid);
+        keys.add_split(mid);
         self.leaves.extend(children.iter().map(|c| c.keys));
         self.tested.extend([UNTESTED; 4]);
     }

@@ -30,6 +30,7 @@ use rustc_hash::{FxHashMap, FxHashSet};
 use crate::butterfly::{Butterfly, Memo};
 use crate::edges::{EdgeKind, EdgeTable};
 use crate::error::{Error, Result};
+use crate::keys::VertexKeys;
 use crate::lattice::{self, Key};
 use crate::mesh::{Corner, Mesh};
 use crate::midpoint::{self, Frame, MidpointRule};
@@ -281,8 +282,12 @@ pub fn vertex_keys(edges: &EdgeTable, points: &[Vec<u32>], t: usize, tree: &Tree
 /// [`vertex_keys`] of every base triangle, for stages that keep them up to
 /// date as trees split ([`Tree::register_split`] adds interior keys) and
 /// edges gain points ([`add_new_points`]) instead of rebuilding them.
-pub fn all_vertex_keys(edges: &EdgeTable, points: &[Vec<u32>], trees: &[Tree]) -> Vec<FxHashSet<Key>> {
-    trees.par_iter().enumerate().map(|(t, tree)| vertex_keys(edges, points, t, tree)).collect()
+pub fn all_vertex_keys(edges: &EdgeTable, points: &[Vec<u32>], trees: &[Tree]) -> Vec<VertexKeys> {
+    trees
+        .par_iter()
+        .enumerate()
+        .map(|(t, tree)| VertexKeys::new(vertex_keys(edges, points, t, tree), tree.leaves.len()))
+        .collect()
 }
 
 /// The edges' points now; where they differ from `before`, adds them to
@@ -293,7 +298,7 @@ pub fn add_new_points(
     edges: &EdgeTable,
     trees: &[Tree],
     before: Vec<Vec<u32>>,
-    keys: &mut [FxHashSet<Key>],
+    keys: &mut [VertexKeys],
     dirty: &mut [bool],
 ) -> Vec<Vec<u32>> {
     let after = edge_points(edges, trees);
@@ -302,7 +307,7 @@ pub fn add_new_points(
     keys.par_iter_mut().zip(dirty.par_iter_mut()).enumerate().for_each(|(t, (keys, dirty))| {
         for (k, side) in edges.sides[t].iter().enumerate() {
             if changed[side.id()] {
-                keys.extend(after[side.id()].iter().map(|&c| lattice::on_side(k, side_distance(*side, c))));
+                keys.add_points(after[side.id()].iter().map(|&c| lattice::on_side(k, side_distance(*side, c))));
                 *dirty = true;
             }
         }

@@ -14,15 +14,16 @@
 //! triangle re-triangulate each leaf as the repair will, and split it when a
 //! piece exceeds the tolerance; repeat until nothing splits. Each round
 //! looks only at the base triangles that split or whose sides got new
-//! points, and a leaf drawn exactly as refinement tested it (whole, or with
-//! the midpoints it was cut at) is skipped.
+//! points, and in them only at the leaves next to vertices added since
+//! ([`crate::keys`]); a leaf drawn exactly as refinement tested it (whole,
+//! or with the midpoints it was cut at) is skipped.
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
-use rustc_hash::FxHashSet;
 
 use crate::balance;
 use crate::edges::EdgeTable;
+use crate::keys::{Pass, VertexKeys};
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
 use crate::refine::{ErrorTest, Node, Tree, UNTESTED};
@@ -101,7 +102,7 @@ fn texel_point(uv: &[Vec2; 3], k: Key) -> Vec2 {
 #[allow(clippy::too_many_arguments)]
 fn verify_tree(
     tree: &mut Tree,
-    keys: &mut FxHashSet<Key>,
+    keys: &mut VertexKeys,
     texel: impl Fn(Key) -> Vec2,
     corners: &[Vec3; 3],
     too_far: impl Fn(&Node) -> bool,
@@ -109,9 +110,9 @@ fn verify_tree(
     repair: Repair,
 ) -> bool {
     let (mut chains, mut pieces) = (Chains::default(), Vec::new());
-    tree.split_leaves(keys, |leaf, tested, keys| {
+    tree.split_leaves(keys, Pass::Check, |leaf, tested, keys| {
         let level = level_of(leaf);
-        chains.find(leaf, &|m| keys.contains(&m));
+        chains.find(leaf, &|m| keys.contains(m));
         let drawn = midpoint_sides(&chains);
         if drawn == Some(tested) {
             return Some(tested);
