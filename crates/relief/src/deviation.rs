@@ -11,9 +11,10 @@
 //! height range over the triangle's bounding box (the linear interpolation
 //! of corner heights stays inside that range), so flat regions decide in
 //! O(1); only triangles near the tolerance are scanned, and a scan stops at
-//! the first texel over the threshold. Within one split decision, side
-//! scans and corner heights are remembered ([`ScanMemo`]): the cut
-//! candidates' pieces share most of them. Scans also keep where they found
+//! the first texel over the threshold. A triangle with sides under half a
+//! texel and no texel centre near has nothing to scan. Within one split
+//! decision, side scans and corner heights are remembered ([`ScanMemo`]):
+//! the cut candidates' pieces share most of them. Scans also keep where they found
 //! their largest difference ([`Peak`]), for the cut trials to check cuts
 //! there before scanning them.
 
@@ -218,6 +219,29 @@ impl<'a> Deviation<'a> {
         e.max(edges)
     }
 
+    /// Whether [`Deviation::map_error`] of triangle `p` has nothing to
+    /// sample: no side reaches a half-texel step, and no texel centre lies
+    /// in its bounding box (with a margin over the rounding of the scan's
+    /// row spans). Such a scan finds 0.
+    pub fn samples_nothing(&self, p: [Vec2; 3]) -> bool {
+        let (lo, hi) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
+        // Sides under half a texel fit in a box half a texel wide: most
+        // triangles that have samples fail here, without a square root.
+        if (hi - lo).max_element() > 0.5 {
+            return false;
+        }
+        let short = |k: usize| side_steps(p[k], p[(k + 1) % 3]) <= 1;
+        if !(short(0) && short(1) && short(2)) {
+            return false;
+        }
+        let rows = texel_rows(lo.y, hi.y);
+        if rows.is_empty() {
+            return true;
+        }
+        let margin = 1e-3 + hi.x.abs().max(lo.x.abs()) * 1e-6;
+        texel_rows(lo.x - margin, hi.x + margin).is_empty()
+    }
+
     /// The largest difference along the side from `a` to `b` (points with
     /// their heights), whether the scan went to the end (it stops once
     /// over `stop`), and where it was found. Scanned from the lesser end,
@@ -225,8 +249,7 @@ impl<'a> Deviation<'a> {
     /// way.
     fn side_error(&self, a: (Vec2, f32), b: (Vec2, f32), stop: f32) -> SideScan {
         let ((a, ha), (b, hb)) = lesser_first(a, b);
-        // u32 steps: their conversions to f32 are one instruction.
-        let steps = ((b - a).length() * 2.0).ceil().min(1e6) as u32;
+        let steps = side_steps(a, b);
         let inside = self.map.holds_inside(a, b);
         let mut scan = SideScan { worst: 0.0, complete: false, t: 0.0, delta: 0.0 };
         let mut first = 1;
@@ -285,7 +308,7 @@ impl<'a> Deviation<'a> {
     fn interior_error(&self, p: [Vec2; 3], h: [f32; 3], stop: f32) -> (f32, Option<Peak>) {
         let ymin = p[0].y.min(p[1].y).min(p[2].y);
         let ymax = p[0].y.max(p[1].y).max(p[2].y);
-        let rows = (ymin - 0.5).ceil() as i64..=(ymax - 0.5).floor() as i64;
+        let rows = texel_rows(ymin, ymax);
         // No row of texel centres crosses it: nothing to interpolate (and
         // no barycentric inverse, four divisions, to make).
         if rows.is_empty() {
@@ -429,6 +452,11 @@ impl ScanMemo {
         sides.chain(self.interior)
     }
 
+    /// Records that the last interior scan found nothing.
+    pub fn forget_interior(&mut self) {
+        self.interior = None;
+    }
+
     /// Forgets everything.
     pub fn clear(&mut self) {
         (self.side_count, self.height_count, self.interior) = (0, 0, None);
@@ -466,6 +494,18 @@ impl ScanMemo {
         }
         h
     }
+}
+
+/// How many steps a side scan takes from `a` to `b`: one per half texel
+/// (as u32: their conversions to f32 are one instruction). It samples at
+/// steps `1..steps`.
+fn side_steps(a: Vec2, b: Vec2) -> u32 {
+    ((b - a).length() * 2.0).ceil().min(1e6) as u32
+}
+
+/// The rows (or columns) of texel centres from `lo` to `hi`.
+fn texel_rows(lo: f32, hi: f32) -> std::ops::RangeInclusive<i64> {
+    (lo - 0.5).ceil() as i64..=(hi - 0.5).floor() as i64
 }
 
 /// The x extent of triangle `p` on the line `y`.
@@ -625,6 +665,31 @@ mod tests {
             checked[m.holds_inside(a, b) as usize] += 1;
         }
         assert!(checked[0] > 20 && checked[1] > 200, "{checked:?}");
+    }
+
+    #[test]
+    fn triangles_that_sample_nothing_scan_to_zero() {
+        // Tiny triangles everywhere on a noisy map, some right at texel
+        // centres: whenever the shortcut says there is nothing to sample,
+        // the scan finds nothing; and the shortcut is taken often.
+        let m = map(24, 20, |i, j| ((i * 7919 + j * 104_729) % 101) as f32 / 101.0);
+        let d = Deviation::new(&m, 0.7);
+        let f = |n: u32| (n.wrapping_mul(2_654_435_761) >> 8) as f32 / (1u32 << 24) as f32;
+        let mut taken = 0;
+        for k in 0..4000u32 {
+            let size = [0.05, 0.2, 0.35, 0.5, 0.9][k as usize % 5];
+            let mut a = Vec2::new(1.0 + 21.0 * f(k), 1.0 + 17.0 * f(k + 9000));
+            if k % 7 == 0 {
+                a = a.floor() + Vec2::splat(0.5);
+            }
+            let p = [a, a + Vec2::new(f(k + 1), f(k + 2)) * size, a + Vec2::new(-f(k + 3), f(k + 4)) * size];
+            if d.samples_nothing(p) {
+                taken += 1;
+                let h = p.map(|q| d.height(q));
+                assert_eq!(d.map_error(p, h, f32::INFINITY, None), 0.0, "{p:?}");
+            }
+        }
+        assert!(taken > 1000, "{taken}");
     }
 
     #[test]

@@ -402,6 +402,15 @@ impl ErrorTest<'_> {
         if passes(tight) {
             return tight;
         }
+        // Nothing for the scan to sample (the map term is 0): most nodes of
+        // jobs finer than their map, whose scans' set-up was a tenth of
+        // the Blender peer job's instructions for no sample.
+        if deviation.samples_nothing(uv) {
+            if let Some(memo) = memo {
+                memo.forget_interior();
+            }
+            return curvature.min(tight);
+        }
         (deviation.map_error(uv, h, limit - curvature, memo) + curvature).min(tight)
     }
 }
