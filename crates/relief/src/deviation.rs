@@ -253,7 +253,7 @@ impl<'a> Deviation<'a> {
         let inside = self.map.holds_inside(a, b);
         let mut scan = SideScan { worst: 0.0, complete: false, t: 0.0, delta: 0.0 };
         let mut first = 1;
-        if inside {
+        if inside && steps > SCALAR_STEPS {
             // Four samples at a time, each lane computed as the loop below
             // computes one: the same values, and the same answer (over the
             // stop, the lanes are taken in order). A last group short of
@@ -495,6 +495,12 @@ impl ScanMemo {
         h
     }
 }
+
+/// Side scans of up to this many steps (two samples) sample one point at a
+/// time: four lanes computed two or three samples for nothing, and short
+/// sides are most of the scans on jobs finer than their map (callgrind,
+/// Blender peer job: 10.09 -> 9.86 G; bench 200k unchanged).
+const SCALAR_STEPS: u32 = 3;
 
 /// How many steps a side scan takes from `a` to `b`: one per half texel
 /// (as u32: their conversions to f32 are one instruction). It samples at
