@@ -175,19 +175,38 @@ const CHUNK: usize = 1 << 16;
 /// Per normal slot, the normalised sum of `term(t)[k]` over the corners
 /// `k` of triangles `t` using it; terms are computed in parallel chunk by
 /// chunk and summed in triangle order, so the result does not depend on the
-/// thread count.
+/// thread count. A chunk is summed (serially) while the next one's terms
+/// are computed: one after the other, the sums left a core idle
+/// (criterion normals 42.9 -> 36.1 ms; peer job 0.097 -> 0.088 s).
 fn accumulate(triangles: &[[Corner; 3]], slots: usize, term: impl Fn(usize) -> [Vec3; 3] + Sync) -> Vec<Vec3> {
     let mut sums = vec![Vec3::ZERO; slots];
-    let mut terms = Vec::with_capacity(CHUNK.min(triangles.len()));
-    for start in (0..triangles.len()).step_by(CHUNK) {
-        let end = (start + CHUNK).min(triangles.len());
-        terms.clear();
-        (start..end).into_par_iter().map(&term).collect_into_vec(&mut terms);
-        for (tri, term) in triangles[start..end].iter().zip(&terms) {
-            for (c, t) in tri.iter().zip(term) {
-                sums[c.normal as usize] += *t;
-            }
-        }
+    let mut terms: [Vec<[Vec3; 3]>; 2] = Default::default();
+    // The chunk whose terms are in `terms[1]`, not summed yet.
+    let mut waiting: Option<usize> = None;
+    let starts = (0..triangles.len()).step_by(CHUNK).map(Some).chain([None]);
+    for start in starts {
+        let [next, ready] = &mut terms;
+        let sums_now = &mut sums;
+        rayon::join(
+            || {
+                if let Some(first) = waiting {
+                    for (tri, term) in triangles[first..].iter().zip(ready.iter()) {
+                        for (c, t) in tri.iter().zip(term) {
+                            sums_now[c.normal as usize] += *t;
+                        }
+                    }
+                }
+            },
+            || {
+                next.clear();
+                if let Some(start) = start {
+                    let end = (start + CHUNK).min(triangles.len());
+                    (start..end).into_par_iter().map(&term).collect_into_vec(next);
+                }
+            },
+        );
+        waiting = start;
+        terms.swap(0, 1);
     }
     sums.par_iter_mut().for_each(|n| *n = n.normalize_or(Vec3::Z));
     sums
