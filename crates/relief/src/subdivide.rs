@@ -69,10 +69,13 @@ pub fn subdivide(mesh: &Mesh, edges: &EdgeTable, trees: Vec<Tree>, settings: &Se
 }
 
 /// Leaves per round of parallel part building: each round's parts are
-/// appended to the output and their buffers refilled by the next, so the
-/// peak is the output plus one round (keeping every part to the end made it
-/// twice the output, with the trees on top).
-const ROUND_LEAVES: usize = 1 << 18;
+/// appended to the output while the next round's are filled, then their
+/// buffers are refilled, so the peak is the output plus two rounds
+/// (keeping every part to the end made it twice the output, with the trees
+/// on top). Two rounds of 2^17 hold what one of 2^18 did before the
+/// overlap (bench speed 2M: 134 bytes per output triangle with two rounds
+/// of 2^18, 112 with two of 2^17).
+const ROUND_LEAVES: usize = 1 << 17;
 
 /// Freed memory goes back to the system ([`crate::memory`]) each time
 /// this share of all leaves has been made: the trees freed in between stay
@@ -81,12 +84,13 @@ const ROUND_LEAVES: usize = 1 << 18;
 /// 10M: peak 104 bytes per output triangle with no returns, 76-78 after
 /// every round, 79-81 after every fourth; subdivide 1.7 s, 2.3-2.7 s and
 /// 2.0-2.6 s (noisy); at 50M every fourth round took subdivide to 16 s.
-/// Never more often than every [`TRIM_MIN_ROUNDS`] rounds: below ~8M
+/// Never more often than every [`TRIM_MIN_ROUNDS`] rounds (of 2^17 leaves;
+/// the figures were measured with rounds of 2^18, every fourth): below ~8M
 /// leaves the memory kept is small, and the returns cost most there
 /// (Blender peer job, 1.4M triangles: subdivide 0.18-0.21 s returning
 /// after every round, 0.16-0.18 s without).
 const TRIM_SHARE: usize = 8;
-const TRIM_MIN_ROUNDS: usize = 4;
+const TRIM_MIN_ROUNDS: usize = 8;
 
 /// [`subdivide`], reporting each finished base triangle to `progress`.
 pub fn subdivide_with(
