@@ -393,6 +393,17 @@ impl ErrorTest<'_> {
         if passes(bound) {
             return bound;
         }
+        // Nothing for the scan to sample (the map term is 0): most nodes of
+        // jobs finer than their map, whose scans' set-up was a tenth of
+        // the Blender peer job's instructions for no sample. The estimate
+        // is the curvature term; the corner bound below would pass the
+        // same nodes, at a value above it (and read three heights).
+        if deviation.samples_nothing(uv) {
+            if let Some(memo) = memo {
+                memo.forget_interior();
+            }
+            return curvature;
+        }
         let h = deviation.heights(uv, memo.as_deref_mut());
         // Every difference the scan can find is between a texel of the
         // range and an interpolation of the corner heights, so the range's
@@ -401,15 +412,6 @@ impl ErrorTest<'_> {
         let tight = (max - lo).max(hi - min).max(0.0) * deviation.strength() + curvature;
         if passes(tight) {
             return tight;
-        }
-        // Nothing for the scan to sample (the map term is 0): most nodes of
-        // jobs finer than their map, whose scans' set-up was a tenth of
-        // the Blender peer job's instructions for no sample.
-        if deviation.samples_nothing(uv) {
-            if let Some(memo) = memo {
-                memo.forget_interior();
-            }
-            return curvature.min(tight);
         }
         (deviation.map_error(uv, h, limit - curvature, memo) + curvature).min(tight)
     }
