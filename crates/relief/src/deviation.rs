@@ -465,6 +465,10 @@ impl ScanMemo {
     /// Copies what this memo knows of side `a`-`b` and its ends' heights
     /// into `to`.
     pub fn hand_on(&self, a: Vec2, b: Vec2, to: &mut ScanMemo) {
+        // Decisions with nothing to scan leave nothing.
+        if self.side_count == 0 && self.height_count == 0 {
+            return;
+        }
         if let Some(&scan) = self.find_side(a, b) {
             if to.find_side(a, b).is_none() {
                 to.put_side((a, 0.0), (b, 0.0), scan);
