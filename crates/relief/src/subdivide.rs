@@ -130,11 +130,11 @@ pub fn subdivide_with(
     let mut pools: [Vec<TrianglePart>; 2] = Default::default();
     let mut waiting: Option<(usize, usize)> = None;
     let mut start = 0;
-    let leaves_of: Vec<usize> = trees.iter().map(|t| t.leaves.len()).collect();
-    let all_leaves: usize = leaves_of.iter().sum();
+    let all_leaves: usize = trees.iter().map(|t| t.leaves.len()).sum();
     let (trim_leaves, mut untrimmed) = ((all_leaves / TRIM_SHARE).max(TRIM_MIN_ROUNDS * ROUND_LEAVES), 0);
     while start < trees.len() || waiting.is_some() {
         let end = round_end(&trees, start);
+        untrimmed += trees[start..end].iter().map(|t| t.leaves.len()).sum::<usize>();
         let [filling, filled] = &mut pools;
         filling.resize_with(filling.len().max(end - start), TrianglePart::default);
         let (round, parts) = (&mut trees[start..end], &mut filling[..end - start]);
@@ -152,9 +152,6 @@ pub fn subdivide_with(
                 )
             },
         );
-        if let Some((first, n)) = waiting {
-            untrimmed += (first..first + n).map(|t| leaves_of[t]).sum::<usize>();
-        }
         if untrimmed >= trim_leaves {
             crate::memory::release();
             untrimmed = 0;
