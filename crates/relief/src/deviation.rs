@@ -14,9 +14,9 @@
 //! the first texel over the threshold. A triangle with sides under half a
 //! texel and no texel centre near has nothing to scan. Within one split
 //! decision, side scans and corner heights are remembered ([`ScanMemo`]):
-//! the cut candidates' pieces share most of them. Scans also keep where they found
-//! their largest difference ([`Peak`]), for the cut trials to check cuts
-//! there before scanning them.
+//! the cut candidates' pieces share most of them. Scans also keep where
+//! they found their largest difference ([`Peak`]), for the cut trials to
+//! check cuts there before scanning them.
 
 use glam::{Vec2, Vec3, Vec4};
 

@@ -186,13 +186,12 @@ fn accumulate(triangles: &[[Corner; 3]], slots: usize, term: impl Fn(usize) -> [
     let starts = (0..triangles.len()).step_by(CHUNK).map(Some).chain([None]);
     for start in starts {
         let [next, ready] = &mut terms;
-        let sums_now = &mut sums;
         rayon::join(
             || {
                 if let Some(first) = waiting {
                     for (tri, term) in triangles[first..].iter().zip(ready.iter()) {
                         for (c, t) in tri.iter().zip(term) {
-                            sums_now[c.normal as usize] += *t;
+                            sums[c.normal as usize] += *t;
                         }
                     }
                 }

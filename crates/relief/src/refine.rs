@@ -394,10 +394,10 @@ impl ErrorTest<'_> {
             return bound;
         }
         // Nothing for the scan to sample (the map term is 0): most nodes of
-        // jobs finer than their map, whose scans' set-up was a tenth of
-        // the Blender peer job's instructions for no sample. The estimate
-        // is the curvature term; the corner bound below would pass the
-        // same nodes, at a value above it (and read three heights).
+        // jobs finer than their map, whose scan set-up and corner heights
+        // gained nothing (callgrind, Blender peer job: 10.37 -> 9.52 G).
+        // The estimate is the curvature term; the corner bound below would
+        // pass the same nodes, at a value above it.
         if deviation.samples_nothing(uv) {
             if let Some(memo) = memo {
                 memo.forget_interior();

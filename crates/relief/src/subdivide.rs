@@ -138,9 +138,8 @@ pub fn subdivide_with(
         let [filling, filled] = &mut pools;
         filling.resize_with(filling.len().max(end - start), TrianglePart::default);
         let (round, parts) = (&mut trees[start..end], &mut filling[..end - start]);
-        let out_now = &mut out;
         rayon::join(
-            || waiting.map(|(first, n)| out_now.append(first, &filled[..n])),
+            || waiting.map(|(first, n)| out.append(first, &filled[..n])),
             || {
                 round.par_iter_mut().zip(parts.par_iter_mut()).enumerate().for_each_init(
                     Local::default,
