@@ -17,11 +17,18 @@
 //! that fits and one that does not, bisecting whenever a step fails to
 //! halve the bracket; it stops within half a percent below `N`. Every
 //! evaluation is deterministic, so the result is too.
+//!
+//! Each run but the first replays the decisions of the last run that fit
+//! (made at a larger tolerance) where they still stand
+//! ([`refine::refine_replaying`]); only the rest are decided again. The
+//! runs after the first few differ from the one before by a few percent
+//! of tolerance, and most of their decisions stand (Blender peer job,
+//! `--budget 1500000`: refinement 1.69 -> 1.16 s, the same output bytes).
 
 use crate::edges::EdgeTable;
 use crate::error::{Error, Result};
 use crate::mesh::Mesh;
-use crate::refine::{self, Criterion, ErrorTest, Tree};
+use crate::refine::{self, ErrorTest, Record, Tree};
 use crate::repair::Repair;
 use crate::{subdivide, verify};
 
@@ -37,6 +44,8 @@ struct Run {
     /// Output triangles, or `None` when the leaves alone exceed the budget.
     count: Option<u64>,
     trees: Vec<Tree>,
+    /// Its decisions, for the runs at smaller tolerances to replay.
+    record: Option<Record>,
 }
 
 /// Refines `mesh` worst first to at most `target` output triangles; the
@@ -51,18 +60,23 @@ pub fn refine(
     repair: Repair,
 ) -> Result<(Vec<Tree>, f32)> {
     let floor = test.tolerance;
-    let mut run = |tolerance: f32| -> Result<Run> {
+    // Each run replays the decisions of the last fitting one (made at a
+    // larger tolerance) where they stand.
+    let mut run = |tolerance: f32, previous: Option<&Record>| -> Result<Run> {
         test.tolerance = tolerance;
-        let mut trees = match refine::refine(mesh, &Criterion::Error(test), target) {
-            Ok(trees) => trees,
-            Err(Error::TooManyTriangles { .. }) => return Ok(Run { tolerance, count: None, trees: Vec::new() }),
+        let (mut trees, record) = match refine::refine_replaying(mesh, test, target, previous) {
+            Ok(done) => done,
+            Err(Error::TooManyTriangles { .. }) => {
+                return Ok(Run { tolerance, count: None, trees: Vec::new(), record: None });
+            }
             Err(e) => return Err(e),
         };
         verify::verify(mesh, edges, &mut trees, test, repair);
-        Ok(Run { tolerance, count: Some(subdivide::count_triangles(edges, &trees)), trees })
+        let count = Some(subdivide::count_triangles(edges, &trees));
+        Ok(Run { tolerance, count, trees, record: Some(record) })
     };
     // Nothing splits at the worst root's deviation: the coarsest answer.
-    let mut hi = run(f32::MAX)?;
+    let mut hi = run(f32::MAX, None)?;
     if !hi.fits(target) {
         // Refinement stopped at the budget only when the base mesh alone
         // has more triangles, which is then the count.
@@ -74,7 +88,7 @@ pub fn refine(
     }
     let mut lo = None;
     if floor > 0.0 {
-        let r = run(floor)?;
+        let r = run(floor, hi.record.as_ref())?;
         if r.fits(target) {
             return Ok(finish(r));
         }
@@ -88,7 +102,12 @@ pub fn refine(
 /// Narrows the bracket between `hi` (fits) and `lo` (does not, or not yet
 /// found) until `hi` is close below the budget; returns the best fitting
 /// run.
-fn search(mut hi: Run, mut lo: Option<Run>, target: u64, run: &mut impl FnMut(f32) -> Result<Run>) -> Result<Run> {
+fn search(
+    mut hi: Run,
+    mut lo: Option<Run>,
+    target: u64,
+    run: &mut impl FnMut(f32, Option<&Record>) -> Result<Run>,
+) -> Result<Run> {
     let mut bisect = false;
     for _ in 0..MAX_RUNS {
         match hi.count {
@@ -100,7 +119,7 @@ fn search(mut hi: Run, mut lo: Option<Run>, target: u64, run: &mut impl FnMut(f3
             break;
         }
         let before = lo.as_ref().map(|l| (hi.tolerance / l.tolerance).ln());
-        let r = run(guess)?;
+        let r = run(guess, hi.record.as_ref())?;
         if r.fits(target) {
             hi = r;
         } else {

@@ -428,9 +428,15 @@ impl ScanMemo {
         self.sides[..self.side_count].iter().find(|s| s.0 == key).map(|s| &s.1)
     }
 
+    /// Remembers a scan of side `a`-`b`, in place of a shorter one made
+    /// before (a scan that stopped earlier): [`ScanMemo::peaks`] then gives
+    /// the fullest scan's, whichever decision made it first.
     fn put_side(&mut self, a: (Vec2, f32), b: (Vec2, f32), scan: SideScan) -> f32 {
-        if self.side_count < self.sides.len() {
-            self.sides[self.side_count] = (ScanMemo::side_key(a.0, b.0), scan);
+        let key = ScanMemo::side_key(a.0, b.0);
+        if let Some(known) = self.sides[..self.side_count].iter_mut().find(|s| s.0 == key) {
+            known.1 = scan;
+        } else if self.side_count < self.sides.len() {
+            self.sides[self.side_count] = (key, scan);
             self.side_count += 1;
         }
         scan.worst

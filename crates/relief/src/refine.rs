@@ -242,6 +242,13 @@ impl ErrorTest<'_> {
     /// otherwise it splits in four.
     /// `siblings` carries scans between the children of one node.
     pub fn decide(&self, t: usize, node: &Node, siblings: &mut Siblings) -> (Split, f32) {
+        let d = self.decide_recorded(t, node, siblings);
+        (d.split, d.estimate)
+    }
+
+    /// [`ErrorTest::decide`] with what a replay at a smaller tolerance
+    /// checks it by.
+    fn decide_recorded(&self, t: usize, node: &Node, siblings: &mut Siblings) -> Decided {
         siblings.start(node);
         // The corners the memo's keys are made of, placed once.
         let tiled = self.deviation.into_tile(node.uv);
@@ -250,27 +257,30 @@ impl ErrorTest<'_> {
         decision
     }
 
-    /// [`ErrorTest::decide`] with the decision's memo and the node's tiled
-    /// corners.
-    fn decide_with(&self, t: usize, node: &Node, tiled: [Vec2; 3], scans: &mut ScanMemo) -> (Split, f32) {
+    /// [`ErrorTest::decide_recorded`] with the decision's memo and the
+    /// node's tiled corners.
+    fn decide_with(&self, t: usize, node: &Node, tiled: [Vec2; 3], scans: &mut ScanMemo) -> Decided {
         let can_split = node.level < self.max_level;
         let limit = if can_split { CUT_RANGE * self.tolerance } else { f32::INFINITY };
         let e = self.estimate_until(t, node, limit, Some(&mut *scans));
+        let decided = |split, estimate, need| Decided { split, estimate, node: e, need };
         if !can_split || e <= self.tolerance {
-            return (Split::Keep, e);
+            return decided(Split::Keep, e, e);
         }
         if e > limit {
-            return (Split::Four, e);
+            return decided(Split::Four, e, e);
         }
         match self.first_cut(t, node, e, tiled, scans) {
-            Some((cut, worst)) => (Split::Cut(cut), worst),
-            None => (Split::Four, e),
+            Some((cut, worst, need)) => decided(Split::Cut(cut), worst, need),
+            None => decided(Split::Four, e, e),
         }
     }
 
     /// The first cut (single sides longest first, then pairs) whose pieces
-    /// are all within the tolerance, with the worst piece's estimate; `e`
-    /// is the node's, `tiled` its tiled corners.
+    /// are all within the tolerance, with the worst piece's estimate and
+    /// the least tolerance the cut passes at (its worst piece, fix and
+    /// peak: see [`Decided::need`]); `e` is the node's, `tiled` its tiled
+    /// corners.
     fn first_cut(
         &self,
         t: usize,
@@ -278,7 +288,7 @@ impl ErrorTest<'_> {
         e: f32,
         tiled: [Vec2; 3],
         scans: &mut ScanMemo,
-    ) -> Option<([bool; 3], f32)> {
+    ) -> Option<([bool; 3], f32, f32)> {
         let length = |s: usize| (node.uv[(s + 1) % 3] - node.uv[s]).length_squared();
         let mut sides = [0, 1, 2];
         sides.sort_by(|&a, &b| length(b).total_cmp(&length(a)));
@@ -317,17 +327,23 @@ impl ErrorTest<'_> {
             // the node, so now and then (a few in 10^5 cuts tried) theirs
             // would have missed the first test's difference and passed:
             // such a cut is rightly passed over.
+            // The largest of the node's estimate less the fix and the
+            // strays at the peaks: the cut is passed over when it is over
+            // the tolerance.
+            let mut gate = 0.0f32;
             if let Some(fixes) = fixes {
                 let fix = (0..3).filter(|&s| cut[s]).fold(0.0f32, |a, s| a.max(fixes[s].abs() * strength));
-                if e - fix > self.tolerance {
+                gate = e - fix;
+                if gate > self.tolerance {
                     continue;
                 }
                 let off = off_diagonal(cut, &mut second);
-                let strays = |p: &Peak| {
-                    p.side.is_none_or(|k| !cut[k])
-                        && (p.delta - cut_lift(cut, off, fixes, p.weights)).abs() * strength > self.tolerance
+                let stray = |p: &Peak| match p.side.is_none_or(|k| !cut[k]) {
+                    true => (p.delta - cut_lift(cut, off, fixes, p.weights)).abs() * strength,
+                    false => 0.0,
                 };
-                if peaks.iter().any(strays) {
+                gate = peaks.iter().fold(gate, |g, p| g.max(stray(p)));
+                if gate > self.tolerance {
                     continue;
                 }
             }
@@ -347,7 +363,7 @@ impl ErrorTest<'_> {
                 }
             }
             if worst <= self.tolerance {
-                return Some((cut, worst));
+                return Some((cut, worst, gate.max(worst)));
             }
         }
         None
@@ -665,6 +681,127 @@ pub fn refine_with(
         .collect()
 }
 
+/// One error-mode run's decisions, made at `tolerance`: per base triangle,
+/// each node's in the order they were made (depth first). A run at a
+/// tolerance no larger replays them ([`refine_replaying`]).
+pub struct Record {
+    tolerance: f32,
+    trees: Vec<Vec<Decided>>,
+    /// How many of the run's decisions came from the record it replayed.
+    pub replayed: usize,
+}
+
+/// The error mode's refinement at `test`'s tolerance, replaying the
+/// decisions of `previous` (made at a tolerance at least as large) that
+/// stand at this one, and recording its own for the next run: the budget's
+/// search runs the error mode at falling tolerances, each close to the
+/// last, and most decisions are the same.
+///
+/// Why they stand, at a tolerance `t2 <= t1`:
+/// - A node split in four at `t1` splits at `t2`. Its estimate was over
+///   `4 t1` (a scan stopped there is a lower bound), or within it with
+///   every cut failing on a piece, a fix or a peak over `t1`, so over `t2`.
+/// - A leaf kept whole with an estimate within `t2` is kept with it: the
+///   scan was complete, and is again.
+/// - A cut whose [`Decided::need`] is within `t2` is made again: the cuts
+///   tried before it failed over `t1`, and its own pieces, fix and peaks
+///   are the same complete scans. One whose node is over `4 t2` splits.
+///
+/// Every other recorded leaf is decided again. Depth first, the recorded
+/// nodes come in their recorded order, each new subtree right after its
+/// root, which is what the replay walks. The trees are a fresh run's, but
+/// where a scan's sample lies within a rounding of where it stops (a fresh
+/// run may then try cuts where the replay splits); no leaf is ever left
+/// over the tolerance.
+pub fn refine_replaying(
+    mesh: &Mesh,
+    test: &ErrorTest,
+    max_triangles: u64,
+    previous: Option<&Record>,
+) -> Result<(Vec<Tree>, Record)> {
+    let previous = previous.filter(|r| r.tolerance >= test.tolerance);
+    let budget = Budget::new(max_triangles);
+    let scale = Vec2::new(test.deviation.width() as f32, test.deviation.height_texels() as f32);
+    let (trees, decisions): (Vec<Tree>, Vec<(Vec<Decided>, usize)>) = mesh
+        .triangles
+        .par_iter()
+        .enumerate()
+        .map(|(t, tri)| {
+            let uv = tri.map(|k| mesh.uvs[k.uv as usize] * scale);
+            let mut replay = Replay::new(previous.map(|r| &r.trees[t][..]));
+            let (mut worst, mut siblings) = (0.0f32, Siblings::default());
+            let mut tree = build_tree_with(uv, &budget, |node| {
+                let d = replay.next(node, test).unwrap_or_else(|| test.decide_recorded(t, node, &mut siblings));
+                replay.made(node, d);
+                if d.split != Split::Four {
+                    worst = worst.max(d.estimate);
+                }
+                d.split
+            })?;
+            tree.max_error = worst;
+            Ok((tree, (replay.decisions, replay.replayed)))
+        })
+        .collect::<Result<Vec<_>>>()?
+        .into_iter()
+        .unzip();
+    let replayed = decisions.iter().map(|d| d.1).sum();
+    let trees_decided = decisions.into_iter().map(|d| d.0).collect();
+    Ok((trees, Record { tolerance: test.tolerance, trees: trees_decided, replayed }))
+}
+
+/// Walking one base triangle's recorded decisions alongside its new run.
+struct Replay<'a> {
+    recorded: &'a [Decided],
+    /// The next recorded node.
+    cursor: usize,
+    /// While inside a subtree the record does not hold: its root's level.
+    new_below: Option<u32>,
+    /// The recorded decision of the node being decided, if it has one.
+    current: Option<Decided>,
+    /// This run's decisions, and how many came from the record.
+    decisions: Vec<Decided>,
+    replayed: usize,
+}
+
+impl<'a> Replay<'a> {
+    fn new(recorded: Option<&'a [Decided]>) -> Self {
+        let recorded = recorded.unwrap_or_default();
+        Replay { recorded, cursor: 0, new_below: None, current: None, decisions: Vec::new(), replayed: 0 }
+    }
+
+    /// The decision for `node` at `test`'s tolerance, if its recorded one
+    /// tells it; `None` to decide it.
+    fn next(&mut self, node: &Node, test: &ErrorTest) -> Option<Decided> {
+        self.current = None;
+        if self.new_below.is_some_and(|level| node.level > level) {
+            return None;
+        }
+        self.new_below = None;
+        let r = *self.recorded.get(self.cursor)?;
+        (self.cursor, self.current) = (self.cursor + 1, Some(r));
+        let tolerance = test.tolerance;
+        let stands = match r.split {
+            Split::Four => Some(r),
+            Split::Keep => (r.estimate <= tolerance || node.level >= test.max_level).then_some(r),
+            Split::Cut(_) if r.node > CUT_RANGE * tolerance => {
+                Some(Decided { split: Split::Four, estimate: r.node, ..r })
+            }
+            Split::Cut(_) => (r.need <= tolerance).then_some(r),
+        };
+        self.replayed += stands.is_some() as usize;
+        stands
+    }
+
+    /// Records the decision made for `node`: a recorded leaf that now
+    /// splits starts a subtree the record does not hold.
+    fn made(&mut self, node: &Node, d: Decided) {
+        if d.split == Split::Four && self.current.is_some_and(|r| r.split != Split::Four) {
+            self.new_below = Some(node.level);
+        }
+        self.decisions.push(d);
+    }
+}
+
 /// Builds one base triangle's quadtree, depth first, splitting the nodes
 /// `split` says to.
 pub fn build_tree(uv: [Vec2; 3], budget: &Budget, mut split: impl FnMut(&Node) -> bool) -> Result<Tree> {
@@ -682,6 +819,22 @@ pub enum Split {
     Cut([bool; 3]),
     /// Four children.
     Four,
+}
+
+/// A decision of the error mode, with what a replay at a smaller
+/// tolerance checks it by ([`refine_replaying`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Decided {
+    split: Split,
+    /// What it leaves: the node's estimate, or a cut's worst piece's.
+    estimate: f32,
+    /// The node's estimate.
+    node: f32,
+    /// A cut's: the least tolerance it passes at, the largest of its worst
+    /// piece, the node's estimate less its fix and its strays at the
+    /// node's peaks (each a scan's complete value). Nothing else of the
+    /// cut depends on the tolerance.
+    need: f32,
 }
 
 /// [`build_tree`] with bisected leaves.
@@ -890,6 +1043,40 @@ mod tests {
         }
         siblings.start(&children[3]);
         assert!(siblings.scans.side_count() > 0);
+    }
+
+    #[test]
+    fn replayed_runs_are_fresh_runs() {
+        // At falling tolerances, each run replaying the last one's record
+        // makes the fresh run's tree, and most decisions come from the
+        // record.
+        let w = 64usize;
+        let texels = (0..w * w).map(|k| ((k * 7919 + k / w * 104_729) % 97) as f32 / 97.0 * 0.3).collect();
+        let map = HeightMap::new(w, w, texels, Wrap::Repeat).unwrap();
+        let mut test = error_test(&map, 0.0);
+        let uv = [Vec2::new(3.0, 2.0), Vec2::new(60.0, 9.0), Vec2::new(20.0, 61.0)];
+        let mesh = Mesh {
+            positions: test.corners[0].to_vec(),
+            uvs: uv.iter().map(|&p| p / w as f32).collect(),
+            triangles: vec![std::array::from_fn(|k| crate::mesh::Corner::new(k as u32, k as u32, crate::mesh::NONE))],
+            ..Mesh::default()
+        };
+        let (mut record, mut sizes, mut replayed) = (None, Vec::new(), 0);
+        // Steps of 0.2% to 40%: most decisions stand, or few.
+        let mut tolerance = 0.1;
+        let steps = [0.6, 0.998, 0.97, 0.9, 0.99, 0.995].into_iter().cycle().take(30);
+        for step in steps {
+            tolerance *= step;
+            test.tolerance = tolerance;
+            let (trees, next) = refine_replaying(&mesh, &test, 1 << 20, record.as_ref()).unwrap();
+            assert_eq!(trees, refine(&mesh, &Criterion::Error(&test), 1 << 20).unwrap(), "{tolerance}");
+            sizes.push(trees[0].leaves.len());
+            replayed += next.replayed;
+            record = Some(next);
+        }
+        let decisions: usize = record.iter().map(|r| r.trees[0].len()).sum();
+        assert!(sizes.windows(2).all(|s| s[0] <= s[1]) && sizes[0] > 50 && sizes[29] > 4 * sizes[0], "{sizes:?}");
+        assert!(replayed > decisions, "{replayed} of the last run's {decisions}");
     }
 
     #[test]
