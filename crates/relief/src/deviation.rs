@@ -205,7 +205,7 @@ impl<'a> Deviation<'a> {
         for k in 0..3 {
             let (a, b) = ((p[k], h[k]), (p[(k + 1) % 3], h[(k + 1) % 3]));
             edges = edges.max(match memo.as_deref_mut() {
-                Some(memo) => memo.side(a, b, stop).unwrap_or_else(|| memo.put_side(a, b, self.side_error(a, b, stop))),
+                Some(memo) => memo.side_or(a.0, b.0, stop, || self.side_error(a, b, stop)),
                 None => self.side_error(a, b, stop).worst,
             });
             if edges > stop {
@@ -416,11 +416,27 @@ impl ScanMemo {
         [a.x.to_bits(), a.y.to_bits(), b.x.to_bits(), b.y.to_bits()]
     }
 
-    /// A known scan of side `a`-`b` that answers a scan stopping at `stop`:
-    /// a complete one, or one that stopped over `stop` already.
-    fn side(&self, a: (Vec2, f32), b: (Vec2, f32), stop: f32) -> Option<f32> {
-        let found = self.find_side(a.0, b.0)?;
-        (found.complete || found.worst > stop).then_some(found.worst)
+    /// The largest difference along side `a`-`b` found by a scan stopping
+    /// at `stop`: a known scan's if it answers that (a complete one, or one
+    /// that stopped over `stop` already), else a new scan by `scan`, which
+    /// is remembered, in place of a shorter one made before (stopped
+    /// earlier): [`ScanMemo::peaks`] then gives the fullest scan's,
+    /// whichever decision made it first.
+    fn side_or(&mut self, a: Vec2, b: Vec2, stop: f32, scan: impl FnOnce() -> SideScan) -> f32 {
+        let key = ScanMemo::side_key(a, b);
+        let known = self.sides[..self.side_count].iter().position(|s| s.0 == key);
+        if let Some(i) = known {
+            let found = self.sides[i].1;
+            if found.complete || found.worst > stop {
+                return found.worst;
+            }
+        }
+        let scan = scan();
+        match known {
+            Some(i) => self.sides[i].1 = scan,
+            None => self.put_side(key, scan),
+        }
+        scan.worst
     }
 
     fn find_side(&self, a: Vec2, b: Vec2) -> Option<&SideScan> {
@@ -428,18 +444,11 @@ impl ScanMemo {
         self.sides[..self.side_count].iter().find(|s| s.0 == key).map(|s| &s.1)
     }
 
-    /// Remembers a scan of side `a`-`b`, in place of a shorter one made
-    /// before (a scan that stopped earlier): [`ScanMemo::peaks`] then gives
-    /// the fullest scan's, whichever decision made it first.
-    fn put_side(&mut self, a: (Vec2, f32), b: (Vec2, f32), scan: SideScan) -> f32 {
-        let key = ScanMemo::side_key(a.0, b.0);
-        if let Some(known) = self.sides[..self.side_count].iter_mut().find(|s| s.0 == key) {
-            known.1 = scan;
-        } else if self.side_count < self.sides.len() {
+    fn put_side(&mut self, key: [u32; 4], scan: SideScan) {
+        if self.side_count < self.sides.len() {
             self.sides[self.side_count] = (key, scan);
             self.side_count += 1;
         }
-        scan.worst
     }
 
     /// The points where the scans of triangle `p` (tiled corners) found
@@ -477,7 +486,7 @@ impl ScanMemo {
         }
         if let Some(&scan) = self.find_side(a, b) {
             if to.find_side(a, b).is_none() {
-                to.put_side((a, 0.0), (b, 0.0), scan);
+                to.put_side(ScanMemo::side_key(a, b), scan);
             }
         }
         for p in [a, b] {
