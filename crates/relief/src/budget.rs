@@ -30,7 +30,7 @@ use crate::error::{Error, Result};
 use crate::mesh::Mesh;
 use crate::refine::{self, ErrorTest, Record, Tree};
 use crate::repair::Repair;
-use crate::{subdivide, verify};
+use crate::verify;
 
 /// Close enough below the budget: the search stops at this share of it.
 const CLOSE: f64 = 0.995;
@@ -71,8 +71,7 @@ pub fn refine(
             }
             Err(e) => return Err(e),
         };
-        verify::verify(mesh, edges, &mut trees, test, repair);
-        let count = Some(subdivide::count_triangles(edges, &trees));
+        let count = Some(verify::verify(mesh, edges, &mut trees, test, repair));
         Ok(Run { tolerance, count, trees, record: Some(record) })
     };
     // Nothing splits at the worst root's deviation: the coarsest answer.

@@ -334,20 +334,30 @@ pub fn count_triangles(edges: &EdgeTable, trees: &[Tree]) -> u64 {
         .enumerate()
         .map(|(t, tree)| {
             let keys = vertex_keys(edges, &points, t, tree);
-            let mut chain = Vec::new();
-            let mut total = 0u64;
-            for leaf in &tree.leaves {
-                let mut v = 0;
-                for k in 0..3 {
-                    chain.clear();
-                    side_chain(leaf[k], leaf[(k + 1) % 3], &|m| keys.contains(&m), &mut chain);
-                    v += chain.len() - 1;
-                }
-                total += v as u64 - 2;
-            }
-            total
+            count_through(tree, |m| keys.contains(&m))
         })
         .sum()
+}
+
+/// [`count_triangles`] of one tree whose vertices `keys` holds.
+pub(crate) fn count_leaves(tree: &Tree, keys: &VertexKeys) -> u64 {
+    count_through(tree, |m| keys.contains(m))
+}
+
+/// The triangles of `tree`'s leaves, `has` telling its vertices.
+fn count_through(tree: &Tree, has: impl Fn(Key) -> bool) -> u64 {
+    let mut chain = Vec::new();
+    let mut total = 0u64;
+    for leaf in &tree.leaves {
+        let mut v = 0;
+        for k in 0..3 {
+            chain.clear();
+            side_chain(leaf[k], leaf[(k + 1) % 3], &has, &mut chain);
+            v += chain.len() - 1;
+        }
+        total += v as u64 - 2;
+    }
+    total
 }
 
 /// The vertices on one base edge: a position each, and `uv_classes` UVs and
