@@ -15,7 +15,7 @@
 //! The search works in `log tau`: the triangle count falls about as a
 //! power of the tolerance, so it interpolates in log-log between a tolerance
 //! that fits and one that does not, bisecting whenever a step fails to
-//! halve the bracket; it stops within half a percent below `N`. Every
+//! halve the bracket; it stops within one percent below `N`. Every
 //! evaluation is deterministic, so the result is too.
 //!
 //! Each run but the first replays the decisions of the last run that fit
@@ -33,7 +33,9 @@ use crate::repair::Repair;
 use crate::verify;
 
 /// Close enough below the budget: the search stops at this share of it.
-const CLOSE: f64 = 0.995;
+/// Each run closer costs one more error-mode run (a quarter of the budget
+/// mode's time on the Blender peer job) for under a percent of triangles.
+const CLOSE: f64 = 0.99;
 
 /// At most this many refinements are tried (each a full error-mode run).
 const MAX_RUNS: usize = 40;
@@ -108,18 +110,22 @@ fn search(
     run: &mut impl FnMut(f32, Option<&Record>) -> Result<Run>,
 ) -> Result<Run> {
     let mut bisect = false;
+    // The fitting run before `hi`, for the count's growth between them.
+    let mut before_hi: Option<(f32, u64)> = None;
     for _ in 0..MAX_RUNS {
         match hi.count {
             Some(count) if (count as f64) < CLOSE * target as f64 => {}
             _ => break,
         }
-        let guess = next_tolerance(&hi, lo.as_ref(), target, bisect);
+        let growth = before_hi.and_then(|b| growth(b, (hi.tolerance, hi.count?), target));
+        let guess = next_tolerance(&hi, lo.as_ref(), target, bisect, growth);
         if !(guess < hi.tolerance && lo.as_ref().is_none_or(|l| guess > l.tolerance)) {
             break;
         }
         let before = lo.as_ref().map(|l| (hi.tolerance / l.tolerance).ln());
         let r = run(guess, hi.record.as_ref())?;
         if r.fits(target) {
+            before_hi = hi.count.map(|c| (hi.tolerance, c));
             hi = r;
         } else {
             lo = Some(r);
@@ -148,18 +154,35 @@ fn worst_left(trees: &[Tree]) -> f32 {
     trees.iter().map(|t| t.max_error).fold(0.0f32, f32::max)
 }
 
+/// How the count grows as the tolerance falls, as the exponent `k` of
+/// `count ~ tolerance^-k` between two fitting runs `(tolerance, count)`:
+/// `None` unless both are within a factor 4 of `target` (coarser runs are
+/// in another regime) and `k` is plausible.
+fn growth(a: (f32, u64), b: (f32, u64), target: u64) -> Option<f64> {
+    let near = |c: u64| c as f64 * 4.0 >= target as f64;
+    if !(near(a.1) && near(b.1)) || a.0 == b.0 {
+        return None;
+    }
+    let k = (b.1 as f64 / a.1 as f64).ln() / (a.0 as f64 / b.0 as f64).ln();
+    (0.25..=4.0).contains(&k).then_some(k)
+}
+
 /// The next tolerance to try, below the fitting `hi` and above the
 /// failing `lo` (if known): log-log interpolation towards `target`, or the
 /// geometric midpoint when bisecting or when `lo`'s count is unknown; with
-/// no `lo` yet, extrapolation as if the count grew like `1 / tolerance`.
-fn next_tolerance(hi: &Run, lo: Option<&Run>, target: u64, bisect: bool) -> f32 {
+/// no `lo` yet, extrapolation by the `growth` measured between the last two
+/// fitting runs, or as if the count grew like `1 / tolerance` (measured on
+/// the Blender peer job, `--budget 1500000`, the growth was 0.89, and
+/// using it saved one of four runs).
+fn next_tolerance(hi: &Run, lo: Option<&Run>, target: u64, bisect: bool, growth: Option<f64>) -> f32 {
     let (t_hi, c_hi) = (hi.tolerance as f64, hi.count.unwrap_or(1).max(1) as f64);
     // Aim just below the budget, so interpolation lands inside it.
     let goal = 0.999 * target as f64;
     let Some(lo) = lo else {
         // At most a factor 1024 per step: an overshoot costs little, as a
         // run stops once its leaves alone exceed the budget.
-        return (t_hi * (c_hi / goal).max(1.0 / 1024.0)) as f32;
+        let k = growth.unwrap_or(1.0);
+        return (t_hi * (c_hi / goal).powf(1.0 / k).max(1.0 / 1024.0)) as f32;
     };
     let t_lo = lo.tolerance as f64;
     let mid = (t_hi * t_lo).sqrt();
