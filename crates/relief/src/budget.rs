@@ -73,7 +73,7 @@ pub fn refine(
             }
             Err(e) => return Err(e),
         };
-        let count = Some(verify::verify(mesh, edges, &mut trees, test, repair));
+        let count = Some(verify::verify_counting(mesh, edges, &mut trees, test, repair));
         Ok(Run { tolerance, count, trees, record: Some(record) })
     };
     // Nothing splits at the worst root's deviation: the coarsest answer.

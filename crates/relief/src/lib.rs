@@ -329,7 +329,8 @@ pub fn displace_field(
     clock.lap("refine");
     // The budget's search runs the repair check with every refinement.
     if let (Some(test), None) = (&test, options.budget) {
-        verify::verify_with(&base, &edges, &mut trees, test, options.repair, progress);
+        // The keys the check kept (for counting) are not needed here.
+        drop(verify::verify_with(&base, &edges, &mut trees, test, options.repair, progress));
         clock.lap("repair check");
     } else if options.repair == Repair::Balanced && test.is_none() {
         progress.stage("balance", 0);

@@ -252,14 +252,21 @@ impl ErrorTest<'_> {
         siblings.start(node);
         // The corners the memo's keys are made of, placed once.
         let tiled = self.deviation.into_tile(node.uv);
-        let decision = self.decide_with(t, node, tiled, &mut siblings.scans);
+        let decision = self.decide_with(t, node, tiled, &mut siblings.scans, &mut siblings.pieces);
         siblings.hand_on(node, tiled);
         decision
     }
 
     /// [`ErrorTest::decide_recorded`] with the decision's memo and the
     /// node's tiled corners.
-    fn decide_with(&self, t: usize, node: &Node, tiled: [Vec2; 3], scans: &mut ScanMemo) -> Decided {
+    fn decide_with(
+        &self,
+        t: usize,
+        node: &Node,
+        tiled: [Vec2; 3],
+        scans: &mut ScanMemo,
+        pieces: &mut Vec<Node>,
+    ) -> Decided {
         let can_split = node.level < self.max_level;
         let limit = if can_split { CUT_RANGE * self.tolerance } else { f32::INFINITY };
         let e = self.estimate_until(t, node, limit, Some(&mut *scans));
@@ -270,7 +277,7 @@ impl ErrorTest<'_> {
         if e > limit {
             return decided(Split::Four, e, e);
         }
-        match self.first_cut(t, node, e, tiled, scans) {
+        match self.first_cut(t, node, e, tiled, scans, pieces) {
             Some((cut, worst, need)) => decided(Split::Cut(cut), worst, need),
             None => decided(Split::Four, e, e),
         }
@@ -280,7 +287,7 @@ impl ErrorTest<'_> {
     /// are all within the tolerance, with the worst piece's estimate and
     /// the least tolerance the cut passes at (its worst piece, fix and
     /// peak: see [`Decided::need`]); `e` is the node's, `tiled` its tiled
-    /// corners.
+    /// corners; `pieces` is scratch.
     fn first_cut(
         &self,
         t: usize,
@@ -288,13 +295,13 @@ impl ErrorTest<'_> {
         e: f32,
         tiled: [Vec2; 3],
         scans: &mut ScanMemo,
+        pieces: &mut Vec<Node>,
     ) -> Option<([bool; 3], f32, f32)> {
         let length = |s: usize| (node.uv[(s + 1) % 3] - node.uv[s]).length_squared();
         let mut sides = [0, 1, 2];
         sides.sort_by(|&a, &b| length(b).total_cmp(&length(a)));
         let singles = sides.map(|s| std::array::from_fn(|k| k == s));
         let pairs = sides.map(|s| std::array::from_fn(|k| k != s));
-        let mut pieces = Vec::with_capacity(3);
         // Candidates share pieces (12 distinct among their 15): each is
         // estimated once, and a candidate holding a piece already known to
         // fail is passed over without a scan.
@@ -348,12 +355,12 @@ impl ErrorTest<'_> {
                 }
             }
             pieces.clear();
-            node.cut_with(cut, &points, &mut second, &mut pieces);
+            node.cut_with(cut, &points, &mut second, pieces);
             if pieces.iter().any(|p| memo.get(p).is_some_and(|e| e > self.tolerance)) {
                 continue;
             }
             let mut worst = 0.0f32;
-            for piece in &pieces {
+            for piece in pieces.iter() {
                 let e = memo.get(piece).unwrap_or_else(|| {
                     memo.put(piece, self.estimate_until(t, piece, self.tolerance, Some(&mut *scans)))
                 });
@@ -482,6 +489,8 @@ fn cut_lift(cut: [bool; 3], off: Option<usize>, fixes: [f32; 3], w: [f32; 3]) ->
 pub struct Siblings {
     scans: ScanMemo,
     levels: Vec<ScanMemo>,
+    /// The cut trials' pieces (scratch kept from decision to decision).
+    pieces: Vec<Node>,
 }
 
 impl Siblings {

@@ -30,15 +30,21 @@ use crate::refine::{ErrorTest, Node, Tree, UNTESTED};
 use crate::repair::Repair;
 use crate::subdivide::{self, Chains};
 
-/// Refines `trees` until the repaired triangles meet `test`'s tolerance;
-/// returns how many triangles the repair will make of them (what
-/// [`subdivide::count_triangles`] counts, from the vertex keys the check
-/// keeps).
-pub fn verify(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTest, repair: Repair) -> u64 {
-    verify_with(mesh, edges, trees, test, repair, &crate::progress::Silent)
+/// Refines `trees` until the repaired triangles meet `test`'s tolerance.
+pub fn verify(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTest, repair: Repair) {
+    verify_with(mesh, edges, trees, test, repair, &crate::progress::Silent);
 }
 
-/// [`verify`], reporting each pass's checked base triangles to `progress`.
+/// [`verify`], returning how many triangles the repair will make of the
+/// trees: what [`subdivide::count_triangles`] counts, from the vertex keys
+/// the check keeps rather than keys built anew.
+pub fn verify_counting(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTest, repair: Repair) -> u64 {
+    let keys = verify_with(mesh, edges, trees, test, repair, &crate::progress::Silent);
+    trees.par_iter().zip(&keys).map(|(tree, keys)| subdivide::count_leaves(tree, keys)).sum()
+}
+
+/// [`verify`], reporting each pass's checked base triangles to `progress`;
+/// returns every tree's vertex keys.
 pub fn verify_with(
     mesh: &Mesh,
     edges: &EdgeTable,
@@ -46,7 +52,7 @@ pub fn verify_with(
     test: &ErrorTest,
     repair: Repair,
     progress: &dyn crate::progress::Progress,
-) -> u64 {
+) -> Vec<VertexKeys> {
     let scale = Vec2::new(test.deviation.width() as f32, test.deviation.height_texels() as f32);
     // Leaves are known to be within the tolerance when drawn as they were
     // tested (`Tree::tested`): refinement tested every one of its leaves,
@@ -88,7 +94,7 @@ pub fn verify_with(
             })
             .collect();
         if !changed.contains(&true) {
-            return trees.par_iter().zip(&keys).map(|(tree, keys)| subdivide::count_leaves(tree, keys)).sum();
+            return keys;
         }
         dirty = changed;
         points = subdivide::add_new_points(edges, trees, points, &mut keys, &mut dirty);
