@@ -336,7 +336,10 @@ impl ErrorTest<'_> {
             // such a cut is rightly passed over.
             // The largest of the node's estimate less the fix and the
             // strays at the peaks: the cut is passed over when it is over
-            // the tolerance.
+            // the tolerance (found in full: one pass over the peaks cost
+            // fewer instructions on the Blender peer job than stopping at
+            // the first stray over the tolerance and going on for cuts
+            // that pass).
             let mut gate = 0.0f32;
             if let Some(fixes) = fixes {
                 let fix = (0..3).filter(|&s| cut[s]).fold(0.0f32, |a, s| a.max(fixes[s].abs() * strength));
