@@ -23,7 +23,9 @@
 //! ([`refine::refine_replaying`]); only the rest are decided again. The
 //! runs after the first few differ from the one before by a few percent
 //! of tolerance, and most of their decisions stand (Blender peer job,
-//! `--budget 1500000`: refinement 1.69 -> 1.16 s, the same output bytes).
+//! `--budget 1500000`: the last two runs replayed 44% and 91%; refinement
+//! 1.69 -> 1.16 s with the same output bytes, before the growth
+//! extrapolation and the 1% stop saved one run of four).
 
 use crate::edges::EdgeTable;
 use crate::error::{Error, Result};
