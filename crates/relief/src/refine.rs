@@ -674,19 +674,7 @@ pub fn refine_with(
                     })
                 }
                 Criterion::Uniform { max_level, .. } => build_tree(uv, &budget, |node| node.level < *max_level),
-                Criterion::Error(test) => {
-                    let mut worst = 0.0f32;
-                    let mut siblings = Siblings::default();
-                    let mut tree = build_tree_with(uv, &budget, |node| {
-                        let (split, e) = test.decide(t, node, &mut siblings);
-                        if split != Split::Four {
-                            worst = worst.max(e);
-                        }
-                        split
-                    })?;
-                    tree.max_error = worst;
-                    Ok(tree)
-                }
+                Criterion::Error(test) => error_tree(test, t, uv, &budget, &mut Replay::new(None, false)),
             }
         })
         .inspect(|_| progress.advance(1))
@@ -740,17 +728,8 @@ pub fn refine_replaying(
         .enumerate()
         .map(|(t, tri)| {
             let uv = tri.map(|k| mesh.uvs[k.uv as usize] * scale);
-            let mut replay = Replay::new(previous.map(|r| &r.trees[t][..]));
-            let (mut worst, mut siblings) = (0.0f32, Siblings::default());
-            let mut tree = build_tree_with(uv, &budget, |node| {
-                let d = replay.next(node, test).unwrap_or_else(|| test.decide_recorded(t, node, &mut siblings));
-                replay.made(node, d);
-                if d.split != Split::Four {
-                    worst = worst.max(d.estimate);
-                }
-                d.split
-            })?;
-            tree.max_error = worst;
+            let mut replay = Replay::new(previous.map(|r| &r.trees[t][..]), true);
+            let tree = error_tree(test, t, uv, &budget, &mut replay)?;
             Ok((tree, (replay.decisions, replay.replayed)))
         })
         .collect::<Result<Vec<_>>>()?
@@ -759,6 +738,22 @@ pub fn refine_replaying(
     let replayed = decisions.iter().map(|d| d.1).sum();
     let trees_decided = decisions.into_iter().map(|d| d.0).collect();
     Ok((trees, Record { tolerance: test.tolerance, trees: trees_decided, replayed }))
+}
+
+/// Base triangle `t`'s tree in the error mode (texel-space corners `uv`),
+/// its decisions walked alongside `replay`'s record.
+fn error_tree(test: &ErrorTest, t: usize, uv: [Vec2; 3], budget: &Budget, replay: &mut Replay) -> Result<Tree> {
+    let (mut worst, mut siblings) = (0.0f32, Siblings::default());
+    let mut tree = build_tree_with(uv, budget, |node| {
+        let d = replay.next(node, test).unwrap_or_else(|| test.decide_recorded(t, node, &mut siblings));
+        replay.made(node, d);
+        if d.split != Split::Four {
+            worst = worst.max(d.estimate);
+        }
+        d.split
+    })?;
+    tree.max_error = worst;
+    Ok(tree)
 }
 
 /// Walking one base triangle's recorded decisions alongside its new run.
@@ -770,15 +765,17 @@ struct Replay<'a> {
     new_below: Option<u32>,
     /// The recorded decision of the node being decided, if it has one.
     current: Option<Decided>,
-    /// This run's decisions, and how many came from the record.
+    /// This run's decisions (if `record`), and how many came from the
+    /// record.
+    record: bool,
     decisions: Vec<Decided>,
     replayed: usize,
 }
 
 impl<'a> Replay<'a> {
-    fn new(recorded: Option<&'a [Decided]>) -> Self {
+    fn new(recorded: Option<&'a [Decided]>, record: bool) -> Self {
         let recorded = recorded.unwrap_or_default();
-        Replay { recorded, cursor: 0, new_below: None, current: None, decisions: Vec::new(), replayed: 0 }
+        Replay { recorded, cursor: 0, new_below: None, current: None, record, decisions: Vec::new(), replayed: 0 }
     }
 
     /// The decision for `node` at `test`'s tolerance, if its recorded one
@@ -810,7 +807,9 @@ impl<'a> Replay<'a> {
         if d.split == Split::Four && self.current.is_some_and(|r| r.split != Split::Four) {
             self.new_below = Some(node.level);
         }
-        self.decisions.push(d);
+        if self.record {
+            self.decisions.push(d);
+        }
     }
 }
 
