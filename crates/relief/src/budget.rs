@@ -178,8 +178,11 @@ fn growth(a: (f32, u64), b: (f32, u64), target: u64) -> Option<f64> {
 /// using it saved one of four runs).
 fn next_tolerance(hi: &Run, lo: Option<&Run>, target: u64, bisect: bool, growth: Option<f64>) -> f32 {
     let (t_hi, c_hi) = (hi.tolerance as f64, hi.count.unwrap_or(1).max(1) as f64);
-    // Aim just below the budget, so interpolation lands inside it.
-    let goal = 0.999 * target as f64;
+    // Aim at the middle of the window the search stops in, so that an
+    // interpolation a little off still lands inside it (on the peer job
+    // and the gravel map, ten budgets from 10k to 1.5M took 54 runs, 58
+    // aiming at 99.9%).
+    let goal = (1.0 + CLOSE) / 2.0 * target as f64;
     let Some(lo) = lo else {
         // At most a factor 1024 per step: an overshoot costs little, as a
         // run stops once its leaves alone exceed the budget.
