@@ -334,18 +334,13 @@ pub fn count_triangles(edges: &EdgeTable, trees: &[Tree]) -> u64 {
         .enumerate()
         .map(|(t, tree)| {
             let keys = vertex_keys(edges, &points, t, tree);
-            count_through(tree, |m| keys.contains(&m))
+            count_leaves(tree, |m| keys.contains(&m))
         })
         .sum()
 }
 
-/// [`count_triangles`] of one tree whose vertices `keys` holds.
-pub(crate) fn count_leaves(tree: &Tree, keys: &VertexKeys) -> u64 {
-    count_through(tree, |m| keys.contains(m))
-}
-
-/// The triangles of `tree`'s leaves, `has` telling its vertices.
-fn count_through(tree: &Tree, has: impl Fn(Key) -> bool) -> u64 {
+/// [`count_triangles`] of one tree, `has` telling its vertices.
+pub(crate) fn count_leaves(tree: &Tree, has: impl Fn(Key) -> bool) -> u64 {
     let mut chain = Vec::new();
     let mut total = 0u64;
     for leaf in &tree.leaves {

@@ -40,7 +40,7 @@ pub fn verify(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTe
 /// the check keeps rather than keys built anew.
 pub fn verify_counting(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTest, repair: Repair) -> u64 {
     let keys = verify_with(mesh, edges, trees, test, repair, &crate::progress::Silent);
-    trees.par_iter().zip(&keys).map(|(tree, keys)| subdivide::count_leaves(tree, keys)).sum()
+    trees.par_iter().zip(&keys).map(|(tree, keys)| subdivide::count_leaves(tree, |m| keys.contains(m))).sum()
 }
 
 /// [`verify`], reporting each pass's checked base triangles to `progress`;
