@@ -28,7 +28,7 @@ use glam::{Mat3, Mat4, Vec2, Vec3};
 use gltf_json as json;
 use json::validation::{Checked::Valid, USize64};
 
-use super::{split_vertices, weld, Document};
+use super::{weld, write_records, Document, Split};
 use crate::error::{Error, Result};
 use crate::mesh::{Corner, Mesh, NONE};
 
@@ -401,7 +401,7 @@ pub fn glb_bytes(document: &Document) -> std::io::Result<Vec<u8>> {
 /// chunk. Written here rather than by `gltf::binary::Glb`, which needs the
 /// whole binary chunk in memory: streamed, the buffer never exists (at 10M
 /// triangles it was 28 bytes per triangle on top of the mesh).
-fn write_glb(w: &mut impl std::io::Write, json: &[u8], buffer: &Buffer) -> std::io::Result<()> {
+fn write_glb(w: &mut (impl std::io::Write + Send), json: &[u8], buffer: &Buffer) -> std::io::Result<()> {
     let json_length = pad4(json.len());
     let length = 12 + 8 + json_length + 8 + buffer.length;
     let length = u32::try_from(length).map_err(|_| std::io::Error::other("the output exceeds GLB's 4 GiB limit"))?;
@@ -423,21 +423,21 @@ fn pad4(n: usize) -> usize {
 
 /// Builds the output's JSON and lays out its one buffer.
 fn build<'a>(mesh: &'a Mesh, document: &'a Document, bin_uri: Option<String>) -> (json::Root, Buffer<'a>) {
-    let (vertices, triangles) = split_vertices(mesh);
+    let split = Split::new(mesh);
     let mut out = Builder::default();
-    let count = vertices.len();
+    let count = split.vertices.len();
     let (vec2, vec3) = (json::accessor::Type::Vec2, json::accessor::Type::Vec3);
-    let bounds = position_bounds(mesh, &vertices);
+    let bounds = position_bounds(mesh, &split.vertices);
     let positions = out.floats(View::Positions, count, vec3, Some(bounds));
     let normals = out.floats(View::Normals, count, vec3, None);
     let uvs = out.floats(View::Uvs, count, vec2, None);
     let gltf_materials = document.gltf.clone().unwrap_or_default();
-    let groups = by_material(mesh, triangles);
+    let groups = by_material(mesh);
     let primitives = groups
         .iter()
         .enumerate()
         .map(|(g, (material, tris))| {
-            let indices = out.indices(g, tris.len());
+            let indices = out.indices(g, tris.as_ref().map_or(mesh.triangles.len(), Vec::len));
             let material = material_index(*material, document, &gltf_materials, &mut out.root);
             let mut attributes = std::collections::BTreeMap::new();
             attributes.insert(Valid(json::mesh::Semantic::Positions), positions);
@@ -457,7 +457,7 @@ fn build<'a>(mesh: &'a Mesh, document: &'a Document, bin_uri: Option<String>) ->
     out.copy_materials(&gltf_materials);
     let images = document.gltf.as_ref().map(|m| m.images.iter().map(|i| &i.bytes[..]).collect()).unwrap_or_default();
     let (root, views) = out.finish(primitives, bin_uri);
-    (root, Buffer { mesh, vertices, groups, images, views: views.0, length: views.1 })
+    (root, Buffer { mesh, split, groups, images, views: views.0, length: views.1 })
 }
 
 /// The bounds glTF requires on positions.
@@ -481,17 +481,17 @@ fn uv(mesh: &Mesh, c: &Corner) -> Vec2 {
     Vec2::new(t.x, 1.0 - t.y)
 }
 
-/// The triangles (as vertex index triples) of each material, in material
-/// order, each in mesh order.
-fn by_material(mesh: &Mesh, triangles: Vec<[u32; 3]>) -> Vec<(u32, Vec<[u32; 3]>)> {
+/// The triangles of each material, in material order, each in mesh order
+/// (`None`: all of them, for a mesh without materials).
+fn by_material(mesh: &Mesh) -> Vec<(u32, Option<Vec<u32>>)> {
     let Some(materials) = &mesh.material else {
-        return vec![(NONE, triangles)];
+        return vec![(NONE, None)];
     };
-    let mut groups: std::collections::BTreeMap<u32, Vec<[u32; 3]>> = Default::default();
-    for (t, &m) in triangles.iter().zip(materials) {
-        groups.entry(m).or_default().push(*t);
+    let mut groups: std::collections::BTreeMap<u32, Vec<u32>> = Default::default();
+    for (t, &m) in materials.iter().enumerate() {
+        groups.entry(m).or_default().push(t as u32);
     }
-    groups.into_iter().collect()
+    groups.into_iter().map(|(m, g)| (m, Some(g))).collect()
 }
 
 /// The output material of a document material: the glTF input's own, a
@@ -531,44 +531,47 @@ enum View {
 /// written straight from the mesh, in order, each padded to 4 bytes.
 struct Buffer<'a> {
     mesh: &'a Mesh,
-    vertices: Vec<Corner>,
-    groups: Vec<(u32, Vec<[u32; 3]>)>,
+    split: Split,
+    groups: Vec<(u32, Option<Vec<u32>>)>,
     images: Vec<&'a [u8]>,
     views: Vec<(View, usize)>,
     length: usize,
 }
 
 impl Buffer<'_> {
-    fn write(&self, w: &mut impl std::io::Write) -> std::io::Result<()> {
-        let mut chunk = Vec::with_capacity(1 << 16);
-        for &(view, length) in &self.views {
-            let mut put = |bytes: &[u8]| -> std::io::Result<()> {
-                chunk.extend_from_slice(bytes);
-                if chunk.len() >= 1 << 16 {
-                    w.write_all(&chunk)?;
-                    chunk.clear();
-                }
-                Ok(())
-            };
-            let (mesh, vertices) = (self.mesh, self.vertices.iter());
-            match view {
-                View::Positions => vertices
-                    .map(|c| mesh.positions[c.position as usize])
-                    .try_for_each(|p| floats(&mut put, &p.to_array()))?,
-                View::Normals => vertices.map(|c| normal(mesh, c)).try_for_each(|n| floats(&mut put, &n.to_array()))?,
-                View::Uvs => vertices.map(|c| uv(mesh, c)).try_for_each(|t| floats(&mut put, &t.to_array()))?,
-                View::Indices(g) => self.groups[g].1.iter().flatten().try_for_each(|i| put(&i.to_le_bytes()))?,
-                View::Image(i) => put(self.images[i])?,
+    /// The views in order, each padded to 4 bytes; vertex attributes and
+    /// indices as records formatted in parallel ([`write_records`]).
+    fn write(&self, w: &mut (impl std::io::Write + Send)) -> std::io::Result<()> {
+        let (mesh, vertices) = (self.mesh, &self.split.vertices);
+        let indices = |t: &[Corner; 3], out: &mut [u8]| {
+            for (o, c) in out.chunks_exact_mut(4).zip(t) {
+                o.copy_from_slice(&self.split.vertex(*c).to_le_bytes());
             }
-            put(&[0; 3][..pad4(length) - length])?;
+        };
+        for &(view, length) in &self.views {
+            match view {
+                View::Positions => write_records(w, vertices, 12, |c, out| {
+                    floats(out, &mesh.positions[c.position as usize].to_array())
+                })?,
+                View::Normals => write_records(w, vertices, 12, |c, out| floats(out, &normal(mesh, c).to_array()))?,
+                View::Uvs => write_records(w, vertices, 8, |c, out| floats(out, &uv(mesh, c).to_array()))?,
+                View::Indices(g) => match &self.groups[g].1 {
+                    None => write_records(w, &mesh.triangles, 12, indices)?,
+                    Some(group) => write_records(w, group, 12, |&t, out| indices(&mesh.triangles[t as usize], out))?,
+                },
+                View::Image(i) => w.write_all(self.images[i])?,
+            }
+            w.write_all(&[0; 3][..pad4(length) - length])?;
         }
-        w.write_all(&chunk)
+        Ok(())
     }
 }
 
-/// Little-endian floats.
-fn floats(put: &mut impl FnMut(&[u8]) -> std::io::Result<()>, values: &[f32]) -> std::io::Result<()> {
-    values.iter().try_for_each(|x| put(&x.to_le_bytes()))
+/// Little-endian floats into `out`.
+fn floats(out: &mut [u8], values: &[f32]) {
+    for (o, x) in out.chunks_exact_mut(4).zip(values) {
+        o.copy_from_slice(&x.to_le_bytes());
+    }
 }
 
 #[derive(Default)]

@@ -17,6 +17,9 @@
 pub mod gltf;
 pub mod obj;
 pub mod ply;
+mod split;
+
+pub use split::{split_vertices, Split};
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -24,10 +27,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
 use glam::Vec3;
+use rayon::prelude::*;
 use rustc_hash::FxHashMap;
 
 use crate::error::{Error, Result};
-use crate::mesh::{Corner, Mesh};
+use crate::mesh::Mesh;
 
 /// A mesh file's contents.
 #[derive(Clone, Debug, Default)]
@@ -144,39 +148,38 @@ pub fn weld(positions: &[Vec3]) -> (Vec<Vec3>, Vec<u32>) {
     (unique, remap)
 }
 
-/// One vertex per distinct corner (position, UV, normal), for formats that
-/// store attributes per vertex: the corners of each vertex in first-seen
-/// order, and each triangle's three vertex indices.
-///
-/// A position has few corners (one per UV seam side and crease side), so
-/// each position keeps a chain of its vertices, searched linearly: two flat
-/// arrays instead of a hash map of every corner, which took most of the
-/// PLY and GLB writers' time and memory.
-pub fn split_vertices(mesh: &Mesh) -> (Vec<Corner>, Vec<[u32; 3]>) {
-    const NONE: u32 = u32::MAX;
-    let mut first = vec![NONE; mesh.positions.len()];
-    let mut next: Vec<u32> = Vec::new();
-    let mut vertices: Vec<Corner> = Vec::new();
-    let mut find = |c: Corner| {
-        let mut v = first[c.position as usize];
-        let mut last = NONE;
-        while v != NONE {
-            if vertices[v as usize] == c {
-                return v;
-            }
-            (last, v) = (v, next[v as usize]);
-        }
-        let id = vertices.len() as u32;
-        vertices.push(c);
-        next.push(NONE);
-        match last {
-            NONE => first[c.position as usize] = id,
-            _ => next[last as usize] = id,
-        }
-        id
-    };
-    let triangles = mesh.triangles.iter().map(|tri| tri.map(&mut find)).collect();
-    (vertices, triangles)
+/// Items written as records of `size` bytes, `put(item, record)` filling
+/// each: blocks of records are formatted in parallel, and each is written
+/// while the next is formatted. Serial, formatting and writing took as long
+/// as the rest of the PLY writer together.
+pub(crate) fn write_records<T: Sync>(
+    w: &mut (impl Write + Send),
+    items: &[T],
+    size: usize,
+    put: impl Fn(&T, &mut [u8]) + Sync,
+) -> std::io::Result<()> {
+    // Records per block (2 MiB of PLY vertices), and per parallel task.
+    const BLOCK: usize = 1 << 16;
+    const TASK: usize = 1 << 12;
+    let mut buffers: [Vec<u8>; 2] = Default::default();
+    for block in items.chunks(BLOCK).map(Some).chain([None]) {
+        let [next, ready] = &mut buffers;
+        let (written, ()) = rayon::join(
+            || w.write_all(ready),
+            || {
+                next.clear();
+                if let Some(block) = block {
+                    next.resize(block.len() * size, 0);
+                    next.par_chunks_mut(TASK * size).zip(block.par_chunks(TASK)).for_each(|(out, items)| {
+                        out.chunks_exact_mut(size).zip(items).for_each(|(record, item)| put(item, record))
+                    });
+                }
+            },
+        );
+        written?;
+        buffers.swap(0, 1);
+    }
+    Ok(())
 }
 
 /// Temporary files being written right now, so that an interrupted
@@ -195,7 +198,7 @@ pub fn remove_temporary_files() {
 
 /// Writes `path` through `body`, atomically: on any error the target is left
 /// untouched and the temporary file is removed.
-pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<File>) -> std::io::Result<()>) -> Result<()> {
+pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<Output>) -> std::io::Result<()>) -> Result<()> {
     // Renaming over a device or a folder would replace it: refuse.
     if path.exists() && !path.metadata().map(|m| m.is_file()).unwrap_or(false) {
         let e = std::io::Error::other("exists and is not a regular file");
@@ -206,10 +209,10 @@ pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<File>) -> 
         files.push(tmp.clone());
     }
     let result = File::create(&tmp).and_then(|file| {
-        let mut writer = BufWriter::with_capacity(1 << 20, file);
+        let mut writer = BufWriter::with_capacity(1 << 20, Output { file, written: 0, flushed: 0 });
         body(&mut writer)?;
         writer.flush()?;
-        writer.into_inner().map_err(|e| e.into_error())?.sync_all()
+        writer.into_inner().map_err(|e| e.into_error())?.file.sync_all()
     });
     let result = result.and_then(|()| std::fs::rename(&tmp, path));
     if result.is_err() {
@@ -219,6 +222,54 @@ pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<File>) -> 
         files.retain(|f| f != &tmp);
     }
     result.map_err(|e| Error::io(path, e))
+}
+
+/// The temporary file being written, which starts writing its pages to the
+/// disk every [`WRITEBACK`] bytes (Linux's `sync_file_range`, which does
+/// not wait), so that the `fsync` before the rename waits for the last few
+/// megabytes only: on the Blender peer job (41 MB of PLY) the `fsync` went
+/// from 16-20 ms to 2.5-4 ms, the writing itself no slower.
+pub struct Output {
+    file: File,
+    written: u64,
+    flushed: u64,
+}
+
+/// Bytes written between two starts of writeback.
+const WRITEBACK: u64 = 8 << 20;
+
+impl Write for Output {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = self.file.write(buf)?;
+        self.written += n as u64;
+        if self.written - self.flushed >= WRITEBACK {
+            self.start_writeback();
+            self.flushed = self.written;
+        }
+        Ok(n)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.file.flush()
+    }
+}
+
+impl Output {
+    /// Starts writing the bytes since the last start to the disk. Only a
+    /// hint: the `fsync` at the end is what makes them durable, so a
+    /// failure here changes nothing.
+    fn start_writeback(&self) {
+        #[cfg(target_os = "linux")]
+        {
+            use std::os::fd::AsRawFd;
+            let (offset, length) = (self.flushed as libc::off64_t, (self.written - self.flushed) as libc::off64_t);
+            // SAFETY: the descriptor is this open file's, and
+            // sync_file_range reads no memory of ours.
+            unsafe {
+                libc::sync_file_range(self.file.as_raw_fd(), offset, length, libc::SYNC_FILE_RANGE_WRITE);
+            }
+        }
+    }
 }
 
 /// Encodes `image` as `format` and writes it atomically (derivative maps,

@@ -19,7 +19,7 @@ use std::path::Path;
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize, Serializer};
 
-use super::{split_vertices, weld, Document};
+use super::{split_vertices, weld, write_records, Document, Split};
 use crate::error::{Error, Result};
 use crate::mesh::{Corner, Mesh, NONE};
 
@@ -164,12 +164,14 @@ pub fn write(path: &Path, mesh: &Mesh, ascii: bool) -> Result<()> {
 }
 
 /// Writes `mesh` as PLY to `w`.
-pub fn write_to(w: &mut impl std::io::Write, mesh: &Mesh, ascii: bool) -> std::io::Result<()> {
-    let (vertices, triangles) = split_vertices(mesh);
+pub fn write_to(w: &mut (impl std::io::Write + Send), mesh: &Mesh, ascii: bool) -> std::io::Result<()> {
     let vertex = |c: &Corner| out_vertex(mesh, c);
     match ascii {
-        true => serialise(w, &vertices, &triangles, vertex, true),
-        false => write_binary(w, &vertices, &triangles, vertex),
+        true => {
+            let (vertices, triangles) = split_vertices(mesh);
+            serialise(w, &vertices, &triangles, vertex, true)
+        }
+        false => write_binary(w, mesh, &Split::new(mesh), vertex),
     }
 }
 
@@ -214,13 +216,14 @@ fn serde_options(ascii: bool) -> serde_ply::SerializeOptions {
 /// Binary PLY by hand, byte for byte what `serde_ply` writes for the same
 /// elements (a test compares them): its per-field serialisation ran at
 /// ~215 MB/s, below the disk, while the layout is fixed — eight floats per
-/// vertex, a count byte and three `u32` per face — so chunks of plain
-/// little-endian bytes do it several times faster.
+/// vertex, a count byte and three `u32` per face — so plain little-endian
+/// records, formatted in parallel, do it several times faster. The faces'
+/// vertex ids are looked up as they are formatted (see [`Split`]).
 fn write_binary(
-    w: &mut impl std::io::Write,
-    vertices: &[Corner],
-    triangles: &[[u32; 3]],
-    vertex: impl Fn(&Corner) -> OutVertex,
+    w: &mut (impl std::io::Write + Send),
+    mesh: &Mesh,
+    split: &Split,
+    vertex: impl Fn(&Corner) -> OutVertex + Sync,
 ) -> std::io::Result<()> {
     let properties: String =
         ["x", "y", "z", "nx", "ny", "nz", "s", "t"].map(|p| format!("property float {p}\n")).concat();
@@ -229,29 +232,21 @@ fn write_binary(
         "ply\nformat binary_little_endian 1.0\ncomment written by relief {}\nelement vertex {}\n{properties}\
          element face {}\nproperty list uint8 uint32 vertex_indices\nend_header\n",
         env!("CARGO_PKG_VERSION"),
-        vertices.len(),
-        triangles.len()
+        split.vertices.len(),
+        mesh.triangles.len()
     )?;
-    let mut buf = Vec::with_capacity(1 << 16);
-    for chunk in vertices.chunks(2048) {
-        buf.clear();
-        for c in chunk {
-            let v = vertex(c);
-            for f in [v.x, v.y, v.z, v.nx, v.ny, v.nz, v.s, v.t] {
-                buf.extend_from_slice(&f.to_le_bytes());
-            }
+    write_records(w, &split.vertices, 32, |c, out| {
+        let v = vertex(c);
+        for (o, f) in out.chunks_exact_mut(4).zip([v.x, v.y, v.z, v.nx, v.ny, v.nz, v.s, v.t]) {
+            o.copy_from_slice(&f.to_le_bytes());
         }
-        w.write_all(&buf)?;
-    }
-    for chunk in triangles.chunks(4096) {
-        buf.clear();
-        for t in chunk {
-            buf.push(3);
-            t.iter().for_each(|i| buf.extend_from_slice(&i.to_le_bytes()));
+    })?;
+    write_records(w, &mesh.triangles, 13, |t, out| {
+        out[0] = 3;
+        for (o, c) in out[1..].chunks_exact_mut(4).zip(t) {
+            o.copy_from_slice(&split.vertex(*c).to_le_bytes());
         }
-        w.write_all(&buf)?;
-    }
-    Ok(())
+    })
 }
 
 #[cfg(test)]

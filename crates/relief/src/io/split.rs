@@ -1,0 +1,132 @@
+//! Splitting welded positions into per-vertex attributes, for the formats
+//! that store attributes per vertex (PLY, glTF).
+//!
+//! Input: a mesh whose corners index positions, UVs and normals apart.
+//! Output: one vertex per distinct corner (position, UV, normal), in the
+//! order of their first use in the triangles, and each corner's vertex.
+//!
+//! A position has few distinct corners (one per UV seam side and crease
+//! side), so each position keeps a chain of its vertices, searched
+//! linearly: two flat arrays instead of a hash map of every corner, which
+//! took most of the PLY and GLB writers' time and memory. The vertices are
+//! made by one serial walk over the corners; a corner's vertex is then a
+//! read-only look-up, which the writers make in parallel while formatting,
+//! instead of keeping a vertex-index copy of every triangle (17 MB of fresh
+//! pages on the Blender peer job, where a page fault costs ~2.7 us).
+//!
+//! Invariants: vertices are numbered in first-use order, whatever the
+//! number of threads; [`Split::vertex`] is only asked of the mesh's own
+//! corners.
+
+use rayon::prelude::*;
+
+use crate::mesh::{Corner, Mesh};
+
+const NONE: u32 = u32::MAX;
+
+/// A mesh's vertices, and where each corner's is found.
+pub struct Split {
+    /// One per distinct corner, in first-use order.
+    pub vertices: Vec<Corner>,
+    /// Per position, its first vertex.
+    first: Vec<u32>,
+    /// Per vertex, the next vertex at its position ([`NONE`] at the end).
+    next: Vec<u32>,
+}
+
+impl Split {
+    /// The vertices of `mesh`'s corners.
+    pub fn new(mesh: &Mesh) -> Self {
+        // At least one vertex per used position: room for them up front.
+        let n = mesh.positions.len();
+        let mut split = Split { vertices: Vec::with_capacity(n), first: vec![NONE; n], next: Vec::with_capacity(n) };
+        for &c in mesh.triangles.as_flattened() {
+            split.find_or_add(c);
+        }
+        split
+    }
+
+    fn find_or_add(&mut self, c: Corner) {
+        let mut v = self.first[c.position as usize];
+        let mut last = NONE;
+        while v != NONE {
+            if self.vertices[v as usize] == c {
+                return;
+            }
+            (last, v) = (v, self.next[v as usize]);
+        }
+        let id = self.vertices.len() as u32;
+        self.vertices.push(c);
+        self.next.push(NONE);
+        match last {
+            NONE => self.first[c.position as usize] = id,
+            _ => self.next[last as usize] = id,
+        }
+    }
+
+    /// The vertex of corner `c`, one of the mesh's.
+    #[inline]
+    pub fn vertex(&self, c: Corner) -> u32 {
+        let mut v = self.first[c.position as usize];
+        while self.vertices[v as usize] != c {
+            v = self.next[v as usize];
+        }
+        v
+    }
+
+    /// Each triangle's vertices (in parallel).
+    pub fn triangles(&self, triangles: &[[Corner; 3]]) -> Vec<[u32; 3]> {
+        triangles.par_iter().map(|t| [self.vertex(t[0]), self.vertex(t[1]), self.vertex(t[2])]).collect()
+    }
+}
+
+/// One vertex per distinct corner (first-use order), and each triangle's
+/// three vertex ids.
+pub fn split_vertices(mesh: &Mesh) -> (Vec<Corner>, Vec<[u32; 3]>) {
+    let split = Split::new(mesh);
+    let triangles = split.triangles(&mesh.triangles);
+    (split.vertices, triangles)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The serial walk the module's result must equal.
+    fn serial(mesh: &Mesh) -> (Vec<Corner>, Vec<[u32; 3]>) {
+        let mut vertices: Vec<Corner> = Vec::new();
+        let triangles = mesh
+            .triangles
+            .iter()
+            .map(|t| {
+                t.map(|c| match vertices.iter().position(|v| *v == c) {
+                    Some(v) => v as u32,
+                    None => {
+                        vertices.push(c);
+                        vertices.len() as u32 - 1
+                    }
+                })
+            })
+            .collect();
+        (vertices, triangles)
+    }
+
+    #[test]
+    fn equals_the_serial_walk_whatever_the_thread_count() {
+        // Positions used across chunks, with seams (two UVs) and creases
+        // (two normals) in first uses that fall in different chunks.
+        let mut state = 12345u32;
+        let mut random = |n: u32| {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) % n
+        };
+        let triangles: Vec<[Corner; 3]> =
+            (0..3000).map(|_| std::array::from_fn(|_| Corner::new(random(400), random(3), random(2)))).collect();
+        let mesh = Mesh { positions: vec![glam::Vec3::ZERO; 400], triangles, ..Default::default() };
+        let expected = serial(&mesh);
+        for threads in [1, 2, 3, 7] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            assert_eq!(pool.install(|| split_vertices(&mesh)), expected, "{threads} threads");
+        }
+    }
+}
