@@ -74,8 +74,13 @@ pub fn subdivide(mesh: &Mesh, edges: &EdgeTable, trees: Vec<Tree>, settings: &Se
 /// (keeping every part to the end made it twice the output, with the trees
 /// on top). Two rounds of 2^17 hold what one of 2^18 did before the
 /// overlap (bench speed 2M: 134 bytes per output triangle with two rounds
-/// of 2^18, 112 with two of 2^17).
-const ROUND_LEAVES: usize = 1 << 17;
+/// of 2^18, 112 with two of 2^17). Rounds of 2^15: the parts' buffers are
+/// fresh pages, faulted in at ~2.5 us each on these machines, and smaller
+/// rounds fault fewer (Blender peer job 57 K -> 49 K faults, subdivide
+/// 0.140 -> 0.125 s, medians of 6 interleaved runs; bench speed 2M
+/// subdivide 0.24-0.26 -> 0.18-0.20 s, peak 215 -> 194 MiB; 10M unchanged,
+/// 1.06 against 1.07 s).
+const ROUND_LEAVES: usize = 1 << 15;
 
 /// Freed memory goes back to the system ([`crate::memory`]) each time
 /// this share of all leaves has been made: the trees freed in between stay
@@ -84,13 +89,13 @@ const ROUND_LEAVES: usize = 1 << 17;
 /// 10M: peak 104 bytes per output triangle with no returns, 76-78 after
 /// every round, 79-81 after every fourth; subdivide 1.7 s, 2.3-2.7 s and
 /// 2.0-2.6 s (noisy); at 50M every fourth round took subdivide to 16 s.
-/// Never more often than every [`TRIM_MIN_ROUNDS`] rounds (of 2^17 leaves;
-/// the figures were measured with rounds of 2^18, every fourth): below ~8M
+/// Never more often than every [`TRIM_MIN_LEAVES`] leaves (eight rounds of
+/// 2^17; the figures were measured with rounds of 2^18, every fourth): below ~8M
 /// leaves the memory kept is small, and the returns cost most there
 /// (Blender peer job, 1.4M triangles: subdivide 0.18-0.21 s returning
 /// after every round, 0.16-0.18 s without).
 const TRIM_SHARE: usize = 8;
-const TRIM_MIN_ROUNDS: usize = 8;
+const TRIM_MIN_LEAVES: usize = 1 << 20;
 
 /// [`subdivide`], reporting each finished base triangle to `progress`.
 pub fn subdivide_with(
@@ -131,7 +136,7 @@ pub fn subdivide_with(
     let mut waiting: Option<(usize, usize)> = None;
     let mut start = 0;
     let all_leaves: usize = trees.iter().map(|t| t.leaves.len()).sum();
-    let (trim_leaves, mut untrimmed) = ((all_leaves / TRIM_SHARE).max(TRIM_MIN_ROUNDS * ROUND_LEAVES), 0);
+    let (trim_leaves, mut untrimmed) = ((all_leaves / TRIM_SHARE).max(TRIM_MIN_LEAVES), 0);
     while start < trees.len() || waiting.is_some() {
         let end = round_end(&trees, start);
         untrimmed += trees[start..end].iter().map(|t| t.leaves.len()).sum::<usize>();
