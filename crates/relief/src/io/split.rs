@@ -37,9 +37,15 @@ pub struct Split {
 impl Split {
     /// The vertices of `mesh`'s corners.
     pub fn new(mesh: &Mesh) -> Self {
-        // At least one vertex per used position: room for them up front.
+        // At least one vertex per used position, and a few more at seams
+        // and creases: room for them up front. Room costs address space
+        // only until used, while growing past it would copy the vertices
+        // into fresh pages (~2 K page faults on the Blender peer job, which
+        // has 0.4% more vertices than positions).
         let n = mesh.positions.len();
-        let mut split = Split { vertices: Vec::with_capacity(n), first: vec![NONE; n], next: Vec::with_capacity(n) };
+        let room = (n + n / 4).min(3 * mesh.triangles.len());
+        let mut split =
+            Split { vertices: Vec::with_capacity(room), first: vec![NONE; n], next: Vec::with_capacity(room) };
         for &c in mesh.triangles.as_flattened() {
             split.find_or_add(c);
         }
