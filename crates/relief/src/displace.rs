@@ -41,7 +41,17 @@ pub fn displace(refined: &Refined, map: &HeightMap, params: &Displacement) -> Ve
         .collect()
 }
 
-/// The displacement vector of position `p`.
+/// [`displace`] in place: `refined`'s positions become the displaced ones.
+/// The pipeline's way: a new array would be fresh pages, and a first touch
+/// costs ~2.5 us a page on these machines (2 K pages on the Blender peer
+/// job).
+pub fn displace_in_place(refined: &mut Refined, map: &HeightMap, params: &Displacement) {
+    let mut positions = std::mem::take(&mut refined.positions);
+    positions.par_iter_mut().enumerate().for_each(|(p, x)| *x += offset(refined, map, params, p));
+    refined.positions = positions;
+}
+
+/// The displacement vector of position `p` (reads no position).
 fn offset(refined: &Refined, map: &HeightMap, params: &Displacement, p: usize) -> Vec3 {
     let uvs = &refined.uvs[refined.uv_first[p] as usize..refined.uv_first[p + 1] as usize];
     let normals = &refined.normals[refined.normal_first[p] as usize..refined.normal_first[p + 1] as usize];

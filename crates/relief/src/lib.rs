@@ -346,20 +346,25 @@ pub fn displace_field(
         repair: options.repair,
         max_triangles: options.max_triangles,
     };
-    let refined = subdivide::subdivide_with(&base, &edges, trees, &settings, progress)?;
+    let mut refined = subdivide::subdivide_with(&base, &edges, trees, &settings, progress)?;
     memory::release();
     clock.lap("subdivide");
     let params =
         displace::Displacement { strength: options.strength, midlevel: options.midlevel, crease: options.crease };
     progress.stage("displace", 0);
     let positions = match field {
-        Field::Height(map) => displace::displace(&refined, map, &params),
+        Field::Height(map) => {
+            displace::displace_in_place(&mut refined, map, &params);
+            std::mem::take(&mut refined.positions)
+        }
         Field::Vector(vectors) => vector::displace(&base, &refined, vectors, &params),
     };
     clock.lap("displace");
     progress.stage("normals", 0);
     let normals = match options.normals {
-        Normals::Angle => normals::angle_weighted(&positions, &refined.triangles, refined.normals.len()),
+        Normals::Angle => {
+            normals::angle_weighted_into(&positions, &refined.triangles, std::mem::take(&mut refined.normals))
+        }
         Normals::Analytic => normals::analytic(&base, &refined, map, options.strength),
     };
     clock.lap("normals");

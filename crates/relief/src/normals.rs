@@ -161,7 +161,16 @@ fn corners_around_positions(mesh: &Mesh) -> Vec<Vec<(u32, u8)>> {
 /// thread count: per-corner terms are computed in parallel, then summed in
 /// triangle order.
 pub fn angle_weighted(positions: &[Vec3], triangles: &[[Corner; 3]], slots: usize) -> Vec<Vec3> {
-    accumulate(triangles, slots, |t| {
+    angle_weighted_into(positions, triangles, vec![Vec3::ZERO; slots])
+}
+
+/// [`angle_weighted`] summed in `buffer`, which holds one value per normal
+/// slot and is overwritten: the pipeline passes the displacement
+/// directions, done with by then, whose pages are already the process's
+/// (a new array's are faulted in at ~2.5 us each here).
+pub fn angle_weighted_into(positions: &[Vec3], triangles: &[[Corner; 3]], mut buffer: Vec<Vec3>) -> Vec<Vec3> {
+    buffer.par_iter_mut().for_each(|s| *s = Vec3::ZERO);
+    accumulate(triangles, buffer, |t| {
         let (n, angles) = face_normal_and_angles(triangles[t].map(|c| positions[c.position as usize]));
         angles.map(|a| n * a)
     })
@@ -178,8 +187,8 @@ const CHUNK: usize = 1 << 16;
 /// thread count. A chunk is summed (serially) while the next one's terms
 /// are computed: one after the other, the sums left a core idle
 /// (criterion normals 42.9 -> 36.1 ms; peer job 0.097 -> 0.088 s).
-fn accumulate(triangles: &[[Corner; 3]], slots: usize, term: impl Fn(usize) -> [Vec3; 3] + Sync) -> Vec<Vec3> {
-    let mut sums = vec![Vec3::ZERO; slots];
+/// `sums` comes zeroed, one per slot.
+fn accumulate(triangles: &[[Corner; 3]], mut sums: Vec<Vec3>, term: impl Fn(usize) -> [Vec3; 3] + Sync) -> Vec<Vec3> {
     let mut terms: [Vec<[Vec3; 3]>; 2] = Default::default();
     // The chunk whose terms are in `terms[1]`, not summed yet.
     let mut waiting: Option<usize> = None;
@@ -220,7 +229,7 @@ fn accumulate(triangles: &[[Corner; 3]], slots: usize, term: impl Fn(usize) -> [
 pub fn analytic(base: &Mesh, refined: &Refined, map: &HeightMap, strength: f32) -> Vec<Vec3> {
     let frames: Vec<Option<[Vec3; 2]>> = base.triangles.par_iter().map(|t| uv_tangents(base, t)).collect();
     let (du, dv) = (0.5 / map.width as f32, 0.5 / map.height as f32);
-    accumulate(&refined.triangles, refined.normals.len(), |t| {
+    accumulate(&refined.triangles, vec![Vec3::ZERO; refined.normals.len()], |t| {
         let base_triangle = refined.base_triangle[t] as usize;
         refined.triangles[t].map(|c| {
             let n = refined.normals[c.normal as usize];
