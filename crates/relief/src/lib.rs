@@ -369,7 +369,7 @@ pub fn displace_field(
     };
     clock.lap("normals");
     let levels = if options.levels { split_levels(&base, &refined) } else { Vec::new() };
-    let material = base.material.as_ref().map(|m| refined.base_triangle.iter().map(|&t| m[t as usize]).collect());
+    let material = base.material.as_ref().map(|m| refined.per_triangle(m));
     let mesh_out =
         Mesh { positions, uvs: refined.uvs, normals, triangles: refined.triangles, smoothing: None, material };
     Ok(Displaced {
@@ -393,7 +393,7 @@ fn split_levels(base: &Mesh, refined: &subdivide::Refined) -> Vec<u8> {
     refined
         .triangles
         .par_iter()
-        .zip(&refined.base_triangle)
+        .zip(&refined.base_triangles())
         .map(|(tri, &b)| {
             let whole = uv_area(base.triangles[b as usize].map(|c| base.uvs[c.uv as usize]));
             let part = uv_area(tri.map(|c| refined.uvs[c.uv as usize]));

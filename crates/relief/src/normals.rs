@@ -229,8 +229,9 @@ fn accumulate(triangles: &[[Corner; 3]], mut sums: Vec<Vec3>, term: impl Fn(usiz
 pub fn analytic(base: &Mesh, refined: &Refined, map: &HeightMap, strength: f32) -> Vec<Vec3> {
     let frames: Vec<Option<[Vec3; 2]>> = base.triangles.par_iter().map(|t| uv_tangents(base, t)).collect();
     let (du, dv) = (0.5 / map.width as f32, 0.5 / map.height as f32);
+    let base_triangles = refined.base_triangles();
     accumulate(&refined.triangles, vec![Vec3::ZERO; refined.normals.len()], |t| {
-        let base_triangle = refined.base_triangle[t] as usize;
+        let base_triangle = base_triangles[t] as usize;
         refined.triangles[t].map(|c| {
             let n = refined.normals[c.normal as usize];
             let Some([pu, pv]) = frames[base_triangle] else {

@@ -50,8 +50,25 @@ pub struct Refined {
     pub normals: Vec<Vec3>,
     pub normal_first: Vec<u32>,
     pub triangles: Vec<[Corner; 3]>,
+    /// Per base triangle, its first triangle (and the count at the end):
+    /// triangles come in base-triangle order, base triangle `b` making
+    /// `triangle_first[b]..triangle_first[b + 1]`. Not a base triangle per
+    /// triangle: 4 bytes a triangle that most jobs never read.
+    pub triangle_first: Vec<u32>,
+}
+
+impl Refined {
+    /// Per triangle, the value of the base triangle it came from.
+    pub fn per_triangle<T: Copy>(&self, per_base: &[T]) -> Vec<T> {
+        let counts = self.triangle_first.windows(2).map(|w| (w[1] - w[0]) as usize);
+        counts.zip(per_base).flat_map(|(n, &v)| std::iter::repeat_n(v, n)).collect()
+    }
+
     /// The base triangle each triangle came from.
-    pub base_triangle: Vec<u32>,
+    pub fn base_triangles(&self) -> Vec<u32> {
+        let bases: Vec<u32> = (0..self.triangle_first.len().saturating_sub(1) as u32).collect();
+        self.per_triangle(&bases)
+    }
 }
 
 /// How [`subdivide`] places vertices and repairs leaves.
@@ -133,7 +150,7 @@ pub fn subdivide_with(
     // 0.214 -> 0.183 s there (2 threads, medians of 12 interleaved runs).
     // Edge vertices are read from `edge_verts`, not the output, for that.
     let mut pools: [Vec<TrianglePart>; 2] = Default::default();
-    let mut waiting: Option<(usize, usize)> = None;
+    let mut waiting: Option<usize> = None;
     let mut start = 0;
     let all_leaves: usize = trees.iter().map(|t| t.leaves.len()).sum();
     let (trim_leaves, mut untrimmed) = ((all_leaves / TRIM_SHARE).max(TRIM_MIN_LEAVES), 0);
@@ -144,7 +161,7 @@ pub fn subdivide_with(
         filling.resize_with(filling.len().max(end - start), TrianglePart::default);
         let (round, parts) = (&mut trees[start..end], &mut filling[..end - start]);
         rayon::join(
-            || waiting.map(|(first, n)| out.append(first, &filled[..n])),
+            || waiting.map(|n| out.append(&filled[..n])),
             || {
                 round.par_iter_mut().zip(parts.par_iter_mut()).enumerate().for_each_init(
                     Local::default,
@@ -163,7 +180,7 @@ pub fn subdivide_with(
         if out.triangles.len() as u64 > settings.max_triangles {
             return Err(Error::TooManyTriangles { limit: settings.max_triangles });
         }
-        waiting = (end > start).then_some((start, end - start));
+        waiting = (end > start).then_some(end - start);
         pools.swap(0, 1);
         start = end;
     }
@@ -684,7 +701,7 @@ struct Assembly {
     uv_first: Vec<u32>,
     normal_first: Vec<u32>,
     triangles: Vec<[Corner; 3]>,
-    base_triangle: Vec<u32>,
+    triangle_first: Vec<u32>,
 }
 
 /// Appends `n` positions of `slots` slots each to a `first` array.
@@ -709,8 +726,9 @@ impl Assembly {
             uv_first: Vec::with_capacity(mesh.positions.len() + edge + interior + 1),
             normal_first: Vec::with_capacity(mesh.positions.len() + edge + interior + 1),
             triangles: Vec::with_capacity(leaves),
-            base_triangle: Vec::with_capacity(leaves),
+            triangle_first: Vec::with_capacity(trees.len() + 1),
         };
+        out.triangle_first.push(0);
         out.positions.extend_from_slice(&mesh.positions);
         out.uvs.extend_from_slice(&base.uvs);
         out.normals.extend_from_slice(&base.normals);
@@ -726,9 +744,9 @@ impl Assembly {
         out
     }
 
-    /// One round's parts, the first from base triangle `first`.
-    fn append(&mut self, first: usize, parts: &[TrianglePart]) {
-        for (i, part) in parts.iter().enumerate() {
+    /// One round's parts, in base-triangle order.
+    fn append(&mut self, parts: &[TrianglePart]) {
+        for part in parts {
             for v in &part.interior {
                 self.positions.push(v.frame.position);
                 self.uvs.push(v.uv);
@@ -736,8 +754,8 @@ impl Assembly {
             }
             extend_first(&mut self.uv_first, 1, part.interior.len());
             extend_first(&mut self.normal_first, 1, part.interior.len());
-            self.base_triangle.extend(std::iter::repeat_n((first + i) as u32, part.triangles.len()));
             self.triangles.extend_from_slice(&part.triangles);
+            self.triangle_first.push(self.triangles.len() as u32);
         }
     }
 
@@ -749,7 +767,7 @@ impl Assembly {
             normals: self.normals,
             normal_first: self.normal_first,
             triangles: self.triangles,
-            base_triangle: self.base_triangle,
+            triangle_first: self.triangle_first,
         }
     }
 }

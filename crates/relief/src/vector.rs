@@ -101,7 +101,7 @@ pub fn displace(base: &Mesh, refined: &Refined, map: &VectorMap, params: &Displa
     let corner_offsets: Vec<[Vec3; 3]> = refined
         .triangles
         .par_iter()
-        .zip(&refined.base_triangle)
+        .zip(&refined.base_triangles())
         .map(|(tri, &b)| {
             tri.map(|c| {
                 let uv = refined.uvs[c.uv as usize];
