@@ -75,8 +75,11 @@ pub fn second_diagonal(u: usize, position: impl Fn(usize) -> Vec3) -> bool {
     let (mb, ma) = (3 + (u + 1) % 3, 3 + (u + 2) % 3);
     let [pa, pb, pmb, pma] = [a, b, mb, ma].map(&position);
     let first = min_angle([pa, pb, pmb]).min(min_angle([pa, pmb, pma]));
-    let second = min_angle([pa, pb, pma]).min(min_angle([pb, pmb, pma]));
-    second > first
+    // The second diagonal's smallest angle is at most either of its
+    // triangles': one no larger than the first's decides (the same answer
+    // as taking both; the cut trials ask this ~400 K times on the Blender
+    // peer job).
+    min_angle([pa, pb, pma]) > first && min_angle([pb, pmb, pma]) > first
 }
 
 /// [`red_green`] with the quad's diagonal given: `second(u)` as
@@ -165,9 +168,10 @@ pub(crate) fn min_angle(p: [Vec3; 3]) -> f32 {
         return 0.0;
     }
     let (a, b) = (e1 / scale, e2 / scale);
-    let mut l = [a.length_squared(), b.length_squared(), (b - a).length_squared()];
-    l.sort_unstable_by(f32::total_cmp);
-    let longest = l[1] * l[2];
+    let l = [a.length_squared(), b.length_squared(), (b - a).length_squared()];
+    // The two longest sides' product is the largest of the three pairwise
+    // products (rounding is monotonic, so exactly so), without a sort.
+    let longest = (l[1] * l[2]).max(l[0] * l[2]).max(l[0] * l[1]);
     if longest > 0.0 {
         a.cross(b).length_squared() / longest
     } else {
