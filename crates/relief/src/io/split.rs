@@ -119,8 +119,9 @@ mod tests {
 
     #[test]
     fn equals_the_serial_walk_whatever_the_thread_count() {
-        // Positions used across chunks, with seams (two UVs) and creases
-        // (two normals) in first uses that fall in different chunks.
+        // Positions used all over the triangles, with up to three UVs
+        // (seams) and two normals (creases): chains of several vertices,
+        // looked up in parallel.
         let mut state = 12345u32;
         let mut random = |n: u32| {
             state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
