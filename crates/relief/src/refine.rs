@@ -297,11 +297,17 @@ impl ErrorTest<'_> {
         scans: &mut ScanMemo,
         pieces: &mut Vec<Node>,
     ) -> Option<([bool; 3], f32, f32)> {
-        let length = |s: usize| (node.uv[(s + 1) % 3] - node.uv[s]).length_squared();
+        let length: [f32; 3] = std::array::from_fn(|s| (node.uv[(s + 1) % 3] - node.uv[s]).length_squared());
         let mut sides = [0, 1, 2];
-        sides.sort_by(|&a, &b| length(b).total_cmp(&length(a)));
-        let singles = sides.map(|s| std::array::from_fn(|k| k == s));
-        let pairs = sides.map(|s| std::array::from_fn(|k| k != s));
+        sides.sort_by(|&a, &b| length[b].total_cmp(&length[a]));
+        // Side `s` alone (`v`), or the two others.
+        let cut = |s: usize, v: bool| {
+            let mut c = [!v; 3];
+            c[s] = v;
+            c
+        };
+        let singles = [cut(sides[0], true), cut(sides[1], true), cut(sides[2], true)];
+        let pairs = [cut(sides[0], false), cut(sides[1], false), cut(sides[2], false)];
         // Candidates share pieces (12 distinct among their 15): each is
         // estimated once, and a candidate holding a piece already known to
         // fail is passed over without a scan.
