@@ -191,7 +191,10 @@ impl<'a> Deviation<'a> {
         let Some(memo) = memo else {
             return p.map(|q| self.height(q));
         };
-        p.map(|q| memo.height(q).unwrap_or_else(|| memo.put_height(q, self.height(q))))
+        // Written out rather than through an array map, which was not
+        // inlined here (callgrind).
+        let mut height = |q: Vec2| memo.height(q).unwrap_or_else(|| memo.put_height(q, self.height(q)));
+        [height(p[0]), height(p[1]), height(p[2])]
     }
 
     /// The map term: `|strength| * max |h - lerp|` over the places where
