@@ -542,12 +542,7 @@ impl Buffer<'_> {
     /// The views in order, each padded to 4 bytes; vertex attributes and
     /// indices as records formatted in parallel ([`write_records`]).
     fn write(&self, w: &mut (impl std::io::Write + Send)) -> std::io::Result<()> {
-        let (mesh, vertices) = (self.mesh, &self.split.vertices);
-        let indices = |t: &[Corner; 3], out: &mut [u8]| {
-            for (o, c) in out.chunks_exact_mut(4).zip(t) {
-                o.copy_from_slice(&self.split.vertex(*c).to_le_bytes());
-            }
-        };
+        let (mesh, split, vertices) = (self.mesh, &self.split, &self.split.vertices);
         for &(view, length) in &self.views {
             match view {
                 View::Positions => write_records(w, vertices, 12, |c, out| {
@@ -556,8 +551,10 @@ impl Buffer<'_> {
                 View::Normals => write_records(w, vertices, 12, |c, out| floats(out, &normal(mesh, c).to_array()))?,
                 View::Uvs => write_records(w, vertices, 8, |c, out| floats(out, &uv(mesh, c).to_array()))?,
                 View::Indices(g) => match &self.groups[g].1 {
-                    None => write_records(w, &mesh.triangles, 12, indices)?,
-                    Some(group) => write_records(w, group, 12, |&t, out| indices(&mesh.triangles[t as usize], out))?,
+                    None => write_records(w, &mesh.triangles, 12, |t, out| split.put_vertices(t, out))?,
+                    Some(group) => {
+                        write_records(w, group, 12, |&t, out| split.put_vertices(&mesh.triangles[t as usize], out))?
+                    }
                 },
                 View::Image(i) => w.write_all(self.images[i])?,
             }

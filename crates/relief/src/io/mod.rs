@@ -209,7 +209,7 @@ pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<Output>) -
         files.push(tmp.clone());
     }
     let result = File::create(&tmp).and_then(|file| {
-        let mut writer = BufWriter::with_capacity(1 << 20, Output { file, written: 0, flushed: 0 });
+        let mut writer = BufWriter::with_capacity(1 << 20, Output { file, written: 0, writeback_from: 0 });
         body(&mut writer)?;
         writer.flush()?;
         writer.into_inner().map_err(|e| e.into_error())?.file.sync_all()
@@ -232,7 +232,8 @@ pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<Output>) -
 pub struct Output {
     file: File,
     written: u64,
-    flushed: u64,
+    /// Where the bytes whose writeback has not been started begin.
+    writeback_from: u64,
 }
 
 /// Bytes written between two starts of writeback.
@@ -242,9 +243,9 @@ impl Write for Output {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
         let n = self.file.write(buf)?;
         self.written += n as u64;
-        if self.written - self.flushed >= WRITEBACK {
+        if self.written - self.writeback_from >= WRITEBACK {
             self.start_writeback();
-            self.flushed = self.written;
+            self.writeback_from = self.written;
         }
         Ok(n)
     }
@@ -262,7 +263,8 @@ impl Output {
         #[cfg(target_os = "linux")]
         {
             use std::os::fd::AsRawFd;
-            let (offset, length) = (self.flushed as libc::off64_t, (self.written - self.flushed) as libc::off64_t);
+            let offset = self.writeback_from as libc::off64_t;
+            let length = (self.written - self.writeback_from) as libc::off64_t;
             // SAFETY: the descriptor is this open file's, and
             // sync_file_range reads no memory of ours.
             unsafe {

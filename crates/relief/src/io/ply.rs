@@ -243,9 +243,7 @@ fn write_binary(
     })?;
     write_records(w, &mesh.triangles, 13, |t, out| {
         out[0] = 3;
-        for (o, c) in out[1..].chunks_exact_mut(4).zip(t) {
-            o.copy_from_slice(&split.vertex(*c).to_le_bytes());
-        }
+        split.put_vertices(t, &mut out[1..]);
     })
 }
 

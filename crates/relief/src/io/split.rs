@@ -80,6 +80,14 @@ impl Split {
         v
     }
 
+    /// Triangle `t`'s three vertex ids as little-endian `u32`s into `out`
+    /// (12 bytes), as the binary writers store them.
+    pub fn put_vertices(&self, t: &[Corner; 3], out: &mut [u8]) {
+        for (o, c) in out.chunks_exact_mut(4).zip(t) {
+            o.copy_from_slice(&self.vertex(*c).to_le_bytes());
+        }
+    }
+
     /// Each triangle's vertices (in parallel).
     pub fn triangles(&self, triangles: &[[Corner; 3]]) -> Vec<[u32; 3]> {
         triangles.par_iter().map(|t| [self.vertex(t[0]), self.vertex(t[1]), self.vertex(t[2])]).collect()
