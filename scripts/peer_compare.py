@@ -4,10 +4,12 @@ map to ~1.5M triangles (subdivision level 5), written as binary PLY.
 
     .venv-bpy/bin/python scripts/peer_compare.py [RUNS]
 
-Relief runs twice: in its default error mode at a tolerance found to give
-Blender's triangle count within 5%, and with --budget set to that count. Prints medians and ratios: in-process (Blender's modifier
-evaluation against Relief's pipeline stages, from --report) and whole
-process (start to the written file). Run by scripts/peer_blender.sh.
+Relief runs three ways: in its default error mode at a tolerance found to
+give Blender's triangle count within 5%, with --budget set to that count,
+and in the seed's derivative mode at a tolerance found the same way.
+Prints medians and ratios: in-process (Blender's modifier evaluation
+against Relief's pipeline stages, from --report) and whole process (start
+to the written file). Run by scripts/peer_blender.sh.
 """
 
 import json
@@ -53,17 +55,27 @@ def relief_run(flags, threads=None):
     return {"triangles": report["output_triangles"], "pipeline_seconds": pipeline, "process_seconds": seconds}
 
 
+def tolerance_for(target, start, flags=()):
+    """The tolerance giving `target` triangles within 5%: the count goes
+    about as 1 / tolerance, so a few corrections land there."""
+    tolerance = start
+    for _ in range(12):
+        got = relief_run(list(flags) + ["--tolerance", f"{tolerance:.6g}"])["triangles"]
+        if abs(got - target) <= 0.05 * target:
+            break
+        tolerance *= got / target
+    return f"{tolerance:.6g}"
+
+
 first = blender()
 target = first["triangles"]
-# The error mode's tolerance for Blender's count: the count goes about as
-# 1 / tolerance, so a few corrections land within 5%.
-tolerance = 1e-4
-for _ in range(12):
-    got = relief_run(["--tolerance", f"{tolerance:.6g}"])["triangles"]
-    if abs(got - target) <= 0.05 * target:
-        break
-    tolerance *= got / target
-modes = {"error": ["--tolerance", f"{tolerance:.6g}"], "budget": ["--budget", str(target)]}
+derivative = ["--refine", "derivative"]
+modes = {
+    "error": ["--tolerance", tolerance_for(target, 1e-4)],
+    "budget": ["--budget", str(target)],
+    # The seed's own split test (largest derivative times area).
+    "derivative": derivative + ["--tolerance", tolerance_for(target, 0.02, derivative)],
+}
 b_eval, b_proc = [], []
 r_pipe = {m: [] for m in modes}
 r_proc = {m: [] for m in modes}
