@@ -18,6 +18,7 @@ use std::path::Path;
 use anyhow::Result;
 use glam::{Vec2, Vec3};
 use relief::mesh::Corner;
+use relief::synthetic::{noise_2d, plane_map, plane_mesh};
 use relief::{HeightMap, Mesh, MidpointRule, Options, Refine, Wrap};
 
 /// One analytic case.
@@ -146,27 +147,6 @@ fn surface_error(case: &Case, mesh: &Mesh) -> (f64, f64) {
     (max, (sum / n.max(1) as f64).sqrt())
 }
 
-fn plane_mesh(n: u32) -> Mesh {
-    let mut mesh = Mesh { normals: vec![Vec3::Z], ..Mesh::default() };
-    for j in 0..=n {
-        for i in 0..=n {
-            let (x, y) = (i as f32 / n as f32, j as f32 / n as f32);
-            mesh.positions.push(Vec3::new(x, y, 0.0));
-            mesh.uvs.push(Vec2::new(x, y));
-        }
-    }
-    let id = |i: u32, j: u32| j * (n + 1) + i;
-    for j in 0..n {
-        for i in 0..n {
-            let c = |v: u32| Corner::new(v, v, 0);
-            let (a, b, cc, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
-            mesh.triangles.push([c(a), c(b), c(cc)]);
-            mesh.triangles.push([c(a), c(cc), c(d)]);
-        }
-    }
-    mesh
-}
-
 /// The scorer's UV sphere: positions shared across the seam, UVs doubled
 /// there, one position per pole with a UV per fan triangle, exact normals.
 fn sphere_mesh(segments: u32, rings: u32) -> Mesh {
@@ -239,13 +219,6 @@ fn sphere_uv(d: Vec3) -> Vec2 {
     Vec2::new(u.rem_euclid(1.0), (d.z.clamp(-1.0, 1.0).asin() + PI / 2.0) / PI)
 }
 
-fn plane_map(res: usize, f: fn(Vec2) -> f32) -> HeightMap {
-    let texels = (0..res * res)
-        .map(|k| f(Vec2::new(((k % res) as f32 + 0.5) / res as f32, ((k / res) as f32 + 0.5) / res as f32)))
-        .collect();
-    HeightMap::new(res, res, texels, Wrap::Repeat).expect("sizes agree")
-}
-
 fn sphere_map(res: usize, f: fn(Vec3) -> f32) -> HeightMap {
     let (w, h) = (2 * res, res);
     let texels = (0..w * h)
@@ -274,16 +247,6 @@ fn bumps_2d(p: Vec2) -> f32 {
         // Tileable: the nearest copy of each bump.
         let d = (p - Vec2::new(x, y)).map(|c| c - c.round());
         h += a * (-d.length_squared() / (2.0 * r * r)).exp();
-    }
-    h
-}
-
-fn noise_2d(p: Vec2) -> f32 {
-    let mut h = 0.5;
-    for k in 1..=24u32 {
-        let f = k as f32 * 1.7 % 38.0 + 2.0;
-        let (fx, fy) = ((f * (k as f32 * 2.4).cos()).round(), (f * (k as f32 * 2.4).sin()).round());
-        h += 0.25 / (f.powf(1.2) * 0.35) * (TAU * (fx * p.x + fy * p.y) + k as f32).sin() / 6.0;
     }
     h
 }
@@ -421,13 +384,8 @@ fn plot(points: &[Point]) -> String {
 /// triangles per second, and the process's peak resident memory per output
 /// triangle (Linux: `VmHWM`).
 pub fn speed(triangles: u64, runs: usize) -> Result<()> {
-    let map = plane_map(256, noise_2d);
-    let options = Options { strength: 0.05, max_triangles: u64::MAX / 2, ..Options::default() };
-    // Calibrate the output density on a small grid.
-    let probe = relief::displace(&tiled_grid(32), &map, &options)?;
-    let per_base = probe.mesh.triangles.len() as f64 / (2.0 * 32.0 * 32.0);
-    let n = ((triangles as f64 / per_base / 2.0).sqrt().round() as u32).max(8);
-    let mesh = tiled_grid(n);
+    let (mesh, map, options) = relief::synthetic::speed_case(triangles)?;
+    let n = ((mesh.triangles.len() / 2) as f64).sqrt().round() as u32;
     let mut timed = Vec::new();
     let mut out = 0;
     for _ in 0..runs.max(1) {
@@ -455,14 +413,6 @@ pub fn speed(triangles: u64, runs: usize) -> Result<()> {
         stages.iter().filter(|s| s.seconds >= 0.005).map(|s| format!("{} {:.2} s", s.name, s.seconds)).collect();
     say!("stages of the median run: {}", stages.join(", "));
     Ok(())
-}
-
-/// An n x n grid on the unit square whose UVs repeat every 8 quads.
-fn tiled_grid(n: u32) -> Mesh {
-    let mut mesh = plane_mesh(n);
-    let scale = n as f32 / 8.0;
-    mesh.uvs.iter_mut().for_each(|t| *t *= scale);
-    mesh
 }
 
 /// The process's peak resident set size, where `/proc` tells it.

@@ -1,6 +1,12 @@
-//! The whole pipeline and each stage on the bundled example refined to
-//! about a million triangles: Spot (5 856 triangles) with the brick map,
-//! strength 0.02, error tolerance 1.5e-4. Throughput is in output triangles.
+//! The whole pipeline and each stage, throughput in output triangles:
+//! - `spot_bricks_1M`: the bundled example refined to about a million
+//!   triangles (Spot, 5 856 triangles, with the brick map, strength 0.02,
+//!   error tolerance 1.5e-4);
+//! - `grid_noise_<N>`: the generated job of `relief bench speed`
+//!   ([`relief::synthetic::speed_case`]) at about `N` output triangles, for
+//!   each `N` in `RELIEF_BENCH_SIZES` (comma-separated; default 2000000,
+//!   `2000000,10000000,50000000` for the cost's growth with size — the
+//!   50M group takes hours, its stages being run ten times each).
 //!
 //! Run: `cargo bench -p relief --bench pipeline`
 
@@ -19,20 +25,34 @@ fn setup() -> (relief::Mesh, HeightMap, Options) {
 
 fn bench(c: &mut Criterion) {
     let (mesh, map, options) = setup();
-    let out = relief::displace(&mesh, &map, &options).unwrap();
-    let triangles = out.mesh.triangles.len() as u64;
-    println!("output: {triangles} triangles, {} vertices", out.mesh.positions.len());
+    stages(c, "spot_bricks_1M", &mesh, &map, &options);
+    let sizes = std::env::var("RELIEF_BENCH_SIZES").unwrap_or_else(|_| "2000000".into());
+    for size in sizes.split(',').map(|s| s.trim().parse::<u64>().expect("RELIEF_BENCH_SIZES: comma-separated counts")) {
+        let (mesh, map, options) = relief::synthetic::speed_case(size).unwrap();
+        stages(c, &format!("grid_noise_{size}"), &mesh, &map, &options);
+    }
+}
 
-    let mut group = c.benchmark_group("spot_bricks_1M");
+/// The pipeline, then each stage on the previous stage's output.
+fn stages(c: &mut Criterion, name: &str, mesh: &relief::Mesh, map: &HeightMap, options: &Options) {
+    let out = relief::displace(mesh, map, options).unwrap();
+    let triangles = out.mesh.triangles.len() as u64;
+    println!(
+        "{name}: {} base triangles -> {triangles} triangles, {} vertices",
+        mesh.triangles.len(),
+        out.mesh.positions.len()
+    );
+
+    let mut group = c.benchmark_group(name);
     group.sample_size(10);
     group.throughput(Throughput::Elements(triangles));
-    group.bench_function("pipeline", |b| b.iter(|| relief::displace(&mesh, &map, &options).unwrap()));
+    group.bench_function("pipeline", |b| b.iter(|| relief::displace(mesh, map, options).unwrap()));
 
     // The stages one by one, each on the previous stage's output.
-    let (base, _) = relief::prepare(&mesh, &options).unwrap();
-    let texel = relief::derivative::texel_size(&base, &map).unwrap();
+    let (base, _) = relief::prepare(mesh, options).unwrap();
+    let texel = relief::derivative::texel_size(&base, map).unwrap();
     let table = edges::EdgeTable::new(&base);
-    let test = || relief::error_test(&base, &map, &options, texel);
+    let test = || relief::error_test(&base, map, options, texel);
     let error_test = test();
     let criterion = refine::Criterion::Error(&error_test);
     group.bench_function("error_bounds", |b| b.iter(test));
@@ -70,8 +90,8 @@ fn bench(c: &mut Criterion) {
         midlevel: options.midlevel,
         crease: options.crease,
     };
-    group.bench_function("displace", |b| b.iter(|| relief::displace::displace(&refined, &map, &params)));
-    let positions = relief::displace::displace(&refined, &map, &params);
+    group.bench_function("displace", |b| b.iter(|| relief::displace::displace(&refined, map, &params)));
+    let positions = relief::displace::displace(&refined, map, &params);
     group.bench_function("normals", |b| {
         b.iter(|| normals::angle_weighted(&positions, &refined.triangles, refined.normals.len()))
     });

@@ -61,6 +61,7 @@ pub mod refine;
 pub mod render;
 pub mod repair;
 pub mod subdivide;
+pub mod synthetic;
 pub mod udim;
 pub mod vector;
 pub mod verify;
