@@ -127,12 +127,25 @@ impl<'a> SplitTest<'a> {
                 }
                 continue;
             }
-            if (i0..=i1).any(|i| self.map.get(i, j) > threshold) {
+            // Most rows lie on the map: a slice of the row, not a wrap of
+            // every texel's indices.
+            let (w, row) = (self.map.width, self.map.wrap.index(j, self.map.height) * self.map.width);
+            let above = match (usize::try_from(i0), usize::try_from(i1)) {
+                (Ok(a), Ok(b)) if b < w => self.map.values[row + a..=row + b].iter().any(|&v| v > threshold),
+                _ => (i0..=i1).any(|i| self.map.values[row + self.map.wrap.index(i, w)] > threshold),
+            };
+            if above {
                 return true;
             }
         }
         false
     }
+}
+
+/// `4^level` (an area's shrink at `level`), made exactly as the power of
+/// two it is: `powi` is a library call, and this runs for every node.
+fn four_to_the(level: u32) -> f64 {
+    f64::from_bits((1023 + 2 * level.min(500) as u64) << 52)
 }
 
 /// The x extent of triangle `p` within the slab `y0 <= y <= y1`.
@@ -411,7 +424,7 @@ impl ErrorTest<'_> {
         limit: f32,
         mut memo: Option<&mut ScanMemo>,
     ) -> f32 {
-        let shrink = 4f32.powi(node.level as i32);
+        let shrink = four_to_the(node.level) as f32;
         let uv = deviation.into_tile(node.uv);
         let (min, max) = deviation.height_range(uv);
         let lift = (max - self.midlevel).abs().max((min - self.midlevel).abs()) * deviation.strength();
@@ -676,7 +689,7 @@ pub fn refine_with(
                     let [a, b, c] = tri.map(|k| mesh.positions[k.position as usize]);
                     let area = 0.5 * (b - a).cross(c - a).length() as f64 / test.texel_area;
                     build_tree(uv, &budget, |node| {
-                        node.level < test.max_level && test.splits(node.uv, area / 4f64.powi(node.level as i32))
+                        node.level < test.max_level && test.splits(node.uv, area / four_to_the(node.level))
                     })
                 }
                 Criterion::Uniform { max_level, .. } => build_tree(uv, &budget, |node| node.level < *max_level),
@@ -1210,6 +1223,14 @@ mod tests {
                     assert!((0..3).all(|i| (uv[i] - p.uv[i]).length() < 1e-5));
                 }
             }
+        }
+    }
+
+    #[test]
+    fn powers_of_four_are_powi_s() {
+        for level in 0..=lattice::MAX_LEVEL {
+            assert_eq!(four_to_the(level), 4f64.powi(level as i32));
+            assert_eq!(four_to_the(level) as f32, 4f32.powi(level as i32));
         }
     }
 

@@ -534,6 +534,10 @@ impl TrianglePart {
         let rule = settings.midpoint;
         let mut memo = Memo::default();
         local.clear();
+        // Room for every vertex at once: growing the map rehashes it, and
+        // rayon makes a new `Local` for each task it splits off.
+        let on_sides: usize = edges.sides[t].iter().map(|s| points[s.id()].len()).sum();
+        local.reserve(3 + on_sides + tree.interior.len());
         for (k, &key) in lattice::CORNERS.iter().enumerate() {
             let c = mesh.triangles[t][k];
             let corner = Corner::new(c.position, base.corner_uv[t][k], base.corner_normal[t][k]);
@@ -607,6 +611,11 @@ impl Local {
     fn clear(&mut self) {
         self.index.clear();
         self.verts.clear();
+    }
+
+    fn reserve(&mut self, n: usize) {
+        self.index.reserve(n);
+        self.verts.reserve(n);
     }
 }
 
