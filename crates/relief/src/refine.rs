@@ -107,12 +107,14 @@ impl<'a> SplitTest<'a> {
     /// True when a texel the triangle touches exceeds `threshold`.
     fn any_above(&self, p: [Vec2; 3], threshold: f32) -> bool {
         let (w, h) = (self.map.width as i64, self.map.height as i64);
-        let ymin = p.iter().fold(f32::INFINITY, |a, q| a.min(q.y));
-        let ymax = p.iter().fold(f32::NEG_INFINITY, |a, q| a.max(q.y));
-        let xspan =
-            p.iter().fold(f32::NEG_INFINITY, |a, q| a.max(q.x)) - p.iter().fold(f32::INFINITY, |a, q| a.min(q.x));
-        let (j0, j1) = (ymin.floor() as i64, ymax.floor() as i64);
-        if j1 - j0 >= 2 * h || xspan as i64 >= 2 * w {
+        let (lo, hi) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
+        let (j0, j1) = (lo.y.floor() as i64, hi.y.floor() as i64);
+        // Inside one texel (a third of the leaves of fine jobs): that texel.
+        let i0 = lo.x.floor() as i64;
+        if j0 == j1 && i0 == hi.x.floor() as i64 {
+            return self.map.get(i0, j0) > threshold;
+        }
+        if j1 - j0 >= 2 * h || (hi.x - lo.x) as i64 >= 2 * w {
             // Covers the map several times over: every texel counts.
             return self.max > threshold;
         }
