@@ -755,6 +755,14 @@ impl Assembly {
 
     /// One round's parts, in base-triangle order.
     fn append(&mut self, parts: &[TrianglePart]) {
+        let triangles: usize = parts.iter().map(|p| p.triangles.len()).sum();
+        let interior: usize = parts.iter().map(|p| p.interior.len()).sum();
+        crate::memory::reserve_populated(&mut self.triangles, triangles);
+        crate::memory::reserve_populated(&mut self.positions, interior);
+        crate::memory::reserve_populated(&mut self.uvs, interior);
+        crate::memory::reserve_populated(&mut self.normals, interior);
+        crate::memory::reserve_populated(&mut self.uv_first, interior);
+        crate::memory::reserve_populated(&mut self.normal_first, interior);
         for part in parts {
             for v in &part.interior {
                 self.positions.push(v.frame.position);

@@ -42,10 +42,17 @@ impl Split {
         // only until used, while growing past it would copy the vertices
         // into fresh pages (~2 K page faults on the Blender peer job, which
         // has 0.4% more vertices than positions).
+        // The vertices expected (one per position) are backed by memory
+        // before the serial walk fills them: populated at once, a page
+        // costs about half of a fault taken as it is first written (the
+        // walk's faults were ~14 ms of the Blender peer job's write).
         let n = mesh.positions.len();
         let room = (n + n / 4).min(3 * mesh.triangles.len());
-        let mut split =
-            Split { vertices: Vec::with_capacity(room), first: vec![NONE; n], next: Vec::with_capacity(room) };
+        let mut split = Split { vertices: Vec::with_capacity(room), first: Vec::new(), next: Vec::with_capacity(room) };
+        crate::memory::reserve_populated(&mut split.vertices, n.min(room));
+        crate::memory::reserve_populated(&mut split.next, n.min(room));
+        crate::memory::reserve_populated(&mut split.first, n);
+        split.first.resize(n, NONE);
         for &c in mesh.triangles.as_flattened() {
             split.find_or_add(c);
         }
