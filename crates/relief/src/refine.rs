@@ -312,6 +312,20 @@ impl ErrorTest<'_> {
         scans: &mut ScanMemo,
         pieces: &mut Vec<Node>,
     ) -> Option<([bool; 3], f32, f32)> {
+        let fixes = self.midpoint_fixes(tiled, node.side_midpoints().1, scans);
+        let strength = self.deviation.strength();
+        // Every candidate below cuts at some of the sides, and all the
+        // sides are cut by some: when even the largest fix leaves the node
+        // over the tolerance, every candidate fails its first gate, and
+        // nothing else need be made: 110 K of the 194 K decisions that try
+        // cuts and split in four on the Blender peer job (callgrind
+        // `--threads 1` 9.19 -> 8.94 G).
+        if let Some(fixes) = fixes {
+            let largest = fixes.iter().fold(0.0f32, |a, f| a.max(f.abs() * strength));
+            if e - largest > self.tolerance {
+                return None;
+            }
+        }
         let length: [f32; 3] = std::array::from_fn(|s| (node.uv[(s + 1) % 3] - node.uv[s]).length_squared());
         let mut sides = [0, 1, 2];
         sides.sort_by(|&a, &b| length[b].total_cmp(&length[a]));
@@ -337,8 +351,6 @@ impl ErrorTest<'_> {
             (*slot, found) = (peak, found + 1);
         }
         let peaks = &peaks[..found];
-        let fixes = self.midpoint_fixes(tiled, &points, scans);
-        let strength = self.deviation.strength();
         // Each pair's diagonal, chosen once and only if asked for.
         let mut diagonals = [None; 3];
         let mut second = |u: usize| *diagonals[u].get_or_insert_with(|| repair::second_diagonal(u, |i| points.flat[i]));
@@ -405,15 +417,16 @@ impl ErrorTest<'_> {
     /// the cut's interpolation is the node's plus hat functions scaled by
     /// these, so the largest move anywhere is the largest of them). `None`
     /// for a vector map, whose other channels move too (no cut is passed
-    /// over). `tiled` are the node's tiled corners; the heights come from,
-    /// and go to, the decision's `scans`.
-    fn midpoint_fixes(&self, tiled: [Vec2; 3], points: &CutPoints, scans: &mut ScanMemo) -> Option<[f32; 3]> {
+    /// over). `tiled` are the node's tiled corners, `mids` its side
+    /// midpoints (texel space); the heights come from, and go to, the
+    /// decision's `scans`.
+    fn midpoint_fixes(&self, tiled: [Vec2; 3], mids: [Vec2; 3], scans: &mut ScanMemo) -> Option<[f32; 3]> {
         if !self.extra.is_empty() {
             return None;
         }
         let d = &self.deviation;
         let corners = d.heights(tiled, Some(&mut *scans));
-        let mids = d.heights(d.into_tile(std::array::from_fn(|s| points.uv[3 + s])), Some(scans));
+        let mids = d.heights(d.into_tile(mids), Some(scans));
         Some(std::array::from_fn(|s| mids[s] - (corners[s] + corners[(s + 1) % 3]) * 0.5))
     }
 
@@ -1123,7 +1136,8 @@ mod tests {
         // bump's texel centre (7.5, 7.5); the other sides stay on zeros.
         let node = Node::root([Vec2::new(4.5, 10.5), Vec2::new(10.5, 4.5), Vec2::new(14.5, 14.5)]);
         let points = node.cut_points(|k| crate::subdivide::flat_position(&test.corners[0], k));
-        let fixes = test.midpoint_fixes(test.deviation.into_tile(node.uv), &points, &mut ScanMemo::default()).unwrap();
+        let mids = node.side_midpoints().1;
+        let fixes = test.midpoint_fixes(test.deviation.into_tile(node.uv), mids, &mut ScanMemo::default()).unwrap();
         assert_eq!(fixes, [0.8, 0.0, 0.0]);
         // The node is 0.8 off; cuts at sides 1 or 2 move nothing, so they
         // are passed over, and rightly: a piece of each is still 0.8 off.
