@@ -109,7 +109,8 @@ impl<'a> SplitTest<'a> {
         let (w, h) = (self.map.width as i64, self.map.height as i64);
         let (lo, hi) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
         let (j0, j1) = (lo.y.floor() as i64, hi.y.floor() as i64);
-        // Inside one texel (a third of the leaves of fine jobs): that texel.
+        // Inside one texel (common among the leaves of jobs finer than
+        // their map): that texel alone.
         let i0 = lo.x.floor() as i64;
         if j0 == j1 && i0 == hi.x.floor() as i64 {
             return self.map.get(i0, j0) > threshold;

@@ -44,8 +44,8 @@ impl Split {
         // has 0.4% more vertices than positions).
         // The vertices expected (one per position) are backed by memory
         // before the serial walk fills them: populated at once, a page
-        // costs about half of a fault taken as it is first written (the
-        // walk's faults were ~14 ms of the Blender peer job's write).
+        // costs ~40% less than a fault taken as it is first written (the
+        // walk's three arrays are ~3.5 K pages on the Blender peer job).
         let n = mesh.positions.len();
         let room = (n + n / 4).min(3 * mesh.triangles.len());
         let mut split = Split { vertices: Vec::with_capacity(room), first: Vec::new(), next: Vec::with_capacity(room) };
