@@ -37,7 +37,8 @@ pub fn reserve_populated<T>(v: &mut Vec<T>, additional: usize) {
     v.reserve(additional);
     #[cfg(target_os = "linux")]
     {
-        let page = 4096usize;
+        // SAFETY: sysconf reads a constant of the system.
+        let page = usize::try_from(unsafe { libc::sysconf(libc::_SC_PAGESIZE) }).unwrap_or(4096).max(1);
         let start = v.as_ptr() as usize + v.len() * std::mem::size_of::<T>();
         let end = start + additional * std::mem::size_of::<T>();
         let (first, last) = (start.div_ceil(page) * page, end / page * page);
