@@ -31,10 +31,15 @@ out = tempfile.mkdtemp()
 strength, level = "0.05", "5"
 
 
-def blender():
+def blender(evaluations):
+    """Blender's job with `evaluations` timed modifier evaluations before
+    the export. The whole process is timed with none: the export evaluates
+    the modifiers itself, as it does for a user (each evaluation timed
+    before it adds ~0.5 s, which the whole-process figure must not count)."""
     t0 = time.perf_counter()
     line = subprocess.run(
-        [python, os.path.join(root, "scripts/peer_blender.py"), mesh, height, level, strength, f"{out}/blender.ply", "3"],
+        [python, os.path.join(root, "scripts/peer_blender.py"), mesh, height, level, strength, f"{out}/blender.ply",
+         str(evaluations)],
         check=True, capture_output=True, text=True,
     ).stdout.strip().splitlines()[-1]
     result = json.loads(line)
@@ -67,7 +72,7 @@ def tolerance_for(target, start, flags=()):
     return f"{tolerance:.6g}"
 
 
-first = blender()
+first = blender(1)
 target = first["triangles"]
 derivative = ["--refine", "derivative"]
 modes = {
@@ -81,9 +86,8 @@ r_pipe = {m: [] for m in modes}
 r_proc = {m: [] for m in modes}
 r_tris = {}
 for _ in range(runs):
-    b = blender()
-    b_eval.append(statistics.median(b["evaluate_seconds"]))
-    b_proc.append(b["process_seconds"])
+    b_eval.append(statistics.median(blender(3)["evaluate_seconds"]))
+    b_proc.append(blender(0)["process_seconds"])
     for m, flags in modes.items():
         r = relief_run(flags)
         r_pipe[m].append(r["pipeline_seconds"])
