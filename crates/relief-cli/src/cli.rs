@@ -19,6 +19,10 @@ struct Cli {
     /// Worker threads (default: one per core). The output does not depend on it.
     #[arg(long, global = true, value_name = "N")]
     threads: Option<usize>,
+    /// Wait for every output to reach the disk (fsync) before it replaces
+    /// the target: durable against a power cut, at the disk's speed.
+    #[arg(long, global = true)]
+    sync: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -402,6 +406,7 @@ pub fn run() -> Result<()> {
     if let Some(n) = cli.threads {
         rayon::ThreadPoolBuilder::new().num_threads(n).build_global().context("cannot start the worker threads")?;
     }
+    relief::io::set_sync(cli.sync);
     match cli.command {
         Some(Command::Displace(args)) => displace(&args),
         Some(Command::Derivative(args)) => derivative(&args),

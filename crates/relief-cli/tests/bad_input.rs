@@ -196,11 +196,12 @@ fn running_out_of_space_while_writing_leaves_no_file() {
     // write fails with EFBIG as it would with ENOSPC); /dev/full itself is
     // refused before any work (see above), since outputs are renamed into
     // place and a device is never replaced.
+    // With `--sync` too: the error may then come from the `fsync`.
     let (mesh, map) = plane();
     let dir = tempfile::tempdir().unwrap();
-    for name in ["out.obj", "out.ply", "out.glb"] {
+    for (name, flags) in [("out.obj", &["-q"][..]), ("out.ply", &["-q"]), ("out.glb", &["-q", "--sync"])] {
         let out = dir.path().join(name);
-        let args = displace_args(&mesh, &map, &out, &["-q"]).join("' '");
+        let args = displace_args(&mesh, &map, &out, flags).join("' '");
         let script = format!("ulimit -f 16; trap '' XFSZ; exec '{}' '{args}'", env!("CARGO_BIN_EXE_relief"));
         let run = std::process::Command::new("sh").args(["-c", &script]).output().unwrap();
         assert_fails_cleanly(&run, &[name, "File too large"], &out);

@@ -122,15 +122,13 @@ fn hermite_midpoints_bulge_the_sphere_outwards() {
 }
 
 #[test]
-fn output_bytes_do_not_depend_on_the_thread_count() {
+fn output_bytes_do_not_depend_on_the_thread_count_or_sync() {
     let dir = tempfile::tempdir().unwrap();
-    let run = |threads: &str| {
-        let out = dir.path().join(format!("t{threads}.obj"));
+    let run = |global: &[&str]| {
+        let out = dir.path().join(format!("{}.obj", global.join("")));
         let mesh = example("spot_quadrangulated.obj").display().to_string();
         let map = example("bricks.png").display().to_string();
         let args = [
-            "--threads",
-            threads,
             "displace",
             &mesh,
             "--map",
@@ -143,12 +141,14 @@ fn output_bytes_do_not_depend_on_the_thread_count() {
             "1e-3",
             "-q",
         ];
-        relief_ok(args);
+        relief_ok(global.iter().chain(&args));
         std::fs::read(out).unwrap()
     };
-    let one = run("1");
+    let one = run(&["--threads", "1"]);
     assert!(one.len() > 100_000);
-    assert!(one == run("2"), "outputs differ between 1 and 2 threads");
+    assert!(one == run(&["--threads", "2"]), "outputs differ between 1 and 2 threads");
+    // Waiting for the disk changes nothing written.
+    assert!(one == run(&["--sync"]), "outputs differ with --sync");
 }
 
 #[test]

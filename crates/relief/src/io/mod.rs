@@ -24,6 +24,7 @@ pub use split::{split_vertices, Split};
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Mutex;
 
 use glam::Vec3;
@@ -196,6 +197,22 @@ pub fn remove_temporary_files() {
     }
 }
 
+/// Whether [`write_atomically`] waits for the bytes to reach the disk
+/// (`fsync`) before the rename puts them in place ([`set_sync`]).
+static SYNC: AtomicBool = AtomicBool::new(false);
+
+/// Makes every later write durable against a power cut (`relief --sync`):
+/// the rename then follows an `fsync`, which waits for the disk (45-80 ms
+/// for the Blender peer job's 41 MB here, a sixth of its whole process).
+/// Off by default, as in the DCC tools Relief stands beside: without it a
+/// target is still only ever replaced by a complete file when the process
+/// fails or is stopped, since the rename comes after the last byte is
+/// written; on ext4, by default, replacing a file by a rename also flushes
+/// the new file's data before the rename is committed.
+pub fn set_sync(on: bool) {
+    SYNC.store(on, Ordering::Relaxed);
+}
+
 /// Writes `path` through `body`, atomically: on any error the target is left
 /// untouched and the temporary file is removed.
 pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<Output>) -> std::io::Result<()>) -> Result<()> {
@@ -208,11 +225,16 @@ pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<Output>) -
     if let Ok(mut files) = IN_PROGRESS.lock() {
         files.push(tmp.clone());
     }
+    let sync = SYNC.load(Ordering::Relaxed);
     let result = File::create(&tmp).and_then(|file| {
-        let mut writer = BufWriter::with_capacity(1 << 20, Output { file, written: 0, writeback_from: 0 });
+        let mut writer = BufWriter::with_capacity(1 << 20, Output { file, sync, written: 0, writeback_from: 0 });
         body(&mut writer)?;
         writer.flush()?;
-        writer.into_inner().map_err(|e| e.into_error())?.file.sync_all()
+        let output = writer.into_inner().map_err(|e| e.into_error())?;
+        if sync {
+            output.file.sync_all()?;
+        }
+        close(output.file)
     });
     let result = result.and_then(|()| std::fs::rename(&tmp, path));
     if result.is_err() {
@@ -224,6 +246,24 @@ pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<Output>) -
     result.map_err(|e| Error::io(path, e))
 }
 
+/// Closes `file`, reporting what the close reports: without an `fsync`,
+/// some file systems (NFS, quotas) tell of a failed write only there, and
+/// dropping a `File` ignores it.
+fn close(file: File) -> std::io::Result<()> {
+    #[cfg(unix)]
+    {
+        use std::os::fd::IntoRawFd;
+        // SAFETY: the descriptor was just taken out of `file`, so it is
+        // open and nothing else closes it.
+        if unsafe { libc::close(file.into_raw_fd()) } != 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+    }
+    #[cfg(not(unix))]
+    drop(file);
+    Ok(())
+}
+
 /// The temporary file being written, which starts writing its pages to the
 /// disk every [`WRITEBACK`] bytes (Linux's `sync_file_range`, which does
 /// not wait), so that the `fsync` before the rename waits for the last few
@@ -231,6 +271,8 @@ pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<Output>) -
 /// from 16-20 ms to 2.5-4 ms, the writing itself no slower.
 pub struct Output {
     file: File,
+    /// Whether the write ends in an `fsync` (the early writeback is for it).
+    sync: bool,
     written: u64,
     /// Where the bytes whose writeback has not been started begin.
     writeback_from: u64,
@@ -243,7 +285,7 @@ impl Write for Output {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
         let n = self.file.write(buf)?;
         self.written += n as u64;
-        if self.written - self.writeback_from >= WRITEBACK {
+        if self.sync && self.written - self.writeback_from >= WRITEBACK {
             self.start_writeback();
             self.writeback_from = self.written;
         }
