@@ -532,6 +532,13 @@ pub struct Siblings {
 }
 
 impl Siblings {
+    /// Forgets everything, for a new tree.
+    fn reset(&mut self) {
+        self.scans.clear();
+        self.levels.iter_mut().for_each(ScanMemo::clear);
+        self.pieces.clear();
+    }
+
     /// Starts `node`'s decision's memo: its carry, or empty.
     fn start(&mut self, node: &Node) {
         match (node.child, self.levels.get_mut(node.level as usize)) {
@@ -698,18 +705,20 @@ pub fn refine_with(
     mesh.triangles
         .par_iter()
         .enumerate()
-        .map(|(t, tri)| {
+        .map_init(Scratch::default, |scratch, (t, tri)| {
             let uv = tri.map(|k| mesh.uvs[k.uv as usize] * scale);
             match criterion {
                 Criterion::Derivative(test) => {
                     let [a, b, c] = tri.map(|k| mesh.positions[k.position as usize]);
                     let area = 0.5 * (b - a).cross(c - a).length() as f64 / test.texel_area;
-                    build_tree(uv, &budget, |node| {
+                    build_tree_bisected_in(scratch, uv, &budget, |node| {
                         node.level < test.max_level && test.splits(node.uv, area / four_to_the(node.level))
                     })
                 }
-                Criterion::Uniform { max_level, .. } => build_tree(uv, &budget, |node| node.level < *max_level),
-                Criterion::Error(test) => error_tree(test, t, uv, &budget, &mut Replay::new(None, false)),
+                Criterion::Uniform { max_level, .. } => {
+                    build_tree_bisected_in(scratch, uv, &budget, |node| node.level < *max_level)
+                }
+                Criterion::Error(test) => error_tree(scratch, test, t, uv, &budget, &mut Replay::new(None, false)),
             }
         })
         .inspect(|_| progress.advance(1))
@@ -761,10 +770,10 @@ pub fn refine_replaying(
         .triangles
         .par_iter()
         .enumerate()
-        .map(|(t, tri)| {
+        .map_init(Scratch::default, |scratch, (t, tri)| {
             let uv = tri.map(|k| mesh.uvs[k.uv as usize] * scale);
             let mut replay = Replay::new(previous.map(|r| &r.trees[t][..]), true);
-            let tree = error_tree(test, t, uv, &budget, &mut replay)?;
+            let tree = error_tree(scratch, test, t, uv, &budget, &mut replay)?;
             Ok((tree, (replay.decisions, replay.replayed)))
         })
         .collect::<Result<Vec<_>>>()?
@@ -777,18 +786,28 @@ pub fn refine_replaying(
 
 /// Base triangle `t`'s tree in the error mode (texel-space corners `uv`),
 /// its decisions walked alongside `replay`'s record.
-fn error_tree(test: &ErrorTest, t: usize, uv: [Vec2; 3], budget: &Budget, replay: &mut Replay) -> Result<Tree> {
-    let (mut worst, mut siblings) = (0.0f32, Siblings::default());
-    let mut tree = build_tree_with(uv, budget, |node| {
+fn error_tree(
+    scratch: &mut Scratch,
+    test: &ErrorTest,
+    t: usize,
+    uv: [Vec2; 3],
+    budget: &Budget,
+    replay: &mut Replay,
+) -> Result<Tree> {
+    // Nothing a tree's scans found is handed to the next tree.
+    let mut siblings = std::mem::take(&mut scratch.siblings);
+    siblings.reset();
+    let mut worst = 0.0f32;
+    let tree = build_tree_in(scratch, uv, budget, |node| {
         let d = replay.next(node, test).unwrap_or_else(|| test.decide_recorded(t, node, &mut siblings));
         replay.made(node, d);
         if d.split != Split::Four {
             worst = worst.max(d.estimate);
         }
         d.split
-    })?;
-    tree.max_error = worst;
-    Ok(tree)
+    });
+    scratch.siblings = siblings;
+    Ok(Tree { max_error: worst, ..tree? })
 }
 
 /// Walking one base triangle's recorded decisions alongside its new run.
@@ -850,8 +869,18 @@ impl<'a> Replay<'a> {
 
 /// Builds one base triangle's quadtree, depth first, splitting the nodes
 /// `split` says to.
-pub fn build_tree(uv: [Vec2; 3], budget: &Budget, mut split: impl FnMut(&Node) -> bool) -> Result<Tree> {
-    build_tree_with(uv, budget, |n| if split(n) { Split::Four } else { Split::Keep })
+pub fn build_tree(uv: [Vec2; 3], budget: &Budget, split: impl FnMut(&Node) -> bool) -> Result<Tree> {
+    build_tree_bisected_in(&mut Scratch::default(), uv, budget, split)
+}
+
+/// [`build_tree`] in a worker's `scratch`.
+fn build_tree_bisected_in(
+    scratch: &mut Scratch,
+    uv: [Vec2; 3],
+    budget: &Budget,
+    mut split: impl FnMut(&Node) -> bool,
+) -> Result<Tree> {
+    build_tree_in(scratch, uv, budget, |n| if split(n) { Split::Four } else { Split::Keep })
 }
 
 /// What becomes of a node.
@@ -884,10 +913,59 @@ struct Decided {
 }
 
 /// [`build_tree`] with bisected leaves.
-pub fn build_tree_with(uv: [Vec2; 3], budget: &Budget, mut split: impl FnMut(&Node) -> Split) -> Result<Tree> {
-    let mut tree = Tree::default();
-    let mut seen: FxHashSet<Key> = FxHashSet::default();
-    let mut stack = vec![Node::root(uv)];
+pub fn build_tree_with(uv: [Vec2; 3], budget: &Budget, split: impl FnMut(&Node) -> Split) -> Result<Tree> {
+    build_tree_in(&mut Scratch::default(), uv, budget, split)
+}
+
+/// What building a tree uses besides the tree, kept by each worker from
+/// tree to tree: the tree is built in `tree`'s arrays, which grow once per
+/// worker, and copied out at its size. Grown from empty in every tree, the
+/// leaves doubled into fresh pages, copying as they went (7.7 K of the
+/// derivative peer job's 18.7 K page faults were the trees').
+#[derive(Default)]
+pub struct Scratch {
+    tree: Tree,
+    seen: FxHashSet<Key>,
+    stack: Vec<Node>,
+    siblings: Siblings,
+}
+
+impl Scratch {
+    /// Forgets the last tree (which may have ended in an error).
+    fn start(&mut self, uv: [Vec2; 3]) {
+        let t = &mut self.tree;
+        t.leaves.clear();
+        t.interior.clear();
+        t.side_points.iter_mut().for_each(Vec::clear);
+        t.tested.clear();
+        self.seen.clear();
+        self.stack.clear();
+        self.stack.push(Node::root(uv));
+    }
+
+    /// The tree built in `self.tree`, at its size (`clone` allocates no
+    /// more than the length).
+    fn copy_tree(&self) -> Tree {
+        let t = &self.tree;
+        Tree {
+            leaves: t.leaves.clone(),
+            interior: t.interior.clone(),
+            side_points: t.side_points.clone(),
+            tested: t.tested.clone(),
+            max_error: 0.0,
+        }
+    }
+}
+
+/// [`build_tree_with`] in a worker's `scratch`.
+pub fn build_tree_in(
+    scratch: &mut Scratch,
+    uv: [Vec2; 3],
+    budget: &Budget,
+    mut split: impl FnMut(&Node) -> Split,
+) -> Result<Tree> {
+    scratch.start(uv);
+    let Scratch { tree, seen, stack, .. } = scratch;
     let mut pending = 0u64;
     while let Some(node) = stack.pop() {
         let decision = split(&node);
@@ -898,7 +976,7 @@ pub fn build_tree_with(uv: [Vec2; 3], budget: &Budget, mut split: impl FnMut(&No
                 for side in (0..3).filter(|&s| sides[s]) {
                     let (a, b) = (node.keys[side], node.keys[(side + 1) % 3]);
                     let m = lattice::midpoint(a, b).expect("levels stay above the lattice's resolution");
-                    tree.register(&mut seen, m, a, b);
+                    tree.register(seen, m, a, b);
                 }
             }
             tree.leaves.push(node.keys);
@@ -910,11 +988,11 @@ pub fn build_tree_with(uv: [Vec2; 3], budget: &Budget, mut split: impl FnMut(&No
             continue;
         }
         let (children, mid) = node.children();
-        tree.register_split(&mut seen, node.keys, mid);
+        tree.register_split(seen, node.keys, mid);
         stack.extend(children.into_iter().rev());
     }
     budget.take(pending)?;
-    Ok(tree)
+    Ok(scratch.copy_tree())
 }
 
 impl Tree {
