@@ -21,8 +21,7 @@
 //! that its children, whose corners they are, are looked at. Grids start
 //! fully marked, so each kind's first pass looks at every leaf.
 
-use rustc_hash::FxHashSet;
-
+use crate::key_map::KeySet;
 use crate::lattice::{self, Key};
 
 /// The kinds of passes, each with its own marks.
@@ -35,7 +34,7 @@ pub enum Pass {
 /// A tree's vertex keys and where they changed.
 #[derive(Clone, Debug)]
 pub struct VertexKeys {
-    set: FxHashSet<Key>,
+    set: KeySet,
     /// Per kind of pass, the cells of keys added since it last began.
     fresh: [Cells; 2],
     /// The running pass's: the fresh cells it began with, and those of
@@ -45,7 +44,7 @@ pub struct VertexKeys {
 
 impl VertexKeys {
     /// `set` for a tree of `leaves` leaves, every cell marked.
-    pub fn new(set: FxHashSet<Key>, leaves: usize) -> Self {
+    pub fn new(set: KeySet, leaves: usize) -> Self {
         let cells = Cells::new(leaves);
         VertexKeys { set, fresh: [cells.clone(), cells.clone()], current: cells }
     }
@@ -53,11 +52,11 @@ impl VertexKeys {
     /// Whether `k` is a vertex.
     #[inline]
     pub fn contains(&self, k: Key) -> bool {
-        self.set.contains(&k)
+        self.set.contains(k)
     }
 
     /// The keys, for registering new interior vertices.
-    pub(crate) fn set_mut(&mut self) -> &mut FxHashSet<Key> {
+    pub(crate) fn set_mut(&mut self) -> &mut KeySet {
         &mut self.set
     }
 

@@ -50,6 +50,7 @@ pub mod edges;
 pub mod error;
 pub mod height_map;
 pub mod io;
+pub mod key_map;
 pub mod keys;
 pub mod lattice;
 pub mod memory;

@@ -35,11 +35,11 @@ use std::sync::atomic::{AtomicU64, Ordering};
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
-use rustc_hash::FxHashSet;
 
 use crate::derivative::DerivativeMap;
 use crate::deviation::{Deviation, Peak, ScanMemo};
 use crate::error::{Error, Result};
+use crate::key_map::KeySet;
 use crate::keys::{Pass, VertexKeys};
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
@@ -925,7 +925,7 @@ pub fn build_tree_with(uv: [Vec2; 3], budget: &Budget, split: impl FnMut(&Node) 
 #[derive(Default)]
 pub struct Scratch {
     tree: Tree,
-    seen: FxHashSet<Key>,
+    seen: KeySet,
     stack: Vec<Node>,
     siblings: Siblings,
 }
@@ -938,7 +938,7 @@ impl Scratch {
         t.interior.clear();
         t.side_points.iter_mut().for_each(Vec::clear);
         t.tested.clear();
-        self.seen.clear();
+        self.seen.reset(self.seen.len());
         self.stack.clear();
         self.stack.push(Node::root(uv));
     }
@@ -1058,14 +1058,14 @@ impl Tree {
     }
 
     /// Records the three midpoints `mid` of a split of the node `keys`.
-    pub(crate) fn register_split(&mut self, seen: &mut FxHashSet<Key>, keys: [Key; 3], mid: [Key; 3]) {
+    pub(crate) fn register_split(&mut self, seen: &mut KeySet, keys: [Key; 3], mid: [Key; 3]) {
         for (i, m) in mid.into_iter().enumerate() {
             self.register(seen, m, keys[i], keys[(i + 1) % 3]);
         }
     }
 
     /// Records the new vertex `m` splitting edge `a`-`b`.
-    pub(crate) fn register(&mut self, seen: &mut FxHashSet<Key>, m: Key, a: Key, b: Key) {
+    pub(crate) fn register(&mut self, seen: &mut KeySet, m: Key, a: Key, b: Key) {
         match lattice::side_of(m) {
             Some((side, t)) => self.side_points[side].push(t),
             None if seen.insert(m) => self.interior.push([m, a, b]),
@@ -1241,7 +1241,7 @@ mod tests {
             [Vec3::ZERO, Vec3::new(0.8, 0.1, 0.0), Vec3::new(1.9, 2.3, 0.4)],
         ];
         let heights = [0.3, -0.2, 0.9, 0.15, 0.6, -0.4];
-        let (mut offs, mut checked) = (FxHashSet::default(), 0);
+        let (mut offs, mut checked) = (rustc_hash::FxHashSet::default(), 0);
         for corners in bases {
             let node = Node::root([Vec2::new(1.0, 2.0), Vec2::new(9.0, 3.0), Vec2::new(4.0, 8.0)]);
             let points = node.cut_points(|k| crate::subdivide::flat_position(&corners, k));

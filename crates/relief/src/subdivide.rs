@@ -25,11 +25,11 @@
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
-use rustc_hash::{FxHashMap, FxHashSet};
 
 use crate::butterfly::{Butterfly, Memo};
 use crate::edges::{EdgeKind, EdgeTable};
 use crate::error::{Error, Result};
+use crate::key_map::{KeyMap, KeySet};
 use crate::keys::VertexKeys;
 use crate::lattice::{self, Key};
 use crate::mesh::{Corner, Mesh};
@@ -292,8 +292,10 @@ pub fn edge_points(edges: &EdgeTable, trees: &[Tree]) -> Vec<Vec<u32>> {
 
 /// Every vertex key base triangle `t` sees: its corners, its interior
 /// vertices and the merged split points on its sides.
-pub fn vertex_keys(edges: &EdgeTable, points: &[Vec<u32>], t: usize, tree: &Tree) -> FxHashSet<Key> {
-    let mut keys: FxHashSet<Key> = lattice::CORNERS.into_iter().collect();
+pub fn vertex_keys(edges: &EdgeTable, points: &[Vec<u32>], t: usize, tree: &Tree) -> KeySet {
+    let on_sides: usize = edges.sides[t].iter().map(|s| points[s.id()].len()).sum();
+    let mut keys = KeySet::with_capacity(3 + tree.interior.len() + on_sides);
+    keys.extend(lattice::CORNERS);
     keys.extend(tree.interior.iter().map(|v| v[0]));
     for (k, side) in edges.sides[t].iter().enumerate() {
         keys.extend(points[side.id()].iter().map(|&c| lattice::on_side(k, side_distance(*side, c))));
@@ -356,7 +358,7 @@ pub fn count_triangles(edges: &EdgeTable, trees: &[Tree]) -> u64 {
         .enumerate()
         .map(|(t, tree)| {
             let keys = vertex_keys(edges, &points, t, tree);
-            count_leaves(tree, |m| keys.contains(&m))
+            count_leaves(tree, |m| keys.contains(m))
         })
         .sum()
 }
@@ -533,11 +535,10 @@ impl TrianglePart {
         let PartInputs { mesh, edges, base, points, edge_verts, layout, settings, butterfly } = *inputs;
         let rule = settings.midpoint;
         let mut memo = Memo::default();
-        local.clear();
         // Room for every vertex at once: growing the map rehashes it, and
         // rayon makes a new `Local` for each task it splits off.
         let on_sides: usize = edges.sides[t].iter().map(|s| points[s.id()].len()).sum();
-        local.reserve(3 + on_sides + tree.interior.len());
+        local.reset(3 + on_sides + tree.interior.len());
         for (k, &key) in lattice::CORNERS.iter().enumerate() {
             let c = mesh.triangles[t][k];
             let corner = Corner::new(c.position, base.corner_uv[t][k], base.corner_normal[t][k]);
@@ -594,7 +595,7 @@ impl TrianglePart {
 /// The vertices one base triangle knows, found by lattice key.
 #[derive(Default)]
 struct Local {
-    index: FxHashMap<Key, u32>,
+    index: KeyMap,
     verts: Vec<Vertex>,
 }
 
@@ -605,16 +606,13 @@ impl Local {
     }
 
     fn get(&self, key: Key) -> Vertex {
-        self.verts[self.index[&key] as usize]
+        self.verts[self.index.get(key).expect("a leaf's corners are vertices") as usize]
     }
 
-    fn clear(&mut self) {
-        self.index.clear();
+    /// Forgets the last base triangle's, with room for `n` vertices.
+    fn reset(&mut self, n: usize) {
+        self.index.reset(n);
         self.verts.clear();
-    }
-
-    fn reserve(&mut self, n: usize) {
-        self.index.reserve(n);
         self.verts.reserve(n);
     }
 }
@@ -624,7 +622,7 @@ fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local, repair: Repair, out: &
     let mut keys: Vec<[Key; 3]> = Vec::new();
     let mut chains = Chains::default();
     let corners: [Vec3; 3] = std::array::from_fn(|k| local.verts[k].frame.position);
-    let has = |m: Key| local.index.contains_key(&m);
+    let has = |m: Key| local.index.contains(m);
     for leaf in leaves {
         keys.clear();
         repair_leaf(leaf, &has, &corners, repair, &mut chains, &mut keys);
