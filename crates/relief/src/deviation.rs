@@ -21,6 +21,8 @@
 use glam::{Vec2, Vec3, Vec4};
 
 use crate::height_map::{HeightMap, Wrap};
+use crate::key_map::KeyMap;
+use crate::lattice::Key;
 use crate::midpoint::{self, Frame, MidpointRule};
 
 /// Min/max of the map over power-of-two cells: level `k` has cells of
@@ -195,6 +197,13 @@ impl<'a> Deviation<'a> {
         // inlined here (callgrind).
         let mut height = |q: Vec2| memo.height(q).unwrap_or_else(|| memo.put_height(q, self.height(q)));
         [height(p[0]), height(p[1]), height(p[2])]
+    }
+
+    /// [`Deviation::heights`] of a node of one tree, its corners' lattice
+    /// `keys` finding them in the tree's `cache`.
+    pub fn heights_cached(&self, keys: [Key; 3], p: [Vec2; 3], cache: &mut HeightCache) -> [f32; 3] {
+        let mut height = |k: Key, q: Vec2| cache.get_or(k, q, |q| self.height(q));
+        [height(keys[0], p[0]), height(keys[1], p[1]), height(keys[2], p[2])]
     }
 
     /// The map term: `|strength| * max |h - lerp|` over the places where
@@ -518,6 +527,51 @@ impl ScanMemo {
     }
 }
 
+/// The heights at one tree's lattice points, kept for the whole tree: a
+/// point is a corner of up to six nodes of its level, of their cut
+/// pieces and of its parents' midpoint fixes, decided at different times,
+/// and a decision's [`ScanMemo`] only knew the heights of its own. A
+/// point's texel-space coordinates do not depend on the node they are
+/// reached from (midpoints are `(a + b) * 0.5` of the same two points),
+/// but the tiling of a node's corners does; the coordinates a height was
+/// sampled at are kept with it and must match, so a height found here is
+/// the one sampling would give, bit for bit.
+#[derive(Default)]
+pub struct HeightCache {
+    index: KeyMap,
+    /// Per point: the coordinates' bits and the height there.
+    heights: Vec<([u32; 2], f32)>,
+}
+
+impl HeightCache {
+    /// Forgets every point, for a new tree.
+    pub fn reset(&mut self) {
+        self.index.reset(self.heights.len());
+        self.heights.clear();
+    }
+
+    /// The height at lattice point `k`, at texel-space `p`: kept, or
+    /// `height(p)`, which is then kept.
+    #[inline]
+    fn get_or(&mut self, k: Key, p: Vec2, height: impl FnOnce(Vec2) -> f32) -> f32 {
+        let bits = ScanMemo::point(p);
+        match self.index.get(k) {
+            Some(i) if self.heights[i as usize].0 == bits => self.heights[i as usize].1,
+            Some(i) => {
+                let h = height(p);
+                self.heights[i as usize] = (bits, h);
+                h
+            }
+            None => {
+                let h = height(p);
+                self.index.insert(k, self.heights.len() as u32);
+                self.heights.push((bits, h));
+                h
+            }
+        }
+    }
+}
+
 /// Side scans of up to this many steps (two samples) sample one point at a
 /// time: four lanes computed two or three samples for nothing, and short
 /// sides are most of the scans on jobs finer than their map (callgrind,
@@ -615,6 +669,7 @@ pub fn spread_term(n: [Vec3; 3]) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lattice;
 
     fn map(w: usize, h: usize, f: impl Fn(usize, usize) -> f32) -> HeightMap {
         HeightMap::new(w, h, (0..w * h).map(|k| f(k % w, k / w)).collect(), Wrap::Repeat).unwrap()
@@ -658,6 +713,23 @@ mod tests {
             }
         }
         assert_eq!((memo.side_count, memo.height_count), (5, 4));
+    }
+
+    #[test]
+    fn cached_heights_are_the_sampled_ones_wherever_a_point_is_tiled() {
+        let m = map(8, 8, |x, y| ((x * 7 + y * 3) % 5) as f32 / 4.0);
+        let d = Deviation::new(&m, 1.0);
+        let keys = [lattice::key(0, 0), lattice::key(4, 0), lattice::key(0, 4)];
+        let p = [Vec2::new(1.3, 2.7), Vec2::new(5.2, 2.9), Vec2::new(1.1, 6.4)];
+        let mut cache = HeightCache::default();
+        assert_eq!(d.heights_cached(keys, p, &mut cache), d.heights(p, None));
+        assert_eq!(d.heights_cached(keys, p, &mut cache), d.heights(p, None), "found again");
+        // The same lattice point at other coordinates (another tiling) is
+        // sampled there, not taken from the cache.
+        let moved = p.map(|q| q + Vec2::new(8.0, 0.0));
+        assert_eq!(d.heights_cached(keys, moved, &mut cache), d.heights(moved, None));
+        cache.reset();
+        assert_eq!(d.heights_cached(keys, p, &mut cache), d.heights(p, None));
     }
 
     #[test]

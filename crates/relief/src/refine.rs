@@ -37,7 +37,7 @@ use glam::{Vec2, Vec3};
 use rayon::prelude::*;
 
 use crate::derivative::DerivativeMap;
-use crate::deviation::{Deviation, Peak, ScanMemo};
+use crate::deviation::{Deviation, HeightCache, Peak, ScanMemo};
 use crate::error::{Error, Result};
 use crate::key_map::KeySet;
 use crate::keys::{Pass, VertexKeys};
@@ -232,19 +232,27 @@ impl ErrorTest<'_> {
     /// The estimated deviation of a node; `stop` ends a scan early (the
     /// caller only needs to know it exceeds the tolerance).
     pub fn estimate(&self, t: usize, node: &Node, stop: bool) -> f32 {
-        self.estimate_until(t, node, if stop { self.tolerance } else { f32::INFINITY }, None)
+        self.estimate_until(t, node, if stop { self.tolerance } else { f32::INFINITY }, None, None)
     }
 
     /// The estimated deviation of a node, the scan ending early once it is
-    /// over `limit`; the map's scans are shared through `memo` (the other
-    /// channels of a vector map have their own heights, and are rare).
-    fn estimate_until(&self, t: usize, node: &Node, limit: f32, memo: Option<&mut ScanMemo>) -> f32 {
-        let mut worst = self.channel_estimate(&self.deviation, t, node, limit, memo);
+    /// over `limit`; the map's scans are shared through `memo` and its
+    /// heights through the tree's `heights` (the other channels of a
+    /// vector map have their own heights, and are rare).
+    fn estimate_until(
+        &self,
+        t: usize,
+        node: &Node,
+        limit: f32,
+        memo: Option<&mut ScanMemo>,
+        heights: Option<&mut HeightCache>,
+    ) -> f32 {
+        let mut worst = self.channel_estimate(&self.deviation, t, node, limit, memo, heights);
         for channel in &self.extra {
             if worst > limit {
                 break;
             }
-            worst = worst.max(self.channel_estimate(channel, t, node, limit, None));
+            worst = worst.max(self.channel_estimate(channel, t, node, limit, None, None));
         }
         worst
     }
@@ -268,24 +276,17 @@ impl ErrorTest<'_> {
         siblings.start(node);
         // The corners the memo's keys are made of, placed once.
         let tiled = self.deviation.into_tile(node.uv);
-        let decision = self.decide_with(t, node, tiled, &mut siblings.scans, &mut siblings.pieces);
+        let decision = self.decide_with(t, node, tiled, &mut siblings.work);
         siblings.hand_on(node, tiled);
         decision
     }
 
     /// [`ErrorTest::decide_recorded`] with the decision's memo and the
     /// node's tiled corners.
-    fn decide_with(
-        &self,
-        t: usize,
-        node: &Node,
-        tiled: [Vec2; 3],
-        scans: &mut ScanMemo,
-        pieces: &mut Vec<Node>,
-    ) -> Decided {
+    fn decide_with(&self, t: usize, node: &Node, tiled: [Vec2; 3], work: &mut Work) -> Decided {
         let can_split = node.level < self.max_level;
         let limit = if can_split { CUT_RANGE * self.tolerance } else { f32::INFINITY };
-        let e = self.estimate_until(t, node, limit, Some(&mut *scans));
+        let e = self.estimate_until(t, node, limit, Some(&mut work.scans), Some(&mut work.heights));
         let decided = |split, estimate, need| Decided { split, estimate, node: e, need };
         if !can_split || e <= self.tolerance {
             return decided(Split::Keep, e, e);
@@ -293,7 +294,7 @@ impl ErrorTest<'_> {
         if e > limit {
             return decided(Split::Four, e, e);
         }
-        match self.first_cut(t, node, e, tiled, scans, pieces) {
+        match self.first_cut(t, node, e, tiled, work) {
             Some((cut, worst, need)) => decided(Split::Cut(cut), worst, need),
             None => decided(Split::Four, e, e),
         }
@@ -310,10 +311,10 @@ impl ErrorTest<'_> {
         node: &Node,
         e: f32,
         tiled: [Vec2; 3],
-        scans: &mut ScanMemo,
-        pieces: &mut Vec<Node>,
+        work: &mut Work,
     ) -> Option<([bool; 3], f32, f32)> {
-        let fixes = self.midpoint_fixes(tiled, node.side_midpoints().1, scans);
+        let Work { scans, heights, pieces } = work;
+        let fixes = self.midpoint_fixes(node, tiled, heights);
         let strength = self.deviation.strength();
         // Every candidate below cuts at some of the sides, and all the
         // sides are cut by some: when even the largest fix leaves the node
@@ -399,7 +400,8 @@ impl ErrorTest<'_> {
             let mut worst = 0.0f32;
             for piece in pieces.iter() {
                 let e = memo.get(piece).unwrap_or_else(|| {
-                    memo.put(piece, self.estimate_until(t, piece, self.tolerance, Some(&mut *scans)))
+                    let e = self.estimate_until(t, piece, self.tolerance, Some(&mut *scans), Some(&mut *heights));
+                    memo.put(piece, e)
                 });
                 worst = worst.max(e);
                 if worst > self.tolerance {
@@ -418,16 +420,16 @@ impl ErrorTest<'_> {
     /// the cut's interpolation is the node's plus hat functions scaled by
     /// these, so the largest move anywhere is the largest of them). `None`
     /// for a vector map, whose other channels move too (no cut is passed
-    /// over). `tiled` are the node's tiled corners, `mids` its side
-    /// midpoints (texel space); the heights come from, and go to, the
-    /// decision's `scans`.
-    fn midpoint_fixes(&self, tiled: [Vec2; 3], mids: [Vec2; 3], scans: &mut ScanMemo) -> Option<[f32; 3]> {
+    /// over). `tiled` are the node's tiled corners; the heights come from,
+    /// and go to, the tree's `heights`.
+    fn midpoint_fixes(&self, node: &Node, tiled: [Vec2; 3], heights: &mut HeightCache) -> Option<[f32; 3]> {
         if !self.extra.is_empty() {
             return None;
         }
         let d = &self.deviation;
-        let corners = d.heights(tiled, Some(&mut *scans));
-        let mids = d.heights(d.into_tile(mids), Some(scans));
+        let (keys, mids) = node.side_midpoints();
+        let corners = d.heights_cached(node.keys, tiled, heights);
+        let mids = d.heights_cached(keys, d.into_tile(mids), heights);
         Some(std::array::from_fn(|s| mids[s] - (corners[s] + corners[(s + 1) % 3]) * 0.5))
     }
 
@@ -439,6 +441,7 @@ impl ErrorTest<'_> {
         node: &Node,
         limit: f32,
         mut memo: Option<&mut ScanMemo>,
+        heights: Option<&mut HeightCache>,
     ) -> f32 {
         let shrink = four_to_the(node.level) as f32;
         let uv = deviation.into_tile(node.uv);
@@ -465,7 +468,10 @@ impl ErrorTest<'_> {
             }
             return curvature;
         }
-        let h = deviation.heights(uv, memo.as_deref_mut());
+        let h = match heights {
+            Some(cache) => deviation.heights_cached(node.keys, uv, cache),
+            None => deviation.heights(uv, memo.as_deref_mut()),
+        };
         // Every difference the scan can find is between a texel of the
         // range and an interpolation of the corner heights, so the range's
         // ends against the corners' bound it more tightly.
@@ -525,8 +531,16 @@ fn cut_lift(cut: [bool; 3], off: Option<usize>, fixes: [f32; 3], w: [f32; 3]) ->
 /// than made anew (its arrays are most of a kilobyte).
 #[derive(Default)]
 pub struct Siblings {
-    scans: ScanMemo,
+    work: Work,
     levels: Vec<ScanMemo>,
+}
+
+/// What a decision works in: its scan memo, the tree's heights (kept
+/// across its decisions) and its cut trials' pieces.
+#[derive(Default)]
+struct Work {
+    scans: ScanMemo,
+    heights: HeightCache,
     /// The cut trials' pieces (scratch kept from decision to decision).
     pieces: Vec<Node>,
 }
@@ -534,19 +548,20 @@ pub struct Siblings {
 impl Siblings {
     /// Forgets everything, for a new tree.
     fn reset(&mut self) {
-        self.scans.clear();
+        self.work.scans.clear();
         self.levels.iter_mut().for_each(ScanMemo::clear);
-        self.pieces.clear();
+        self.work.heights.reset();
+        self.work.pieces.clear();
     }
 
     /// Starts `node`'s decision's memo: its carry, or empty.
     fn start(&mut self, node: &Node) {
         match (node.child, self.levels.get_mut(node.level as usize)) {
             (3, Some(carry)) => {
-                std::mem::swap(&mut self.scans, carry);
+                std::mem::swap(&mut self.work.scans, carry);
                 carry.clear();
             }
-            _ => self.scans.clear(),
+            _ => self.work.scans.clear(),
         }
     }
 
@@ -565,7 +580,7 @@ impl Siblings {
         if k == 0 {
             carry.clear();
         }
-        self.scans.hand_on(uv[(k + 1) % 3], uv[(k + 2) % 3], carry);
+        self.work.scans.hand_on(uv[(k + 1) % 3], uv[(k + 2) % 3], carry);
     }
 }
 
@@ -1166,7 +1181,7 @@ mod tests {
             test.decide(0, child, &mut siblings);
         }
         siblings.start(&children[3]);
-        assert!(siblings.scans.side_count() > 0);
+        assert!(siblings.work.scans.side_count() > 0);
     }
 
     #[test]
@@ -1215,8 +1230,8 @@ mod tests {
         // bump's texel centre (7.5, 7.5); the other sides stay on zeros.
         let node = Node::root([Vec2::new(4.5, 10.5), Vec2::new(10.5, 4.5), Vec2::new(14.5, 14.5)]);
         let points = node.cut_points(|k| crate::subdivide::flat_position(&test.corners[0], k));
-        let mids = node.side_midpoints().1;
-        let fixes = test.midpoint_fixes(test.deviation.into_tile(node.uv), mids, &mut ScanMemo::default()).unwrap();
+        let tiled = test.deviation.into_tile(node.uv);
+        let fixes = test.midpoint_fixes(&node, tiled, &mut HeightCache::default()).unwrap();
         assert_eq!(fixes, [0.8, 0.0, 0.0]);
         // The node is 0.8 off; cuts at sides 1 or 2 move nothing, so they
         // are passed over, and rightly: a piece of each is still 0.8 off.
