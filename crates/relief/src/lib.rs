@@ -341,15 +341,15 @@ pub fn displace_field(
     }
     // Refinement's and the check's scratch is free now: give it back
     // before the output grows (see `memory`).
-    memory::release();
     let leaves = trees.iter().map(|t| t.leaves.len()).sum();
+    memory::release_for(leaves);
     let settings = subdivide::Settings {
         midpoint: options.midpoint,
         repair: options.repair,
         max_triangles: options.max_triangles,
     };
     let mut refined = subdivide::subdivide_with(&base, &edges, trees, &settings, progress)?;
-    memory::release();
+    memory::release_for(leaves);
     clock.lap("subdivide");
     let params =
         displace::Displacement { strength: options.strength, midlevel: options.midlevel, crease: options.crease };

@@ -30,6 +30,25 @@ pub fn release() {
     }
 }
 
+/// Jobs of fewer leaves than this keep their freed memory for reuse:
+/// returned, it is faulted back in page by page as the next stages grow
+/// (~2.5 us a page here), while what it saves is small beside the output.
+/// On the Blender peer job (1.47 M leaves) keeping it took the page faults
+/// from 20.5 K to 14.5 K and the whole process from 0.40-0.46 s to
+/// 0.37-0.41 s (derivative mode, three interleaved runs), the peak from 134
+/// to 145 MB; `relief bench speed --triangles 2000000` peaked at 98 bytes
+/// per output triangle instead of 87. From 10 M triangles up, where the
+/// memory target lies, the returns keep the peak under 100 bytes.
+pub const RELEASE_MIN_LEAVES: usize = 1 << 22;
+
+/// [`release`], for a job of `leaves` leaves: only from
+/// [`RELEASE_MIN_LEAVES`] up.
+pub fn release_for(leaves: usize) {
+    if leaves >= RELEASE_MIN_LEAVES {
+        release();
+    }
+}
+
 /// Makes room in `v` for `additional` more elements and has the system
 /// back that room with memory now, in one call (Linux's
 /// `MADV_POPULATE_WRITE`), rather than page by page as it is first written.

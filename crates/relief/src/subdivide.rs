@@ -174,7 +174,7 @@ pub fn subdivide_with(
             },
         );
         if untrimmed >= trim_leaves {
-            crate::memory::release();
+            crate::memory::release_for(all_leaves);
             untrimmed = 0;
         }
         if out.triangles.len() as u64 > settings.max_triangles {
