@@ -22,26 +22,26 @@ use crate::lattice::Key;
 /// An empty slot's key: no lattice key packs to it.
 const EMPTY: Key = u32::MAX;
 
-/// Lattice keys to `u32` values.
+/// Lattice keys to values (`u32` vertex ids; none for a [`KeySet`]).
 #[derive(Clone, Debug)]
-pub struct KeyMap {
-    slots: Vec<(Key, u32)>,
+pub struct KeyMap<V = u32> {
+    slots: Vec<(Key, V)>,
     /// `32 - log2(slots.len())`: the product's high bits index the slots.
     shift: u32,
     len: usize,
 }
 
-impl Default for KeyMap {
+impl<V: Copy + Default> Default for KeyMap<V> {
     fn default() -> Self {
         KeyMap::with_capacity(0)
     }
 }
 
-impl KeyMap {
+impl<V: Copy + Default> KeyMap<V> {
     /// An empty map that holds `n` keys without growing.
     pub fn with_capacity(n: usize) -> Self {
         let slots = (2 * n).next_power_of_two().max(16);
-        KeyMap { slots: vec![(EMPTY, 0); slots], shift: 32 - slots.trailing_zeros(), len: 0 }
+        KeyMap { slots: vec![(EMPTY, V::default()); slots], shift: 32 - slots.trailing_zeros(), len: 0 }
     }
 
     /// How many keys are present.
@@ -75,7 +75,7 @@ impl KeyMap {
 
     /// The value of `k`, if present.
     #[inline]
-    pub fn get(&self, k: Key) -> Option<u32> {
+    pub fn get(&self, k: Key) -> Option<V> {
         let (key, value) = self.slots[self.find(k)];
         (key == k).then_some(value)
     }
@@ -88,7 +88,7 @@ impl KeyMap {
 
     /// Sets `k`'s value; true if `k` was not present.
     #[inline]
-    pub fn insert(&mut self, k: Key, value: u32) -> bool {
+    pub fn insert(&mut self, k: Key, value: V) -> bool {
         debug_assert_ne!(k, EMPTY, "not a lattice key");
         let i = self.find(k);
         let new = self.slots[i].0 == EMPTY;
@@ -110,7 +110,7 @@ impl KeyMap {
         if self.slots.len() < want || self.slots.len() > 4 * want {
             *self = KeyMap::with_capacity(n);
         } else if self.len > 0 {
-            self.slots.fill((EMPTY, 0));
+            self.slots.fill((EMPTY, V::default()));
             self.len = 0;
         }
     }
@@ -120,7 +120,7 @@ impl KeyMap {
     }
 
     fn rehash(&mut self, slots: usize) {
-        let old = std::mem::replace(&mut self.slots, vec![(EMPTY, 0); slots]);
+        let old = std::mem::replace(&mut self.slots, vec![(EMPTY, V::default()); slots]);
         self.shift = 32 - slots.trailing_zeros();
         for (k, v) in old.into_iter().filter(|s| s.0 != EMPTY) {
             let i = self.find(k);
@@ -129,9 +129,9 @@ impl KeyMap {
     }
 }
 
-/// A set of lattice keys: a [`KeyMap`] whose values go unread.
+/// A set of lattice keys: a [`KeyMap`] of no values, four bytes a slot.
 #[derive(Clone, Debug, Default)]
-pub struct KeySet(KeyMap);
+pub struct KeySet(KeyMap<()>);
 
 impl KeySet {
     /// An empty set that holds `n` keys without growing.
@@ -142,7 +142,7 @@ impl KeySet {
     /// Adds `k`; true if it was not present.
     #[inline]
     pub fn insert(&mut self, k: Key) -> bool {
-        self.0.insert(k, 0)
+        self.0.insert(k, ())
     }
 
     /// Whether `k` is present.
@@ -192,7 +192,7 @@ mod tests {
     fn holds_what_a_hash_map_holds_through_growth() {
         // Keys of one level share their low bits: the worst case for a
         // hash of the low bits alone.
-        let mut map = KeyMap::default();
+        let mut map: KeyMap = KeyMap::default();
         let mut reference = std::collections::HashMap::new();
         for a in (0..=lattice::N).step_by(1 << 9) {
             for b in (0..=lattice::N - a).step_by(1 << 9) {
