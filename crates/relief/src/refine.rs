@@ -112,8 +112,19 @@ impl<'a> SplitTest<'a> {
         // Inside one texel (common among the leaves of jobs finer than
         // their map): that texel alone.
         let i0 = lo.x.floor() as i64;
-        if j0 == j1 && i0 == hi.x.floor() as i64 {
+        let i1 = hi.x.floor() as i64;
+        if j0 == j1 && i0 == i1 {
             return self.map.get(i0, j0) > threshold;
+        }
+        // Within 2 x 2 texels (most other leaves of such jobs): when none
+        // of the box's texels is above, none the triangle touches is (they
+        // are among them); else the scan below tells.
+        if j1 - j0 <= 1 && i1 - i0 <= 1 {
+            let box_max =
+                self.map.get(i0, j0).max(self.map.get(i1, j0)).max(self.map.get(i0, j1)).max(self.map.get(i1, j1));
+            if box_max <= threshold {
+                return false;
+            }
         }
         if j1 - j0 >= 2 * h || (hi.x - lo.x) as i64 >= 2 * w {
             // Covers the map several times over: every texel counts.
