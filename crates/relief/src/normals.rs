@@ -14,7 +14,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use rustc_hash::FxHashMap;
 
-use glam::{Mat2, Vec2};
+use glam::{Mat2, Vec2, Vec4};
 
 use crate::height_map::HeightMap;
 use crate::mesh::{Corner, Mesh, NONE};
@@ -36,12 +36,39 @@ pub fn face_normal_and_angles(p: [Vec3; 3]) -> (Vec3, [f32; 3]) {
     // the normal and all three angles.
     let twice_area = cross.length();
     let normal = if twice_area > 0.0 { cross * (1.0 / twice_area) } else { Vec3::ZERO };
-    let angles = std::array::from_fn(|k| {
+    let dots: [f32; 3] = std::array::from_fn(|k| {
         let a = q[(k + 1) % 3] - q[k];
         let b = q[(k + 2) % 3] - q[k];
-        angle(twice_area, a.dot(b))
+        a.dot(b)
     });
+    let angles = angles3(twice_area, dots);
     (normal, angles)
+}
+
+/// `atan2(y, x[k])` for `y >= 0` and a triangle's three corners: the
+/// angles between their edges from twice the triangle's area and the
+/// edges' dot products, within 3e-7 radians. Written here rather than
+/// calling `f32::atan2`: this runs for every output triangle, and the
+/// platform's atan2 (a libm call, not inlined) took a third of the normals
+/// stage (`relief displace ... --refine uniform --max-level 6` on Suzanne,
+/// 4M triangles); a polynomial is also the same on every platform, where
+/// libm's last bits are not. The corners are a lane each: every lane does
+/// the scalar [`angle`]'s operations (its branches become selects), so the
+/// same bits for about the price of one corner (derivative peer job,
+/// callgrind `--threads 1`: 3.63 -> 3.55 G).
+#[inline]
+fn angles3(y: f32, x: [f32; 3]) -> [f32; 3] {
+    use std::f32::consts::{FRAC_PI_2, PI};
+    let (y, x) = (Vec4::splat(y), Vec4::new(x[0], x[1], x[2], 1.0));
+    let ax = x.abs();
+    let swap = y.cmpgt(ax);
+    let (num, den) = (Vec4::select(swap, ax, y), Vec4::select(swap, y, ax));
+    let t = num / den;
+    let mut r = atan_unit4(t);
+    r = Vec4::select(swap, Vec4::splat(FRAC_PI_2) - r, r);
+    r = Vec4::select(x.cmplt(Vec4::ZERO), Vec4::splat(PI) - r, r);
+    r = Vec4::select(den.cmpeq(Vec4::ZERO), Vec4::ZERO, r);
+    [r.x, r.y, r.z]
 }
 
 /// A power of two near `1 / scale` (`scale` positive and finite): scaling
@@ -55,13 +82,9 @@ fn power_of_two_inverse(scale: f32) -> f32 {
     }
 }
 
-/// `atan2(y, x)` for `y >= 0`: the angle between two edges from twice
-/// their triangle's area and their dot product, within 3e-7 radians.
-/// Written here rather than calling `f32::atan2`: this runs three times per
-/// output triangle, and the platform's atan2 (a libm call, not inlined)
-/// took a third of the normals stage (`relief displace ... --refine
-/// uniform --max-level 6` on Suzanne, 4M triangles); a polynomial is also
-/// the same on every platform, where libm's last bits are not.
+/// One corner of [`angles3`], one branch at a time: the reference its
+/// lanes must equal, bit for bit.
+#[cfg(test)]
 fn angle(y: f32, x: f32) -> f32 {
     use std::f32::consts::{FRAC_PI_2, PI};
     let ax = x.abs();
@@ -80,24 +103,37 @@ fn angle(y: f32, x: f32) -> f32 {
     r
 }
 
+/// [`atan_unit`]'s coefficients, constant term first.
+const ATAN_C: [f32; 8] = [
+    0.999_999_34,
+    -0.333_298_6,
+    0.199_465_65,
+    -0.139_086_28,
+    0.096_421_94,
+    -0.055_912_275,
+    0.021_862_92,
+    -0.004_054_556_6,
+];
+
 /// `atan(t)` for `t` in `[0, 1]`: an odd polynomial of degree 15 fitted to
 /// minimise the largest error (1.4e-7 evaluated in `f32`).
-#[inline]
+#[cfg(test)]
 fn atan_unit(t: f32) -> f32 {
-    const C: [f32; 8] = [
-        0.999_999_34,
-        -0.333_298_6,
-        0.199_465_65,
-        -0.139_086_28,
-        0.096_421_94,
-        -0.055_912_275,
-        0.021_862_92,
-        -0.004_054_556_6,
-    ];
     let s = t * t;
-    let mut p = C[7];
-    for &c in C[..7].iter().rev() {
+    let mut p = ATAN_C[7];
+    for &c in ATAN_C[..7].iter().rev() {
         p = p * s + c;
+    }
+    p * t
+}
+
+/// [`atan_unit`] lane by lane (the same operations in each).
+#[inline]
+fn atan_unit4(t: Vec4) -> Vec4 {
+    let s = t * t;
+    let mut p = Vec4::splat(ATAN_C[7]);
+    for &c in ATAN_C[..7].iter().rev() {
+        p = p * s + Vec4::splat(c);
     }
     p * t
 }
@@ -272,6 +308,26 @@ fn uv_tangents(mesh: &Mesh, tri: &[Corner; 3]) -> Option<[Vec3; 2]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn three_lane_angles_are_the_scalar_ones_bit_for_bit() {
+        let mut state = 7u32;
+        let mut random = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1 << 24) as f32
+        };
+        let mut cases = vec![(0.0, [0.0, -0.0, 1.0]), (1.0, [0.0, -1.0, 1.0]), (2.0, [2.0, -2.0, 1e-30])];
+        for _ in 0..20_000 {
+            let y = random() * 4.0;
+            cases.push((y, [random() * 8.0 - 4.0, random() * 8.0 - 4.0, (random() - 0.5) * 1e-3]));
+        }
+        for (y, x) in cases {
+            let lanes = angles3(y, x);
+            for k in 0..3 {
+                assert_eq!(lanes[k].to_bits(), angle(y, x[k]).to_bits(), "{y} {}", x[k]);
+            }
+        }
+    }
 
     #[test]
     fn corner_angles_follow_atan2_and_sum_to_pi() {
