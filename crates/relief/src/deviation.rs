@@ -187,16 +187,12 @@ impl<'a> Deviation<'a> {
         self.strength
     }
 
-    /// The map's heights at `p`, remembered in `memo` (corners recur
-    /// among a decision's pieces).
-    pub fn heights(&self, p: [Vec2; 3], memo: Option<&mut ScanMemo>) -> [f32; 3] {
-        let Some(memo) = memo else {
-            return p.map(|q| self.height(q));
-        };
+    /// The map's heights at `p` (a tree's decisions keep theirs:
+    /// [`Deviation::heights_cached`]).
+    pub fn heights(&self, p: [Vec2; 3]) -> [f32; 3] {
         // Written out rather than through an array map, which was not
         // inlined here (callgrind).
-        let mut height = |q: Vec2| memo.height(q).unwrap_or_else(|| memo.put_height(q, self.height(q)));
-        [height(p[0]), height(p[1]), height(p[2])]
+        [self.height(p[0]), self.height(p[1]), self.height(p[2])]
     }
 
     /// [`Deviation::heights`] of a node of one tree, its corners' lattice
@@ -390,37 +386,21 @@ fn lesser_first<T>(a: (Vec2, T), b: (Vec2, T)) -> ((Vec2, T), (Vec2, T)) {
     }
 }
 
-/// Side scans and heights already made during one decision, by their exact
-/// points: a node's cut candidates have twelve distinct pieces, which share
-/// most sides with each other and with the node (15 distinct sides among
-/// 39), and their corners are the node's corners and side midpoints.
-/// Fixed arrays searched linearly: a decision makes at most a few dozen.
+/// Side scans already made during one decision, by their exact points: a
+/// node's cut candidates have twelve distinct pieces, which share most
+/// sides with each other and with the node (15 distinct sides among 39).
+/// A fixed array searched linearly: a decision makes at most a few dozen.
+/// (The corners' heights, which the pieces share too, are kept per tree:
+/// [`HeightCache`].)
+#[derive(Default)]
 pub struct ScanMemo {
     sides: [([u32; 4], SideScan); 24],
     side_count: usize,
-    heights: [([u32; 2], f32); 16],
-    height_count: usize,
     /// The last interior scan's largest difference.
     interior: Option<Peak>,
 }
 
-impl Default for ScanMemo {
-    fn default() -> Self {
-        ScanMemo {
-            sides: [([0; 4], SideScan::default()); 24],
-            side_count: 0,
-            heights: [([0; 2], 0.0); 16],
-            height_count: 0,
-            interior: None,
-        }
-    }
-}
-
 impl ScanMemo {
-    fn point(p: Vec2) -> [u32; 2] {
-        [p.x.to_bits(), p.y.to_bits()]
-    }
-
     /// The side's key, its ends in the order [`Deviation::side_error`]
     /// scans them.
     fn side_key(a: Vec2, b: Vec2) -> [u32; 4] {
@@ -486,14 +466,13 @@ impl ScanMemo {
 
     /// Forgets everything.
     pub fn clear(&mut self) {
-        (self.side_count, self.height_count, self.interior) = (0, 0, None);
+        (self.side_count, self.interior) = (0, None);
     }
 
-    /// Copies what this memo knows of side `a`-`b` and its ends' heights
-    /// into `to`.
+    /// Copies what this memo knows of side `a`-`b` into `to`.
     pub fn hand_on(&self, a: Vec2, b: Vec2, to: &mut ScanMemo) {
         // Decisions with nothing to scan leave nothing.
-        if self.side_count == 0 && self.height_count == 0 {
+        if self.side_count == 0 {
             return;
         }
         if let Some(&scan) = self.find_side(a, b) {
@@ -501,29 +480,11 @@ impl ScanMemo {
                 to.put_side(ScanMemo::side_key(a, b), scan);
             }
         }
-        for p in [a, b] {
-            if let (Some(h), None) = (self.height(p), to.height(p)) {
-                to.put_height(p, h);
-            }
-        }
     }
 
     /// How many side scans it holds.
     pub fn side_count(&self) -> usize {
         self.side_count
-    }
-
-    fn height(&self, p: Vec2) -> Option<f32> {
-        let key = ScanMemo::point(p);
-        self.heights[..self.height_count].iter().find(|h| h.0 == key).map(|h| h.1)
-    }
-
-    fn put_height(&mut self, p: Vec2, h: f32) -> f32 {
-        if self.height_count < self.heights.len() {
-            self.heights[self.height_count] = (ScanMemo::point(p), h);
-            self.height_count += 1;
-        }
-        h
     }
 }
 
@@ -554,7 +515,7 @@ impl HeightCache {
     /// `height(p)`, which is then kept.
     #[inline]
     fn get_or(&mut self, k: Key, p: Vec2, height: impl FnOnce(Vec2) -> f32) -> f32 {
-        let bits = ScanMemo::point(p);
+        let bits = [p.x.to_bits(), p.y.to_bits()];
         match self.index.get(k) {
             Some(i) if self.heights[i as usize].0 == bits => self.heights[i as usize].1,
             Some(i) => {
@@ -703,8 +664,7 @@ mod tests {
         // stopped scan returns the first value over the stop, a remembered
         // complete one its largest: both say "over").
         for (p, stop) in [([a, b, c], f32::INFINITY), ([c, b, e], f32::INFINITY), ([a, b, c], 0.05)] {
-            let h = d.heights(p, None);
-            assert_eq!(d.heights(p, Some(&mut memo)), h);
+            let h = d.heights(p);
             let plain = d.map_error(p, h, stop, None);
             let remembered = d.map_error(p, h, stop, Some(&mut memo));
             match stop.is_finite() {
@@ -712,7 +672,7 @@ mod tests {
                 false => assert_eq!(remembered, plain),
             }
         }
-        assert_eq!((memo.side_count, memo.height_count), (5, 4));
+        assert_eq!(memo.side_count, 5);
     }
 
     #[test]
@@ -722,14 +682,14 @@ mod tests {
         let keys = [lattice::key(0, 0), lattice::key(4, 0), lattice::key(0, 4)];
         let p = [Vec2::new(1.3, 2.7), Vec2::new(5.2, 2.9), Vec2::new(1.1, 6.4)];
         let mut cache = HeightCache::default();
-        assert_eq!(d.heights_cached(keys, p, &mut cache), d.heights(p, None));
-        assert_eq!(d.heights_cached(keys, p, &mut cache), d.heights(p, None), "found again");
+        assert_eq!(d.heights_cached(keys, p, &mut cache), d.heights(p));
+        assert_eq!(d.heights_cached(keys, p, &mut cache), d.heights(p), "found again");
         // The same lattice point at other coordinates (another tiling) is
         // sampled there, not taken from the cache.
         let moved = p.map(|q| q + Vec2::new(8.0, 0.0));
-        assert_eq!(d.heights_cached(keys, moved, &mut cache), d.heights(moved, None));
+        assert_eq!(d.heights_cached(keys, moved, &mut cache), d.heights(moved));
         cache.reset();
-        assert_eq!(d.heights_cached(keys, p, &mut cache), d.heights(p, None));
+        assert_eq!(d.heights_cached(keys, p, &mut cache), d.heights(p));
     }
 
     #[test]

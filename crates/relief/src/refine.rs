@@ -451,7 +451,7 @@ impl ErrorTest<'_> {
         t: usize,
         node: &Node,
         limit: f32,
-        mut memo: Option<&mut ScanMemo>,
+        memo: Option<&mut ScanMemo>,
         heights: Option<&mut HeightCache>,
     ) -> f32 {
         let shrink = four_to_the(node.level) as f32;
@@ -481,7 +481,7 @@ impl ErrorTest<'_> {
         }
         let h = match heights {
             Some(cache) => deviation.heights_cached(node.keys, uv, cache),
-            None => deviation.heights(uv, memo.as_deref_mut()),
+            None => deviation.heights(uv),
         };
         // Every difference the scan can find is between a texel of the
         // range and an interpolation of the corner heights, so the range's
@@ -535,8 +535,7 @@ fn cut_lift(cut: [bool; 3], off: Option<usize>, fixes: [f32; 3], w: [f32; 3]) ->
 /// Scans handed from decision to decision within one base triangle: a
 /// node's centre child has for sides the corner children's sides opposite
 /// their corners, and depth first those are decided just before it, so
-/// what they found of those sides (and of their ends' heights) starts the
-/// centre child's memo. One carry per level, as the corner children's own
+/// what they found of those sides starts the centre child's memo. One carry per level, as the corner children's own
 /// subtrees come in between.
 /// The decisions' memo lives here too, emptied for each decision rather
 /// than made anew (its arrays are most of a kilobyte).
