@@ -264,8 +264,9 @@ fn close(file: File) -> std::io::Result<()> {
     Ok(())
 }
 
-/// The temporary file being written, which starts writing its pages to the
-/// disk every [`WRITEBACK`] bytes (Linux's `sync_file_range`, which does
+/// The temporary file being written, which, when the write ends in an
+/// `fsync` ([`set_sync`]), starts writing its pages to the disk every
+/// [`WRITEBACK`] bytes (Linux's `sync_file_range`, which does
 /// not wait), so that the `fsync` before the rename waits for the last few
 /// megabytes only: on the Blender peer job (41 MB of PLY) the `fsync` went
 /// from 16-20 ms to 2.5-4 ms, the writing itself no slower.
