@@ -243,27 +243,20 @@ impl ErrorTest<'_> {
     /// The estimated deviation of a node; `stop` ends a scan early (the
     /// caller only needs to know it exceeds the tolerance).
     pub fn estimate(&self, t: usize, node: &Node, stop: bool) -> f32 {
-        self.estimate_until(t, node, if stop { self.tolerance } else { f32::INFINITY }, None, None)
+        self.estimate_until(t, node, if stop { self.tolerance } else { f32::INFINITY }, None)
     }
 
     /// The estimated deviation of a node, the scan ending early once it is
-    /// over `limit`; the map's scans are shared through `memo` and its
-    /// heights through the tree's `heights` (the other channels of a
-    /// vector map have their own heights, and are rare).
-    fn estimate_until(
-        &self,
-        t: usize,
-        node: &Node,
-        limit: f32,
-        memo: Option<&mut ScanMemo>,
-        heights: Option<&mut HeightCache>,
-    ) -> f32 {
-        let mut worst = self.channel_estimate(&self.deviation, t, node, limit, memo, heights);
+    /// over `limit`; the map's scans and heights are shared through
+    /// `memos` (the other channels of a vector map have their own heights,
+    /// and are rare).
+    fn estimate_until(&self, t: usize, node: &Node, limit: f32, memos: Option<&mut Memos>) -> f32 {
+        let mut worst = self.channel_estimate(&self.deviation, t, node, limit, memos);
         for channel in &self.extra {
             if worst > limit {
                 break;
             }
-            worst = worst.max(self.channel_estimate(channel, t, node, limit, None, None));
+            worst = worst.max(self.channel_estimate(channel, t, node, limit, None));
         }
         worst
     }
@@ -297,7 +290,12 @@ impl ErrorTest<'_> {
     fn decide_with(&self, t: usize, node: &Node, tiled: [Vec2; 3], work: &mut Work) -> Decided {
         let can_split = node.level < self.max_level;
         let limit = if can_split { CUT_RANGE * self.tolerance } else { f32::INFINITY };
-        let e = self.estimate_until(t, node, limit, Some(&mut work.scans), Some(&mut work.heights));
+        let e = self.estimate_until(
+            t,
+            node,
+            limit,
+            Some(&mut Memos { scans: &mut work.scans, heights: &mut work.heights }),
+        );
         let decided = |split, estimate, need| Decided { split, estimate, node: e, need };
         if !can_split || e <= self.tolerance {
             return decided(Split::Keep, e, e);
@@ -411,8 +409,8 @@ impl ErrorTest<'_> {
             let mut worst = 0.0f32;
             for piece in pieces.iter() {
                 let e = memo.get(piece).unwrap_or_else(|| {
-                    let e = self.estimate_until(t, piece, self.tolerance, Some(&mut *scans), Some(&mut *heights));
-                    memo.put(piece, e)
+                    let mut memos = Memos { scans: &mut *scans, heights: &mut *heights };
+                    memo.put(piece, self.estimate_until(t, piece, self.tolerance, Some(&mut memos)))
                 });
                 worst = worst.max(e);
                 if worst > self.tolerance {
@@ -451,8 +449,7 @@ impl ErrorTest<'_> {
         t: usize,
         node: &Node,
         limit: f32,
-        memo: Option<&mut ScanMemo>,
-        heights: Option<&mut HeightCache>,
+        mut memos: Option<&mut Memos>,
     ) -> f32 {
         let shrink = four_to_the(node.level) as f32;
         let uv = deviation.into_tile(node.uv);
@@ -474,13 +471,13 @@ impl ErrorTest<'_> {
         // The estimate is the curvature term; the corner bound below would
         // pass the same nodes, at a value above it.
         if deviation.samples_nothing(uv) {
-            if let Some(memo) = memo {
-                memo.forget_interior();
+            if let Some(memos) = memos {
+                memos.scans.forget_interior();
             }
             return curvature;
         }
-        let h = match heights {
-            Some(cache) => deviation.heights_cached(node.keys, uv, cache),
+        let h = match memos.as_deref_mut() {
+            Some(memos) => deviation.heights_cached(node.keys, uv, memos.heights),
             None => deviation.heights(uv),
         };
         // Every difference the scan can find is between a texel of the
@@ -491,7 +488,8 @@ impl ErrorTest<'_> {
         if passes(tight) {
             return tight;
         }
-        (deviation.map_error(uv, h, limit - curvature, memo) + curvature).min(tight)
+        let scans = memos.map(|m| &mut *m.scans);
+        (deviation.map_error(uv, h, limit - curvature, scans) + curvature).min(tight)
     }
 }
 
@@ -543,6 +541,13 @@ fn cut_lift(cut: [bool; 3], off: Option<usize>, fixes: [f32; 3], w: [f32; 3]) ->
 pub struct Siblings {
     work: Work,
     levels: Vec<ScanMemo>,
+}
+
+/// What a decision's estimates share: its side scans and the tree's
+/// heights (the other channels of a vector map share neither).
+struct Memos<'a> {
+    scans: &'a mut ScanMemo,
+    heights: &'a mut HeightCache,
 }
 
 /// What a decision works in: its scan memo, the tree's heights (kept
