@@ -52,14 +52,19 @@ pub fn face_normal_and_angles(p: [Vec3; 3]) -> (Vec3, [f32; 3]) {
 /// platform's atan2 (a libm call, not inlined) took a third of the normals
 /// stage (`relief displace ... --refine uniform --max-level 6` on Suzanne,
 /// 4M triangles); a polynomial is also the same on every platform, where
-/// libm's last bits are not. The corners are a lane each: every lane does
-/// the scalar [`angle`]'s operations (its branches become selects), so the
-/// same bits for about the price of one corner (derivative peer job,
-/// callgrind `--threads 1`: 3.63 -> 3.55 G).
+/// libm's last bits are not. The corners are a lane each of [`angle4`]
+/// (derivative peer job, callgrind `--threads 1`: 3.63 -> 3.55 G).
 #[inline]
 fn angles3(y: f32, x: [f32; 3]) -> [f32; 3] {
+    let r = angle4(Vec4::splat(y), Vec4::new(x[0], x[1], x[2], 1.0));
+    [r.x, r.y, r.z]
+}
+
+/// `atan2(y, x)` lane by lane for `y >= 0`: every lane does the scalar
+/// [`angle`]'s operations (its branches become selects), so the same bits.
+#[inline]
+fn angle4(y: Vec4, x: Vec4) -> Vec4 {
     use std::f32::consts::{FRAC_PI_2, PI};
-    let (y, x) = (Vec4::splat(y), Vec4::new(x[0], x[1], x[2], 1.0));
     let ax = x.abs();
     let swap = y.cmpgt(ax);
     let (num, den) = (Vec4::select(swap, ax, y), Vec4::select(swap, y, ax));
@@ -67,8 +72,91 @@ fn angles3(y: f32, x: [f32; 3]) -> [f32; 3] {
     let mut r = atan_unit4(t);
     r = Vec4::select(swap, Vec4::splat(FRAC_PI_2) - r, r);
     r = Vec4::select(x.cmplt(Vec4::ZERO), Vec4::splat(PI) - r, r);
-    r = Vec4::select(den.cmpeq(Vec4::ZERO), Vec4::ZERO, r);
-    [r.x, r.y, r.z]
+    Vec4::select(den.cmpeq(Vec4::ZERO), Vec4::ZERO, r)
+}
+
+/// [`face_normal_and_angles`] of four triangles, a lane each, as each
+/// corner's angle-weighted normal (`normal * angle`): the same bits, for
+/// about the price of one triangle. One triangle's chain of square root
+/// and divisions is long, and a loop over triangles overlapped little of
+/// the next one's: the function was 13% of the derivative peer job's CPU
+/// samples (`perf record`). Each lane does the scalar code's operations
+/// (glam's `Vec3` is not SIMD: component by component, in its order);
+/// triangles with a coordinate that is not finite, where `max` of a NaN
+/// would differ between the two, take the scalar code.
+pub fn corner_terms4(p: &[[Vec3; 3]; 4]) -> [[Vec3; 3]; 4] {
+    let scalar = |t: &[Vec3; 3]| {
+        let (n, angles) = face_normal_and_angles(*t);
+        angles.map(|a| n * a)
+    };
+    if !p.iter().flatten().all(|v| v.is_finite()) {
+        return p.each_ref().map(scalar);
+    }
+    let lanes = |f: &dyn Fn(&[Vec3; 3]) -> f32| Vec4::new(f(&p[0]), f(&p[1]), f(&p[2]), f(&p[3]));
+    let corner = |k: usize| Lanes3 { x: lanes(&|t| t[k].x), y: lanes(&|t| t[k].y), z: lanes(&|t| t[k].z) };
+    let (p0, p1, p2) = (corner(0), corner(1), corner(2));
+    let (e1, e2) = (p1.sub(&p0), p2.sub(&p0));
+    // The scale and its inverse per lane, as the scalar code finds them
+    // (short work, off the long chain).
+    let scale = lanes(&|t| {
+        let (e1, e2) = (t[1] - t[0], t[2] - t[0]);
+        e1.abs().max_element().max(e2.abs().max_element())
+    });
+    let scale = scale.to_array();
+    let usable = Vec4::from_array(scale.map(|s| if s > 0.0 && s.is_finite() { 1.0 } else { 0.0 })).cmpeq(Vec4::ONE);
+    let inverse = Vec4::from_array(scale.map(|s| if s > 0.0 { power_of_two_inverse(s) } else { 0.0 }));
+    let q = [Lanes3::ZERO, e1.scale(inverse), e2.scale(inverse)];
+    let cross = q[1].cross(&q[2]);
+    let twice_area = cross.dot(&cross).map(f32::sqrt);
+    let normal = cross.scale(Vec4::ONE / twice_area).select(twice_area.cmpgt(Vec4::ZERO));
+    let angles: [Vec4; 3] = std::array::from_fn(|k| {
+        let a = q[(k + 1) % 3].sub(&q[k]);
+        let b = q[(k + 2) % 3].sub(&q[k]);
+        Vec4::select(usable, angle4(twice_area, a.dot(&b)), Vec4::ZERO)
+    });
+    let normal = normal.select(usable);
+    let terms = angles.map(|a| normal.scale(a));
+    std::array::from_fn(|lane| terms.each_ref().map(|t| t.lane(lane)))
+}
+
+/// Three coordinates of four points, a point per lane.
+#[derive(Clone, Copy)]
+struct Lanes3 {
+    x: Vec4,
+    y: Vec4,
+    z: Vec4,
+}
+
+impl Lanes3 {
+    const ZERO: Lanes3 = Lanes3 { x: Vec4::ZERO, y: Vec4::ZERO, z: Vec4::ZERO };
+
+    fn sub(&self, o: &Lanes3) -> Lanes3 {
+        Lanes3 { x: self.x - o.x, y: self.y - o.y, z: self.z - o.z }
+    }
+
+    fn scale(&self, s: Vec4) -> Lanes3 {
+        Lanes3 { x: self.x * s, y: self.y * s, z: self.z * s }
+    }
+
+    /// glam's `Vec3::cross`, term for term.
+    fn cross(&self, o: &Lanes3) -> Lanes3 {
+        Lanes3 { x: self.y * o.z - o.y * self.z, y: self.z * o.x - o.z * self.x, z: self.x * o.y - o.x * self.y }
+    }
+
+    /// glam's `Vec3::dot`, in its order.
+    fn dot(&self, o: &Lanes3) -> Vec4 {
+        self.x * o.x + self.y * o.y + self.z * o.z
+    }
+
+    /// Lanes where `keep` is false become zero.
+    fn select(&self, keep: glam::BVec4A) -> Lanes3 {
+        let s = |v: Vec4| Vec4::select(keep, v, Vec4::ZERO);
+        Lanes3 { x: s(self.x), y: s(self.y), z: s(self.z) }
+    }
+
+    fn lane(&self, i: usize) -> Vec3 {
+        Vec3::new(self.x[i], self.y[i], self.z[i])
+    }
 }
 
 /// A power of two near `1 / scale` (`scale` positive and finite): scaling
@@ -206,9 +294,20 @@ pub fn angle_weighted(positions: &[Vec3], triangles: &[[Corner; 3]], slots: usiz
 /// (a new array's are faulted in at ~2.5 us each here).
 pub fn angle_weighted_into(positions: &[Vec3], triangles: &[[Corner; 3]], mut buffer: Vec<Vec3>) -> Vec<Vec3> {
     buffer.par_iter_mut().for_each(|s| *s = Vec3::ZERO);
-    accumulate(triangles, buffer, |t| {
-        let (n, angles) = face_normal_and_angles(triangles[t].map(|c| positions[c.position as usize]));
-        angles.map(|a| n * a)
+    let corners = |t: usize| triangles[t].map(|c| positions[c.position as usize]);
+    accumulate(triangles, buffer, |first, out| {
+        let mut groups = out.chunks_exact_mut(4);
+        let mut t = first;
+        for group in &mut groups {
+            let terms = corner_terms4(&[corners(t), corners(t + 1), corners(t + 2), corners(t + 3)]);
+            group.copy_from_slice(&terms);
+            t += 4;
+        }
+        for term in groups.into_remainder() {
+            let (n, angles) = face_normal_and_angles(corners(t));
+            *term = angles.map(|a| n * a);
+            t += 1;
+        }
     })
 }
 
@@ -217,14 +316,22 @@ pub fn angle_weighted_into(positions: &[Vec3], triangles: &[[Corner; 3]], mut bu
 /// 50M-triangle mesh took 1.7 GB at the run's peak.
 const CHUNK: usize = 1 << 16;
 
-/// Per normal slot, the normalised sum of `term(t)[k]` over the corners
-/// `k` of triangles `t` using it; terms are computed in parallel chunk by
+/// Triangles whose corner terms one task computes.
+const GROUP: usize = 256;
+
+/// Per normal slot, the normalised sum of the corner terms over the
+/// corners using it: `fill(first, out)` writes the terms of triangles
+/// `first..first + out.len()`. Terms are computed in parallel chunk by
 /// chunk and summed in triangle order, so the result does not depend on the
 /// thread count. A chunk is summed (serially) while the next one's terms
 /// are computed: one after the other, the sums left a core idle
 /// (criterion normals 42.9 -> 36.1 ms; peer job 0.097 -> 0.088 s).
 /// `sums` comes zeroed, one per slot.
-fn accumulate(triangles: &[[Corner; 3]], mut sums: Vec<Vec3>, term: impl Fn(usize) -> [Vec3; 3] + Sync) -> Vec<Vec3> {
+fn accumulate(
+    triangles: &[[Corner; 3]],
+    mut sums: Vec<Vec3>,
+    fill: impl Fn(usize, &mut [[Vec3; 3]]) + Sync,
+) -> Vec<Vec3> {
     let mut terms: [Vec<[Vec3; 3]>; 2] = Default::default();
     // The chunk whose terms are in `terms[1]`, not summed yet.
     let mut waiting: Option<usize> = None;
@@ -244,8 +351,8 @@ fn accumulate(triangles: &[[Corner; 3]], mut sums: Vec<Vec3>, term: impl Fn(usiz
             || {
                 next.clear();
                 if let Some(start) = start {
-                    let end = (start + CHUNK).min(triangles.len());
-                    (start..end).into_par_iter().map(&term).collect_into_vec(next);
+                    next.resize((start + CHUNK).min(triangles.len()) - start, [Vec3::ZERO; 3]);
+                    next.par_chunks_mut(GROUP).enumerate().for_each(|(g, out)| fill(start + g * GROUP, out));
                 }
             },
         );
@@ -266,7 +373,7 @@ pub fn analytic(base: &Mesh, refined: &Refined, map: &HeightMap, strength: f32) 
     let frames: Vec<Option<[Vec3; 2]>> = base.triangles.par_iter().map(|t| uv_tangents(base, t)).collect();
     let (du, dv) = (0.5 / map.width as f32, 0.5 / map.height as f32);
     let base_triangles = refined.base_triangles();
-    accumulate(&refined.triangles, vec![Vec3::ZERO; refined.normals.len()], |t| {
+    let term = |t: usize| {
         let base_triangle = base_triangles[t] as usize;
         refined.triangles[t].map(|c| {
             let n = refined.normals[c.normal as usize];
@@ -286,7 +393,9 @@ pub fn analytic(base: &Mesh, refined: &Refined, map: &HeightMap, strength: f32) 
                 m
             }
         })
-    })
+    };
+    let fill = |first: usize, out: &mut [[Vec3; 3]]| out.iter_mut().zip(first..).for_each(|(o, t)| *o = term(t));
+    accumulate(&refined.triangles, vec![Vec3::ZERO; refined.normals.len()], fill)
 }
 
 /// `dP/du` and `dP/dv` of a base triangle, `None` when its UVs are degenerate.
@@ -325,6 +434,40 @@ mod tests {
             let lanes = angles3(y, x);
             for k in 0..3 {
                 assert_eq!(lanes[k].to_bits(), angle(y, x[k]).to_bits(), "{y} {}", x[k]);
+            }
+        }
+    }
+
+    #[test]
+    fn four_lane_terms_are_the_scalar_ones_bit_for_bit() {
+        let mut state = 11u32;
+        let mut random = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1 << 24) as f32 - 0.5
+        };
+        let mut point = |scale: f32| Vec3::new(random(), random(), random()) * scale;
+        let mut triangles: Vec<[Vec3; 3]> = Vec::new();
+        for i in 0..20_000 {
+            let scale = [1.0, 1e-3, 1e4, 1e-30, 1e30][i % 5];
+            let t = [point(scale), point(scale), point(scale)];
+            triangles.push(match i % 97 {
+                // A repeated corner, a collinear one, a point, and corners
+                // whose differences overflow or are not numbers.
+                0 => [t[0], t[0], t[2]],
+                1 => [t[0], t[1], t[0] * 2.0 - t[1]],
+                2 => [t[0]; 3],
+                3 => [Vec3::splat(3e38), Vec3::splat(-3e38), t[2]],
+                4 => [Vec3::splat(f32::INFINITY), Vec3::splat(f32::INFINITY), t[2]],
+                5 => [Vec3::splat(f32::NAN), t[1], t[2]],
+                _ => t,
+            });
+        }
+        let bits = |t: [Vec3; 3]| t.map(|v| v.to_array().map(f32::to_bits));
+        for group in triangles.chunks_exact(4) {
+            let lanes = corner_terms4(&[group[0], group[1], group[2], group[3]]);
+            for (t, lane) in group.iter().zip(lanes) {
+                let (n, angles) = face_normal_and_angles(*t);
+                assert_eq!(bits(lane), bits(angles.map(|a| n * a)), "{t:?}");
             }
         }
     }
