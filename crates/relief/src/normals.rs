@@ -349,10 +349,14 @@ fn accumulate(
                 }
             },
             || {
-                next.clear();
-                if let Some(start) = start {
-                    next.resize((start + CHUNK).min(triangles.len()) - start, [Vec3::ZERO; 3]);
-                    next.par_chunks_mut(GROUP).enumerate().for_each(|(g, out)| fill(start + g * GROUP, out));
+                // Every term is written: the buffer's last contents are
+                // kept rather than cleared (a memset of 2 MiB a chunk).
+                match start {
+                    Some(start) => {
+                        next.resize((start + CHUNK).min(triangles.len()) - start, [Vec3::ZERO; 3]);
+                        next.par_chunks_mut(GROUP).enumerate().for_each(|(g, out)| fill(start + g * GROUP, out));
+                    }
+                    None => next.clear(),
                 }
             },
         );

@@ -150,8 +150,8 @@ pub fn weld(positions: &[Vec3]) -> (Vec<Vec3>, Vec<u32>) {
 }
 
 /// Items written as records of `size` bytes, `put(item, record)` filling
-/// each: blocks of records are formatted in parallel, and each is written
-/// while the next is formatted (serial, formatting and writing took 27-39
+/// every byte of each: blocks of records are formatted in parallel, and
+/// each is written while the next is formatted (serial, formatting and writing took 27-39
 /// ms of the PLY writer's ~110 ms on the Blender peer job).
 pub(crate) fn write_records<T: Sync>(
     w: &mut (impl Write + Send),
@@ -168,9 +168,14 @@ pub(crate) fn write_records<T: Sync>(
         let (written, ()) = rayon::join(
             || w.write_all(ready),
             || {
-                next.clear();
+                // `put` writes every byte of its record: the buffer's last
+                // contents are kept rather than cleared (a memset of 2 MiB
+                // a block).
+                match block {
+                    None => next.clear(),
+                    Some(block) => next.resize(block.len() * size, 0),
+                }
                 if let Some(block) = block {
-                    next.resize(block.len() * size, 0);
                     next.par_chunks_mut(TASK * size).zip(block.par_chunks(TASK)).for_each(|(out, items)| {
                         out.chunks_exact_mut(size).zip(items).for_each(|(record, item)| put(item, record))
                     });
