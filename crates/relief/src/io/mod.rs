@@ -151,8 +151,9 @@ pub fn weld(positions: &[Vec3]) -> (Vec<Vec3>, Vec<u32>) {
 
 /// Items written as records of `size` bytes, `put(item, record)` filling
 /// every byte of each: blocks of records are formatted in parallel, and
-/// each is written while the next is formatted (serial, formatting and writing took 27-39
-/// ms of the PLY writer's ~110 ms on the Blender peer job).
+/// each is written while the next is formatted (serial, formatting and
+/// writing took 27-39 ms of the PLY writer's ~110 ms on the Blender peer
+/// job).
 pub(crate) fn write_records<T: Sync>(
     w: &mut (impl Write + Send),
     items: &[T],
