@@ -14,7 +14,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 use rustc_hash::FxHashMap;
 
-use glam::{Mat2, Vec2, Vec4};
+use glam::{Mat2, Mat4, Vec2, Vec4};
 
 use crate::height_map::HeightMap;
 use crate::mesh::{Corner, Mesh, NONE};
@@ -85,38 +85,32 @@ fn angle4(y: Vec4, x: Vec4) -> Vec4 {
 /// triangles with a coordinate that is not finite, where `max` of a NaN
 /// would differ between the two, take the scalar code.
 pub fn corner_terms4(p: &[[Vec3; 3]; 4]) -> [[Vec3; 3]; 4] {
-    let scalar = |t: &[Vec3; 3]| {
-        let (n, angles) = face_normal_and_angles(*t);
-        angles.map(|a| n * a)
-    };
-    if !p.iter().flatten().all(|v| v.is_finite()) {
-        return p.each_ref().map(scalar);
-    }
-    let lanes = |f: &dyn Fn(&[Vec3; 3]) -> f32| Vec4::new(f(&p[0]), f(&p[1]), f(&p[2]), f(&p[3]));
-    let corner = |k: usize| Lanes3 { x: lanes(&|t| t[k].x), y: lanes(&|t| t[k].y), z: lanes(&|t| t[k].z) };
+    let corner = |k: usize| Lanes3::from_points([p[0][k], p[1][k], p[2][k], p[3][k]]);
     let (p0, p1, p2) = (corner(0), corner(1), corner(2));
+    if !(p0.is_finite() && p1.is_finite() && p2.is_finite()) {
+        return p.each_ref().map(|t| {
+            let (n, angles) = face_normal_and_angles(*t);
+            angles.map(|a| n * a)
+        });
+    }
     let (e1, e2) = (p1.sub(&p0), p2.sub(&p0));
-    // The scale and its inverse per lane, as the scalar code finds them
-    // (short work, off the long chain).
-    let scale = lanes(&|t| {
-        let (e1, e2) = (t[1] - t[0], t[2] - t[0]);
-        e1.abs().max_element().max(e2.abs().max_element())
-    });
-    let scale = scale.to_array();
-    let usable = Vec4::from_array(scale.map(|s| if s > 0.0 && s.is_finite() { 1.0 } else { 0.0 })).cmpeq(Vec4::ONE);
-    let inverse = Vec4::from_array(scale.map(|s| if s > 0.0 { power_of_two_inverse(s) } else { 0.0 }));
+    // Differences of finite coordinates may overflow but are never NaN,
+    // and `abs` makes no -0: the vector `max` picks what the scalar one
+    // does.
+    let scale = e1.abs().max_element().max(e2.abs().max_element());
+    let usable = scale.cmpgt(Vec4::ZERO) & scale.cmplt(Vec4::INFINITY);
+    let inverse = Vec4::from_array(scale.to_array().map(|s| if s > 0.0 { power_of_two_inverse(s) } else { 0.0 }));
     let q = [Lanes3::ZERO, e1.scale(inverse), e2.scale(inverse)];
     let cross = q[1].cross(&q[2]);
     let twice_area = cross.dot(&cross).map(f32::sqrt);
-    let normal = cross.scale(Vec4::ONE / twice_area).select(twice_area.cmpgt(Vec4::ZERO));
-    let angles: [Vec4; 3] = std::array::from_fn(|k| {
+    let normal = cross.scale(Vec4::ONE / twice_area).select(twice_area.cmpgt(Vec4::ZERO) & usable);
+    let terms: [[Vec3; 4]; 3] = std::array::from_fn(|k| {
         let a = q[(k + 1) % 3].sub(&q[k]);
         let b = q[(k + 2) % 3].sub(&q[k]);
-        Vec4::select(usable, angle4(twice_area, a.dot(&b)), Vec4::ZERO)
+        let angle = Vec4::select(usable, angle4(twice_area, a.dot(&b)), Vec4::ZERO);
+        normal.scale(angle).to_points()
     });
-    let normal = normal.select(usable);
-    let terms = angles.map(|a| normal.scale(a));
-    std::array::from_fn(|lane| terms.each_ref().map(|t| t.lane(lane)))
+    std::array::from_fn(|lane| [terms[0][lane], terms[1][lane], terms[2][lane]])
 }
 
 /// Three coordinates of four points, a point per lane.
@@ -154,8 +148,29 @@ impl Lanes3 {
         Lanes3 { x: s(self.x), y: s(self.y), z: s(self.z) }
     }
 
-    fn lane(&self, i: usize) -> Vec3 {
-        Vec3::new(self.x[i], self.y[i], self.z[i])
+    fn abs(&self) -> Lanes3 {
+        Lanes3 { x: self.x.abs(), y: self.y.abs(), z: self.z.abs() }
+    }
+
+    /// glam's `Vec3::max_element` (for values that are not NaN).
+    fn max_element(&self) -> Vec4 {
+        self.x.max(self.y.max(self.z))
+    }
+
+    fn is_finite(&self) -> bool {
+        self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
+    }
+
+    /// Four points into lanes (a 4 x 4 transpose).
+    fn from_points(p: [Vec3; 4]) -> Lanes3 {
+        let m = Mat4::from_cols(p[0].extend(0.0), p[1].extend(0.0), p[2].extend(0.0), p[3].extend(0.0)).transpose();
+        Lanes3 { x: m.x_axis, y: m.y_axis, z: m.z_axis }
+    }
+
+    /// The lanes back into four points.
+    fn to_points(self) -> [Vec3; 4] {
+        let m = Mat4::from_cols(self.x, self.y, self.z, Vec4::ZERO).transpose();
+        [m.x_axis, m.y_axis, m.z_axis, m.w_axis].map(Vec4::truncate)
     }
 }
 
