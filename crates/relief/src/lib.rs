@@ -52,6 +52,7 @@ pub mod height_map;
 pub mod io;
 pub mod key_map;
 pub mod keys;
+pub mod lanes;
 pub mod lattice;
 pub mod memory;
 pub mod mesh;

@@ -14,7 +14,9 @@ use glam::Vec3;
 use rayon::prelude::*;
 use rustc_hash::FxHashMap;
 
-use glam::{Mat2, Mat4, Vec2, Vec4};
+use glam::{Mat2, Vec2, Vec4};
+
+use crate::lanes::Lanes3;
 
 use crate::height_map::HeightMap;
 use crate::mesh::{Corner, Mesh, NONE};
@@ -85,8 +87,7 @@ fn angle4(y: Vec4, x: Vec4) -> Vec4 {
 /// triangles with a coordinate that is not finite, where `max` of a NaN
 /// would differ between the two, take the scalar code.
 pub fn corner_terms4(p: &[[Vec3; 3]; 4]) -> [[Vec3; 3]; 4] {
-    let corner = |k: usize| Lanes3::from_points([p[0][k], p[1][k], p[2][k], p[3][k]]);
-    let (p0, p1, p2) = (corner(0), corner(1), corner(2));
+    let (p0, p1, p2) = (Lanes3::corner(p, 0), Lanes3::corner(p, 1), Lanes3::corner(p, 2));
     if !(p0.is_finite() && p1.is_finite() && p2.is_finite()) {
         return p.each_ref().map(|t| {
             let (n, angles) = face_normal_and_angles(*t);
@@ -111,67 +112,6 @@ pub fn corner_terms4(p: &[[Vec3; 3]; 4]) -> [[Vec3; 3]; 4] {
         normal.scale(angle).to_points()
     });
     std::array::from_fn(|lane| [terms[0][lane], terms[1][lane], terms[2][lane]])
-}
-
-/// Three coordinates of four points, a point per lane.
-#[derive(Clone, Copy)]
-struct Lanes3 {
-    x: Vec4,
-    y: Vec4,
-    z: Vec4,
-}
-
-impl Lanes3 {
-    const ZERO: Lanes3 = Lanes3 { x: Vec4::ZERO, y: Vec4::ZERO, z: Vec4::ZERO };
-
-    fn sub(&self, o: &Lanes3) -> Lanes3 {
-        Lanes3 { x: self.x - o.x, y: self.y - o.y, z: self.z - o.z }
-    }
-
-    fn scale(&self, s: Vec4) -> Lanes3 {
-        Lanes3 { x: self.x * s, y: self.y * s, z: self.z * s }
-    }
-
-    /// glam's `Vec3::cross`, term for term.
-    fn cross(&self, o: &Lanes3) -> Lanes3 {
-        Lanes3 { x: self.y * o.z - o.y * self.z, y: self.z * o.x - o.z * self.x, z: self.x * o.y - o.x * self.y }
-    }
-
-    /// glam's `Vec3::dot`, in its order.
-    fn dot(&self, o: &Lanes3) -> Vec4 {
-        self.x * o.x + self.y * o.y + self.z * o.z
-    }
-
-    /// Lanes where `keep` is false become zero.
-    fn select(&self, keep: glam::BVec4A) -> Lanes3 {
-        let s = |v: Vec4| Vec4::select(keep, v, Vec4::ZERO);
-        Lanes3 { x: s(self.x), y: s(self.y), z: s(self.z) }
-    }
-
-    fn abs(&self) -> Lanes3 {
-        Lanes3 { x: self.x.abs(), y: self.y.abs(), z: self.z.abs() }
-    }
-
-    /// glam's `Vec3::max_element` (for values that are not NaN).
-    fn max_element(&self) -> Vec4 {
-        self.x.max(self.y.max(self.z))
-    }
-
-    fn is_finite(&self) -> bool {
-        self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
-    }
-
-    /// Four points into lanes (a 4 x 4 transpose).
-    fn from_points(p: [Vec3; 4]) -> Lanes3 {
-        let m = Mat4::from_cols(p[0].extend(0.0), p[1].extend(0.0), p[2].extend(0.0), p[3].extend(0.0)).transpose();
-        Lanes3 { x: m.x_axis, y: m.y_axis, z: m.z_axis }
-    }
-
-    /// The lanes back into four points.
-    fn to_points(self) -> [Vec3; 4] {
-        let m = Mat4::from_cols(self.x, self.y, self.z, Vec4::ZERO).transpose();
-        [m.x_axis, m.y_axis, m.z_axis, m.w_axis].map(Vec4::truncate)
-    }
 }
 
 /// A power of two near `1 / scale` (`scale` positive and finite): scaling

@@ -19,8 +19,9 @@
 //! instead: 1, 2 (bisection from the opposite corner), 3 (a corner triangle
 //! and a quad cut along its better diagonal) or 4 (1-to-4) triangles.
 
-use glam::Vec3;
+use glam::{Vec3, Vec4};
 
+use crate::lanes::Lanes3;
 use crate::lattice::{self, Key};
 
 /// Which repair makes the triangles of a leaf with split sides.
@@ -74,12 +75,34 @@ pub fn second_diagonal(u: usize, position: impl Fn(usize) -> Vec3) -> bool {
     let (a, b) = (u, (u + 1) % 3);
     let (mb, ma) = (3 + (u + 1) % 3, 3 + (u + 2) % 3);
     let [pa, pb, pmb, pma] = [a, b, mb, ma].map(&position);
-    let first = min_angle([pa, pb, pmb]).min(min_angle([pa, pmb, pma]));
-    // The second diagonal's smallest angle is at most either of its
-    // triangles': one no larger than the first's decides (the same answer
-    // as taking both; the cut trials ask this ~400 K times on the Blender
-    // peer job).
-    min_angle([pa, pb, pma]) > first && min_angle([pb, pmb, pma]) > first
+    // The four triangles at once (the cut trials ask this ~400 K times on
+    // the Blender peer job).
+    let m = min_angles4(&[[pa, pb, pmb], [pa, pmb, pma], [pa, pb, pma], [pb, pmb, pma]]);
+    let first = m[0].min(m[1]);
+    m[2] > first && m[3] > first
+}
+
+/// [`min_angle`] of four triangles, a lane each ([`Lanes3`]): the same
+/// bits, the four chains of divisions side by side rather than one after
+/// another. Triangles with a coordinate that is not finite take the
+/// scalar code.
+pub(crate) fn min_angles4(t: &[[Vec3; 3]; 4]) -> [f32; 4] {
+    let (p0, p1, p2) = (Lanes3::corner(t, 0), Lanes3::corner(t, 1), Lanes3::corner(t, 2));
+    if !(p0.is_finite() && p1.is_finite() && p2.is_finite()) {
+        return t.map(min_angle);
+    }
+    let (e1, e2) = (p1.sub(&p0), p2.sub(&p0));
+    // Never NaN (finite coordinates), and `abs` makes no -0: the vector
+    // `max` is the scalar one.
+    let scale = e1.abs().max_element().max(e2.abs().max_element());
+    let usable = scale.cmpgt(Vec4::ZERO) & scale.cmplt(Vec4::INFINITY);
+    let (a, b) = (e1.divide(scale), e2.divide(scale));
+    let d = b.sub(&a);
+    let l = [a.dot(&a), b.dot(&b), d.dot(&d)];
+    let longest = (l[1] * l[2]).max(l[0] * l[2]).max(l[0] * l[1]);
+    let c = a.cross(&b);
+    let measure = c.dot(&c) / longest;
+    Vec4::select(usable & longest.cmpgt(Vec4::ZERO), measure, Vec4::ZERO).to_array()
 }
 
 /// [`red_green`] with the quad's diagonal given: `second(u)` as
@@ -284,6 +307,39 @@ mod tests {
         };
         let worst = got.iter().map(|t| min_angle(t.map(place))).fold(f32::MAX, f32::min);
         assert!((worst - 18.43f32.to_radians().sin().powi(2)).abs() < 1e-3, "{worst}");
+    }
+
+    #[test]
+    fn four_lane_angle_measures_are_the_scalar_ones_bit_for_bit() {
+        let mut state = 5u32;
+        let mut random = || {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) as f32 / (1 << 24) as f32 - 0.5
+        };
+        let mut triangles = Vec::new();
+        for i in 0..20_000 {
+            let scale = [1.0, 1e-3, 1e5, 1e-30, 1e30][i % 5];
+            let mut point = || Vec3::new(random(), random(), random()) * scale;
+            let t = [point(), point(), point()];
+            // A repeated corner, a collinear one, a point, corners whose
+            // differences overflow, and ones that are not numbers.
+            triangles.push(match i % 89 {
+                0 => [t[0], t[0], t[2]],
+                1 => [t[0], t[1], t[0] * 2.0 - t[1]],
+                2 => [t[1]; 3],
+                3 => [Vec3::splat(3e38), Vec3::splat(-3e38), t[2]],
+                4 => [Vec3::splat(f32::INFINITY), t[1], t[2]],
+                5 => [t[0], Vec3::splat(f32::NAN), t[2]],
+                _ => t,
+            });
+        }
+        for group in triangles.chunks_exact(4) {
+            let four = [group[0], group[1], group[2], group[3]];
+            let lanes = min_angles4(&four);
+            for (t, lane) in four.iter().zip(lanes) {
+                assert_eq!(lane.to_bits(), min_angle(*t).to_bits(), "{t:?}");
+            }
+        }
     }
 
     #[test]

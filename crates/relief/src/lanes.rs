@@ -1,0 +1,82 @@
+//! Four 3D points in the lanes of three SIMD vectors, for per-triangle
+//! measures whose scalar code is one long chain of square roots and
+//! divisions: computed for four triangles at once, a lane each, they cost
+//! about what one did.
+//!
+//! Input and output: points and `Vec4`s of per-lane values. Invariant:
+//! every operation is glam's `Vec3` one, component by component in its
+//! order (glam's `Vec3` is not SIMD), so a lane holds the bits the scalar
+//! code computes for its point; callers keep NaN inputs, where vector and
+//! scalar `max` differ, on the scalar code.
+
+use glam::{Mat4, Vec3, Vec4};
+
+/// Three coordinates of four points, a point per lane.
+#[derive(Clone, Copy)]
+pub struct Lanes3 {
+    pub x: Vec4,
+    pub y: Vec4,
+    pub z: Vec4,
+}
+
+impl Lanes3 {
+    pub const ZERO: Lanes3 = Lanes3 { x: Vec4::ZERO, y: Vec4::ZERO, z: Vec4::ZERO };
+
+    pub fn sub(&self, o: &Lanes3) -> Lanes3 {
+        Lanes3 { x: self.x - o.x, y: self.y - o.y, z: self.z - o.z }
+    }
+
+    pub fn scale(&self, s: Vec4) -> Lanes3 {
+        Lanes3 { x: self.x * s, y: self.y * s, z: self.z * s }
+    }
+
+    pub fn divide(&self, s: Vec4) -> Lanes3 {
+        Lanes3 { x: self.x / s, y: self.y / s, z: self.z / s }
+    }
+
+    /// Corner `k` of four triangles.
+    pub fn corner(t: &[[Vec3; 3]; 4], k: usize) -> Lanes3 {
+        Lanes3::from_points([t[0][k], t[1][k], t[2][k], t[3][k]])
+    }
+
+    /// glam's `Vec3::cross`, term for term.
+    pub fn cross(&self, o: &Lanes3) -> Lanes3 {
+        Lanes3 { x: self.y * o.z - o.y * self.z, y: self.z * o.x - o.z * self.x, z: self.x * o.y - o.x * self.y }
+    }
+
+    /// glam's `Vec3::dot`, in its order.
+    pub fn dot(&self, o: &Lanes3) -> Vec4 {
+        self.x * o.x + self.y * o.y + self.z * o.z
+    }
+
+    /// Lanes where `keep` is false become zero.
+    pub fn select(&self, keep: glam::BVec4A) -> Lanes3 {
+        let s = |v: Vec4| Vec4::select(keep, v, Vec4::ZERO);
+        Lanes3 { x: s(self.x), y: s(self.y), z: s(self.z) }
+    }
+
+    pub fn abs(&self) -> Lanes3 {
+        Lanes3 { x: self.x.abs(), y: self.y.abs(), z: self.z.abs() }
+    }
+
+    /// glam's `Vec3::max_element` (for values that are not NaN).
+    pub fn max_element(&self) -> Vec4 {
+        self.x.max(self.y.max(self.z))
+    }
+
+    pub fn is_finite(&self) -> bool {
+        self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
+    }
+
+    /// Four points into lanes (a 4 x 4 transpose).
+    pub fn from_points(p: [Vec3; 4]) -> Lanes3 {
+        let m = Mat4::from_cols(p[0].extend(0.0), p[1].extend(0.0), p[2].extend(0.0), p[3].extend(0.0)).transpose();
+        Lanes3 { x: m.x_axis, y: m.y_axis, z: m.z_axis }
+    }
+
+    /// The lanes back into four points.
+    pub fn to_points(self) -> [Vec3; 4] {
+        let m = Mat4::from_cols(self.x, self.y, self.z, Vec4::ZERO).transpose();
+        [m.x_axis, m.y_axis, m.z_axis, m.w_axis].map(Vec4::truncate)
+    }
+}
