@@ -114,3 +114,32 @@ fn needs_split(
     subdivide::repair_leaf(leaf, &|m| keys.contains(m), corners, Repair::Balanced, chains, pieces);
     pieces.iter().any(|p| repair::min_angle(p.map(|k| subdivide::flat_position(corners, k))) < min_angle_measure())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::refine::{self, Criterion};
+
+    #[test]
+    fn uniform_trees_are_balanced_already() {
+        // The pipeline skips the balance for uniform subdivision on this.
+        let mesh = crate::synthetic::plane_mesh(3);
+        let edges = EdgeTable::new(&mesh);
+        for max_level in 0..4 {
+            let criterion = Criterion::Uniform { max_level, width: 8, height: 8 };
+            let mut trees = refine::refine(&mesh, &criterion, u64::MAX).unwrap();
+            let before = trees.clone();
+            balance(&mesh, &edges, &mut trees);
+            assert!(trees.iter().zip(&before).all(|(t, b)| t.leaves == b.leaves && t.interior == b.interior));
+        }
+        // A finer tree beside coarse ones is not: the check can fail.
+        let criterion = Criterion::Uniform { max_level: 1, width: 8, height: 8 };
+        let mut trees = refine::refine(&mesh, &criterion, u64::MAX).unwrap();
+        trees[0] = refine::refine(&mesh, &Criterion::Uniform { max_level: 3, width: 8, height: 8 }, u64::MAX)
+            .unwrap()
+            .swap_remove(0);
+        let before: usize = trees.iter().map(|t| t.leaves.len()).sum();
+        balance(&mesh, &edges, &mut trees);
+        assert!(trees.iter().map(|t| t.leaves.len()).sum::<usize>() > before);
+    }
+}
