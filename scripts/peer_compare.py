@@ -9,7 +9,13 @@ give Blender's triangle count within 5%, with --budget set to that count,
 and in the seed's derivative mode at a tolerance found the same way.
 Prints medians and ratios: in-process (Blender's modifier evaluation
 against Relief's pipeline stages, from --report) and whole process (start
-to the written file). Run by scripts/peer_blender.sh.
+to the written file).
+
+Then subdivision alone, five times 1-to-4 (991 232 triangles): libigl's
+`upsample` and Open3D's `subdivide_midpoint` in process
+(scripts/peer_subdivide.py), against Relief's uniform mode at level 5, its
+subdivision stages and its whole pipeline (which also displaces and makes
+normals). Run by scripts/peer_blender.sh.
 """
 
 import json
@@ -57,7 +63,19 @@ def relief_run(flags, threads=None):
     report = json.load(open(f"{out}/report.json"))
     io = {"read mesh", "read map", "write"}
     pipeline = sum(v for k, v in report["stages"].items() if k not in io)
-    return {"triangles": report["output_triangles"], "pipeline_seconds": pipeline, "process_seconds": seconds}
+    subdivision = sum(report["stages"].get(k, 0.0) for k in ("prepare", "edges", "refine", "balance", "subdivide"))
+    return {"triangles": report["output_triangles"], "pipeline_seconds": pipeline, "process_seconds": seconds,
+            "subdivision_seconds": subdivision}
+
+
+def subdivision_peers(runs):
+    """Per library of scripts/peer_subdivide.py: triangles and the median
+    of `runs` in-process runs."""
+    line = subprocess.run(
+        [python, os.path.join(root, "scripts/peer_subdivide.py"), mesh, level, str(runs)],
+        check=True, capture_output=True, text=True,
+    ).stdout.strip().splitlines()[-1]
+    return {name: (r["triangles"], statistics.median(r["seconds"])) for name, r in json.loads(line).items()}
 
 
 def tolerance_for(target, start, flags=()):
@@ -85,6 +103,8 @@ b_eval, b_proc = [], []
 r_pipe = {m: [] for m in modes}
 r_proc = {m: [] for m in modes}
 r_tris = {}
+uniform = ["--refine", "uniform", "--max-level", level]
+peers, u_sub, u_pipe, u1_sub, u1_pipe = {}, [], [], [], []
 for _ in range(runs):
     b_eval.append(statistics.median(blender(3)["evaluate_seconds"]))
     b_proc.append(blender(0)["process_seconds"])
@@ -93,6 +113,16 @@ for _ in range(runs):
         r_pipe[m].append(r["pipeline_seconds"])
         r_proc[m].append(r["process_seconds"])
         r_tris[m] = r["triangles"]
+    for name, (n, seconds) in subdivision_peers(3).items():
+        peers.setdefault(name, (n, []))[1].append(seconds)
+    r = relief_run(uniform)
+    u_tris = r["triangles"]
+    u_sub.append(r["subdivision_seconds"])
+    u_pipe.append(r["pipeline_seconds"])
+    # The peers' subdivision runs on one core.
+    r = relief_run(uniform, threads=1)
+    u1_sub.append(r["subdivision_seconds"])
+    u1_pipe.append(r["pipeline_seconds"])
 med = statistics.median
 version = subprocess.run([python, "-c", "import bpy; print(bpy.app.version_string)"], capture_output=True, text=True)
 print(f"date: {time.strftime('%Y-%m-%d')}, machine: {os.cpu_count()} cores ({platform.machine()}), Blender {version.stdout.strip()}")
@@ -106,3 +136,11 @@ for m, flags in modes.items():
           f"({n / med(r_pipe[m]) / 1e6:.2f} M tris/s, {med(b_eval) / med(r_pipe[m]):.2f}x Blender's modifiers), "
           f"whole process {med(r_proc[m]):.3f} s ({med(b_proc) / med(r_proc[m]):.2f}x Blender's)")
 print(f"(medians of {runs} runs, interleaved)")
+print(f"subdivision alone, Suzanne {level} times 1-to-4, in process:")
+for name, (n, seconds) in peers.items():
+    print(f"  {name}: {n} triangles in {med(seconds):.3f} s ({n / med(seconds) / 1e6:.2f} M tris/s)")
+print(f"  Relief {' '.join(uniform)}: {u_tris} triangles, subdivision stages {med(u_sub):.3f} s "
+      f"({u_tris / med(u_sub) / 1e6:.2f} M tris/s), whole pipeline with displacement and normals {med(u_pipe):.3f} s "
+      f"({u_tris / med(u_pipe) / 1e6:.2f} M tris/s)")
+print(f"  the same, --threads 1: subdivision stages {med(u1_sub):.3f} s ({u_tris / med(u1_sub) / 1e6:.2f} M tris/s), "
+      f"whole pipeline {med(u1_pipe):.3f} s ({u_tris / med(u1_pipe) / 1e6:.2f} M tris/s)")
