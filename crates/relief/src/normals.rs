@@ -16,9 +16,8 @@ use rustc_hash::FxHashMap;
 
 use glam::{Mat2, Vec2, Vec4};
 
-use crate::lanes::Lanes3;
-
 use crate::height_map::HeightMap;
+use crate::lanes::Lanes3;
 use crate::mesh::{Corner, Mesh, NONE};
 use crate::subdivide::Refined;
 
@@ -271,7 +270,9 @@ pub fn angle_weighted_into(positions: &[Vec3], triangles: &[[Corner; 3]], mut bu
 /// 50M-triangle mesh took 1.7 GB at the run's peak.
 const CHUNK: usize = 1 << 16;
 
-/// Triangles whose corner terms one task computes.
+/// Triangles whose corner terms one task computes (a multiple of four:
+/// only a chunk's last task has triangles left over from its groups of
+/// four).
 const GROUP: usize = 256;
 
 /// Per normal slot, the normalised sum of the corner terms over the

@@ -86,7 +86,7 @@ pub fn second_diagonal(u: usize, position: impl Fn(usize) -> Vec3) -> bool {
 /// bits, the four chains of divisions side by side rather than one after
 /// another. Triangles with a coordinate that is not finite take the
 /// scalar code.
-pub(crate) fn min_angles4(t: &[[Vec3; 3]; 4]) -> [f32; 4] {
+fn min_angles4(t: &[[Vec3; 3]; 4]) -> [f32; 4] {
     let (p0, p1, p2) = (Lanes3::corner(t, 0), Lanes3::corner(t, 1), Lanes3::corner(t, 2));
     if !(p0.is_finite() && p1.is_finite() && p2.is_finite()) {
         return t.map(min_angle);

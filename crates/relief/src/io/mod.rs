@@ -174,12 +174,12 @@ pub(crate) fn write_records<T: Sync>(
                 // a block).
                 match block {
                     None => next.clear(),
-                    Some(block) => next.resize(block.len() * size, 0),
-                }
-                if let Some(block) = block {
-                    next.par_chunks_mut(TASK * size).zip(block.par_chunks(TASK)).for_each(|(out, items)| {
-                        out.chunks_exact_mut(size).zip(items).for_each(|(record, item)| put(item, record))
-                    });
+                    Some(block) => {
+                        next.resize(block.len() * size, 0);
+                        next.par_chunks_mut(TASK * size).zip(block.par_chunks(TASK)).for_each(|(out, items)| {
+                            out.chunks_exact_mut(size).zip(items).for_each(|(record, item)| put(item, record))
+                        });
+                    }
                 }
             },
         );
