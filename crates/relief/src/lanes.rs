@@ -80,3 +80,33 @@ impl Lanes3 {
         [m.x_axis, m.y_axis, m.z_axis, m.w_axis].map(Vec4::truncate)
     }
 }
+
+/// Triangles for checking a lane version against its scalar code, in
+/// groups of four: random ones at scales from 1e-30 to 1e30, and among
+/// them repeated corners, collinear ones, points, corners whose
+/// differences overflow and coordinates that are not numbers.
+#[cfg(test)]
+pub(crate) fn test_groups() -> Vec<[[Vec3; 3]; 4]> {
+    let mut state = 11u32;
+    let mut random = || {
+        state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        (state >> 8) as f32 / (1 << 24) as f32 - 0.5
+    };
+    let mut triangles = Vec::new();
+    for i in 0..20_000 {
+        let scale = [1.0, 1e-3, 1e4, 1e-30, 1e30][i % 5];
+        let mut point = || Vec3::new(random(), random(), random()) * scale;
+        let t = [point(), point(), point()];
+        triangles.push(match i % 97 {
+            0 => [t[0], t[0], t[2]],
+            1 => [t[0], t[1], t[0] * 2.0 - t[1]],
+            2 => [t[0]; 3],
+            3 => [Vec3::splat(3e38), Vec3::splat(-3e38), t[2]],
+            4 => [Vec3::splat(f32::INFINITY), Vec3::splat(f32::INFINITY), t[2]],
+            5 => [Vec3::splat(f32::NAN), t[1], t[2]],
+            6 => [t[0], Vec3::splat(f32::NAN), t[2]],
+            _ => t,
+        });
+    }
+    triangles.chunks_exact(4).map(|g| [g[0], g[1], g[2], g[3]]).collect()
+}

@@ -400,32 +400,9 @@ mod tests {
 
     #[test]
     fn four_lane_terms_are_the_scalar_ones_bit_for_bit() {
-        let mut state = 11u32;
-        let mut random = || {
-            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (state >> 8) as f32 / (1 << 24) as f32 - 0.5
-        };
-        let mut point = |scale: f32| Vec3::new(random(), random(), random()) * scale;
-        let mut triangles: Vec<[Vec3; 3]> = Vec::new();
-        for i in 0..20_000 {
-            let scale = [1.0, 1e-3, 1e4, 1e-30, 1e30][i % 5];
-            let t = [point(scale), point(scale), point(scale)];
-            triangles.push(match i % 97 {
-                // A repeated corner, a collinear one, a point, and corners
-                // whose differences overflow or are not numbers.
-                0 => [t[0], t[0], t[2]],
-                1 => [t[0], t[1], t[0] * 2.0 - t[1]],
-                2 => [t[0]; 3],
-                3 => [Vec3::splat(3e38), Vec3::splat(-3e38), t[2]],
-                4 => [Vec3::splat(f32::INFINITY), Vec3::splat(f32::INFINITY), t[2]],
-                5 => [Vec3::splat(f32::NAN), t[1], t[2]],
-                _ => t,
-            });
-        }
         let bits = |t: [Vec3; 3]| t.map(|v| v.to_array().map(f32::to_bits));
-        for group in triangles.chunks_exact(4) {
-            let lanes = corner_terms4(&[group[0], group[1], group[2], group[3]]);
-            for (t, lane) in group.iter().zip(lanes) {
+        for group in crate::lanes::test_groups() {
+            for (t, lane) in group.iter().zip(corner_terms4(&group)) {
                 let (n, angles) = face_normal_and_angles(*t);
                 assert_eq!(bits(lane), bits(angles.map(|a| n * a)), "{t:?}");
             }

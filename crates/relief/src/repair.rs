@@ -311,32 +311,8 @@ mod tests {
 
     #[test]
     fn four_lane_angle_measures_are_the_scalar_ones_bit_for_bit() {
-        let mut state = 5u32;
-        let mut random = || {
-            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (state >> 8) as f32 / (1 << 24) as f32 - 0.5
-        };
-        let mut triangles = Vec::new();
-        for i in 0..20_000 {
-            let scale = [1.0, 1e-3, 1e5, 1e-30, 1e30][i % 5];
-            let mut point = || Vec3::new(random(), random(), random()) * scale;
-            let t = [point(), point(), point()];
-            // A repeated corner, a collinear one, a point, corners whose
-            // differences overflow, and ones that are not numbers.
-            triangles.push(match i % 89 {
-                0 => [t[0], t[0], t[2]],
-                1 => [t[0], t[1], t[0] * 2.0 - t[1]],
-                2 => [t[1]; 3],
-                3 => [Vec3::splat(3e38), Vec3::splat(-3e38), t[2]],
-                4 => [Vec3::splat(f32::INFINITY), t[1], t[2]],
-                5 => [t[0], Vec3::splat(f32::NAN), t[2]],
-                _ => t,
-            });
-        }
-        for group in triangles.chunks_exact(4) {
-            let four = [group[0], group[1], group[2], group[3]];
-            let lanes = min_angles4(&four);
-            for (t, lane) in four.iter().zip(lanes) {
+        for group in crate::lanes::test_groups() {
+            for (t, lane) in group.iter().zip(min_angles4(&group)) {
                 assert_eq!(lane.to_bits(), min_angle(*t).to_bits(), "{t:?}");
             }
         }
