@@ -50,12 +50,24 @@ impl MinMaxPyramid {
         MinMaxPyramid { levels }
     }
 
-    /// (min, max) over texels `i0..=i1` x `j0..=j1` (unwrapped indices,
-    /// wrapped or clamped by `wrap`).
+    /// (min, max) over the cells covering texels `i0..=i1` x `j0..=j1`
+    /// (unwrapped indices, wrapped or clamped by `wrap`): a bound of the
+    /// texels' range, their own range within 2 x 2 texels.
     pub fn range(&self, wrap: Wrap, i: (i64, i64), j: (i64, i64)) -> (f32, f32) {
         let base = &self.levels[0];
+        // Most rectangles lie on the map, where neither wrap nor clamp
+        // changes an index.
+        if i.0 >= 0 && j.0 >= 0 && i.1 < base.width as i64 && j.1 < base.height as i64 {
+            return self.range_inside((i.0 as usize, i.1 as usize), (j.0 as usize, j.1 as usize));
+        }
+        self.range_pieces(wrap, i, j)
+    }
+
+    /// [`MinMaxPyramid::range`] by the rectangle's pieces on the map: one
+    /// or two spans per axis, wrapped or clamped.
+    fn range_pieces(&self, wrap: Wrap, i: (i64, i64), j: (i64, i64)) -> (f32, f32) {
+        let base = &self.levels[0];
         let ((x0, x1), (y0, y1)) = (spans(wrap, i, base.width), spans(wrap, j, base.height));
-        // Most rectangles lie on the map: one piece.
         let mut out = self.range_inside(x0, y0);
         let mut add = |x, y| {
             let r = self.range_inside(x, y);
@@ -760,5 +772,43 @@ mod tests {
         assert_eq!(p.range(Wrap::Repeat, (1, 2), (1, 2)), (11.0, 22.0));
         assert_eq!(p.range(Wrap::Clamp, (-3, 0), (5, 9)), (20.0, 20.0));
         assert_eq!(p.range(Wrap::Repeat, (-100, 100), (0, 2)), (0.0, 24.0));
+    }
+
+    #[test]
+    fn pyramid_ranges_are_the_texels_own() {
+        // Rectangles on the map (the fast path, which must give what the
+        // pieces do), across its borders and larger than it, against
+        // every texel they cover.
+        let mut state = 9u32;
+        let mut random = |n: u32| {
+            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (state >> 8) % n
+        };
+        let (w, h) = (37usize, 23usize);
+        let texels: Vec<f32> = (0..w * h).map(|_| random(1000) as f32).collect();
+        let m = HeightMap::new(w, h, texels.clone(), Wrap::Repeat).unwrap();
+        let p = MinMaxPyramid::new(&m);
+        for _ in 0..5000 {
+            let (i0, j0) = (random(60) as i64 - 10, random(40) as i64 - 8);
+            let (i1, j1) = (i0 + random(45) as i64, j0 + random(30) as i64);
+            for wrap in [Wrap::Repeat, Wrap::Clamp] {
+                let mut want = (f32::INFINITY, f32::NEG_INFINITY);
+                for j in j0..=j1 {
+                    for i in i0..=i1 {
+                        let v = texels[wrap.index(j, h) * w + wrap.index(i, w)];
+                        want = (want.0.min(v), want.1.max(v));
+                    }
+                }
+                // Cells cover the rectangle: a bound of its texels' range.
+                let got = p.range(wrap, (i0, i1), (j0, j1));
+                assert!(got.0 <= want.0 && got.1 >= want.1, "{wrap:?} {i0}..{i1} {j0}..{j1}");
+                if i0 >= 0 && j0 >= 0 && i1 < w as i64 && j1 < h as i64 {
+                    assert_eq!(got, p.range_pieces(wrap, (i0, i1), (j0, j1)));
+                }
+                if i1 - i0 <= 1 && j1 - j0 <= 1 {
+                    assert_eq!(got, want, "{wrap:?} {i0}..{i1} {j0}..{j1}");
+                }
+            }
+        }
     }
 }
