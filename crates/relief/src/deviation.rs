@@ -779,11 +779,8 @@ mod tests {
         // Rectangles on the map (the fast path, which must give what the
         // pieces do), across its borders and larger than it, against
         // every texel they cover.
-        let mut state = 9u32;
-        let mut random = |n: u32| {
-            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (state >> 8) % n
-        };
+        let mut rng = crate::synthetic::TestRandom(9);
+        let mut random = |n: u32| rng.below(n);
         let (w, h) = (37usize, 23usize);
         let texels: Vec<f32> = (0..w * h).map(|_| random(1000) as f32).collect();
         let m = HeightMap::new(w, h, texels.clone(), Wrap::Repeat).unwrap();

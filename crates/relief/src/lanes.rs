@@ -87,11 +87,8 @@ impl Lanes3 {
 /// differences overflow and coordinates that are not numbers.
 #[cfg(test)]
 pub(crate) fn test_groups() -> Vec<[[Vec3; 3]; 4]> {
-    let mut state = 11u32;
-    let mut random = || {
-        state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-        (state >> 8) as f32 / (1 << 24) as f32 - 0.5
-    };
+    let mut rng = crate::synthetic::TestRandom(11);
+    let mut random = || rng.unit() - 0.5;
     let mut triangles = Vec::new();
     for i in 0..20_000 {
         let scale = [1.0, 1e-3, 1e4, 1e-30, 1e30][i % 5];

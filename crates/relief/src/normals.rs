@@ -380,11 +380,8 @@ mod tests {
 
     #[test]
     fn three_lane_angles_are_the_scalar_ones_bit_for_bit() {
-        let mut state = 7u32;
-        let mut random = || {
-            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (state >> 8) as f32 / (1 << 24) as f32
-        };
+        let mut rng = crate::synthetic::TestRandom(7);
+        let mut random = || rng.unit();
         let mut cases = vec![(0.0, [0.0, -0.0, 1.0]), (1.0, [0.0, -1.0, 1.0]), (2.0, [2.0, -2.0, 1e-30])];
         for _ in 0..20_000 {
             let y = random() * 4.0;

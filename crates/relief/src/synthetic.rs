@@ -80,6 +80,29 @@ pub fn speed_case(triangles: u64) -> crate::Result<(Mesh, HeightMap, Options)> {
     Ok((tiled_grid(n), map, options))
 }
 
+/// The tests' reproducible random numbers: a linear congruential
+/// generator (Numerical Recipes' constants), its top 24 bits used.
+#[cfg(test)]
+pub(crate) struct TestRandom(pub u32);
+
+#[cfg(test)]
+impl TestRandom {
+    fn next(&mut self) -> u32 {
+        self.0 = self.0.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+        self.0 >> 8
+    }
+
+    /// An integer below `n`.
+    pub(crate) fn below(&mut self, n: u32) -> u32 {
+        self.next() % n
+    }
+
+    /// A float in `[0, 1)`.
+    pub(crate) fn unit(&mut self) -> f32 {
+        self.next() as f32 / (1 << 24) as f32
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -137,11 +137,8 @@ mod tests {
         // Positions used all over the triangles, with up to three UVs
         // (seams) and two normals (creases): chains of several vertices,
         // looked up in parallel.
-        let mut state = 12345u32;
-        let mut random = |n: u32| {
-            state = state.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (state >> 8) % n
-        };
+        let mut rng = crate::synthetic::TestRandom(12345);
+        let mut random = |n: u32| rng.below(n);
         let triangles: Vec<[Corner; 3]> =
             (0..3000).map(|_| std::array::from_fn(|_| Corner::new(random(400), random(3), random(2)))).collect();
         let mesh = Mesh { positions: vec![glam::Vec3::ZERO; 400], triangles, ..Default::default() };
