@@ -327,35 +327,37 @@ pub fn displace_field(
         test
     });
     clock.lap("error bounds");
-    let (mut trees, max_derivative, estimated_max_error) =
-        decide_splits(&base, &edges, field, options, (texel_size, height_scale), test.as_mut(), &mut clock)?;
-    clock.lap("refine");
-    // The budget's search runs the repair check with every refinement.
-    if let (Some(test), None) = (&test, options.budget) {
-        // The keys the check kept (for counting) are not needed here.
-        drop(verify::verify_with(&base, &edges, &mut trees, test, options.repair, progress));
-        clock.lap("repair check");
-    } else if options.repair == Repair::Balanced && test.is_none() && options.refine != Refine::Uniform {
-        // Uniform trees are balanced already: every leaf of every tree is
-        // at one level, so no side holds a vertex but its ends (a test in
-        // `balance` checks it); the pass found nothing in 15 ms of the
-        // 0.13 s pipeline of Suzanne at level 5.
-        progress.stage("balance", 0);
-        balance::balance(&base, &edges, &mut trees);
-        clock.lap("balance");
-    }
-    // Refinement's and the check's scratch is free now: give it back
-    // before the output grows (see `memory`).
-    let leaves = trees.iter().map(|t| t.leaves.len()).sum();
-    memory::release_for(leaves);
     let settings = subdivide::Settings {
         midpoint: options.midpoint,
         repair: options.repair,
         max_triangles: options.max_triangles,
     };
-    let mut refined = subdivide::subdivide_with(&base, &edges, trees, &settings, progress)?;
-    memory::release_for(leaves);
-    clock.lap("subdivide");
+    let (mut refined, leaves, max_derivative, estimated_max_error) = if options.refine == Refine::Uniform {
+        let (refined, leaves) = subdivide_uniform(&base, &edges, options, &settings, &mut clock)?;
+        (refined, leaves, None, None)
+    } else {
+        let (mut trees, max_derivative, estimated_max_error) =
+            decide_splits(&base, &edges, field, options, (texel_size, height_scale), test.as_mut(), &mut clock)?;
+        clock.lap("refine");
+        // The budget's search runs the repair check with every refinement.
+        if let (Some(test), None) = (&test, options.budget) {
+            // The keys the check kept (for counting) are not needed here.
+            drop(verify::verify_with(&base, &edges, &mut trees, test, options.repair, progress));
+            clock.lap("repair check");
+        } else if options.repair == Repair::Balanced && test.is_none() {
+            progress.stage("balance", 0);
+            balance::balance(&base, &edges, &mut trees);
+            clock.lap("balance");
+        }
+        // Refinement's and the check's scratch is free now: give it back
+        // before the output grows (see `memory`).
+        let leaves = trees.iter().map(|t| t.leaves.len()).sum();
+        memory::release_for(leaves);
+        let refined = subdivide::subdivide_with(&base, &edges, trees, &settings, progress)?;
+        memory::release_for(leaves);
+        clock.lap("subdivide");
+        (refined, leaves, max_derivative, estimated_max_error)
+    };
     let params =
         displace::Displacement { strength: options.strength, midlevel: options.midlevel, crease: options.crease };
     progress.stage("displace", 0);
@@ -412,7 +414,28 @@ fn split_levels(base: &Mesh, refined: &subdivide::Refined) -> Vec<u8> {
         .collect()
 }
 
-/// The split decisions of the chosen mode: trees, the largest derivative
+/// Uniform subdivision to `--max-level`: one tree, which every base
+/// triangle shares ([`refine::uniform_tree`]), drawn from one plan
+/// ([`subdivide::subdivide_shared_with`]); returns the mesh and its leaf
+/// count. No balance: every leaf is at one level, so no side holds a
+/// vertex but its ends (a test in `balance` checks it).
+fn subdivide_uniform(
+    base: &Mesh,
+    edges: &edges::EdgeTable,
+    options: &Options,
+    settings: &subdivide::Settings,
+    clock: &mut Clock<'_>,
+) -> Result<(subdivide::Refined, usize)> {
+    clock.progress.stage("refine", 0);
+    let tree = refine::uniform_tree(options.max_level, base.triangles.len(), options.max_triangles)?;
+    clock.lap("refine");
+    let leaves = tree.leaves.len() * base.triangles.len();
+    let refined = subdivide::subdivide_shared_with(base, edges, tree, settings, clock.progress)?;
+    clock.lap("subdivide");
+    Ok((refined, leaves))
+}
+
+/// The split decisions of the chosen mode (not uniform): trees, the largest derivative
 /// (derivative mode) and the estimated deviation left (error modes).
 fn decide_splits(
     base: &Mesh,
@@ -425,11 +448,6 @@ fn decide_splits(
 ) -> Result<(Vec<refine::Tree>, Option<f32>, Option<f32>)> {
     let tolerance = options.tolerance_for(texel_size);
     let map = field.primary();
-    if options.refine == Refine::Uniform {
-        let max_level = options.max_level.min(lattice::MAX_LEVEL);
-        let criterion = refine::Criterion::Uniform { max_level, width: map.width, height: map.height };
-        return Ok((refine::refine_with(base, &criterion, options.max_triangles, clock.progress)?, None, None));
-    }
     if options.refine == Refine::Derivative {
         let mut der = derivative::DerivativeMap::new(map, height_scale);
         // A vector map: the steepest channel at each texel.

@@ -755,6 +755,22 @@ pub fn refine_with(
         .collect()
 }
 
+/// The tree of uniform subdivision to `level`, which every base triangle
+/// shares: it is made in lattice keys, and the uniform criterion looks at
+/// nothing but a node's level, so [`refine`] with
+/// [`Criterion::Uniform`] builds this same tree for every triangle (a test
+/// checks it). Fails, before building anything, when `count` triangles of
+/// it would exceed `max_triangles`.
+pub fn uniform_tree(level: u32, count: usize, max_triangles: u64) -> Result<Tree> {
+    let level = level.min(lattice::MAX_LEVEL);
+    let leaves = (count as u128) << (2 * level);
+    if leaves > max_triangles as u128 {
+        return Err(Error::TooManyTriangles { limit: max_triangles });
+    }
+    let budget = Budget::new(u64::MAX);
+    build_tree_bisected_in(&mut Scratch::default(), [Vec2::ZERO; 3], &budget, |node| node.level < level)
+}
+
 /// One error-mode run's decisions, made at `tolerance`: per base triangle,
 /// each node's in the order they were made (depth first). A run at a
 /// tolerance no larger replays them ([`refine_replaying`]).
@@ -1375,5 +1391,28 @@ mod tests {
             assert_eq!(s, vec![lattice::N / 4, lattice::N / 2, 3 * lattice::N / 4]);
         }
         assert!(matches!(build_tree(uv, &Budget::new(15), decide), Err(Error::TooManyTriangles { limit: 15 })));
+    }
+
+    #[test]
+    fn every_triangle_refined_uniformly_has_the_shared_tree() {
+        let mesh = crate::synthetic::plane_mesh(3);
+        for level in [0, 1, 3] {
+            let criterion = Criterion::Uniform { max_level: level, width: 16, height: 16 };
+            let trees = refine(&mesh, &criterion, u64::MAX).unwrap();
+            let shared = uniform_tree(level, mesh.triangles.len(), u64::MAX).unwrap();
+            assert_eq!(shared.leaves.len(), 1 << (2 * level));
+            for tree in &trees {
+                assert_eq!(tree.leaves, shared.leaves);
+                assert_eq!(tree.interior, shared.interior);
+                assert_eq!(tree.side_points, shared.side_points);
+            }
+        }
+        // The cap, met exactly and exceeded, whatever the level.
+        let n = mesh.triangles.len();
+        assert!(uniform_tree(2, n, 16 * n as u64).is_ok());
+        let too_many =
+            |r: Result<Tree>| matches!(r, Err(Error::TooManyTriangles { limit }) if limit == 16 * n as u64 - 1);
+        assert!(too_many(uniform_tree(2, n, 16 * n as u64 - 1)));
+        assert!(too_many(uniform_tree(lattice::MAX_LEVEL + 5, n, 16 * n as u64 - 1)));
     }
 }

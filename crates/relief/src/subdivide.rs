@@ -118,22 +118,92 @@ const TRIM_MIN_LEAVES: usize = 1 << 20;
 pub fn subdivide_with(
     mesh: &Mesh,
     edges: &EdgeTable,
-    mut trees: Vec<Tree>,
+    trees: Vec<Tree>,
     settings: &Settings,
     progress: &dyn crate::progress::Progress,
 ) -> Result<Refined> {
-    progress.stage("subdivide", trees.len() as u64);
+    assemble(mesh, edges, Forest::Each(trees), settings, progress)
+}
+
+/// [`subdivide_with`] for base triangles that all have the same `tree`
+/// (uniform subdivision: [`crate::refine::uniform_tree`]). Every triangle
+/// is drawn from one plan made of the tree, with no lattice key looked up:
+/// the same output as `subdivide_with` given a copy of the tree per
+/// triangle (a test compares them), at a third of its time on Suzanne at
+/// level 6. A tree the plan cannot draw alone (leaves with points on their
+/// sides, or sides split unlike each other) is copied, and drawn so.
+pub fn subdivide_shared_with(
+    mesh: &Mesh,
+    edges: &EdgeTable,
+    tree: Tree,
+    settings: &Settings,
+    progress: &dyn crate::progress::Progress,
+) -> Result<Refined> {
+    let forest = match Plan::new(&tree, settings.repair) {
+        Some(plan) => Forest::Shared { tree: Box::new(tree), plan, count: mesh.triangles.len() },
+        None => Forest::Each(vec![tree; mesh.triangles.len()]),
+    };
+    assemble(mesh, edges, forest, settings, progress)
+}
+
+/// The trees subdivision draws: one per base triangle, each freed once
+/// drawn, or one that every base triangle shares, with its [`Plan`].
+enum Forest {
+    Each(Vec<Tree>),
+    Shared { tree: Box<Tree>, plan: Plan, count: usize },
+}
+
+impl Forest {
+    fn len(&self) -> usize {
+        match self {
+            Forest::Each(trees) => trees.len(),
+            Forest::Shared { count, .. } => *count,
+        }
+    }
+
+    /// Base triangle `t`'s tree (empty once an `Each` tree is drawn).
+    fn tree(&self, t: usize) -> &Tree {
+        match self {
+            Forest::Each(trees) => &trees[t],
+            Forest::Shared { tree, .. } => tree,
+        }
+    }
+
+    fn leaves(&self) -> usize {
+        (0..self.len()).map(|t| self.tree(t).leaves.len()).sum()
+    }
+
+    /// Per base edge, the split points ([`edge_points`]).
+    fn edge_points(&self, edges: &EdgeTable) -> Vec<Vec<u32>> {
+        match self {
+            Forest::Each(trees) => edge_points(edges, trees),
+            // Every side holds the same points, the same from either end.
+            Forest::Shared { plan, .. } => vec![plan.side_points.clone(); edges.len()],
+        }
+    }
+}
+
+/// [`subdivide_with`] of either kind of [`Forest`].
+fn assemble(
+    mesh: &Mesh,
+    edges: &EdgeTable,
+    mut forest: Forest,
+    settings: &Settings,
+    progress: &dyn crate::progress::Progress,
+) -> Result<Refined> {
+    let count = forest.len();
+    progress.stage("subdivide", count as u64);
     let rule = settings.midpoint;
     let base = BaseSlots::new(mesh);
-    let points = edge_points(edges, &trees);
+    let points = forest.edge_points(edges);
     let butterfly = (rule == MidpointRule::Butterfly).then(|| Butterfly::new(mesh, edges));
     let butterfly = butterfly.as_ref();
     let edge_verts: Vec<EdgeVertices> = (0..edges.len())
         .into_par_iter()
         .map(|e| EdgeVertices::new(mesh, edges, e, &points[e], rule, butterfly))
         .collect();
-    let layout = Layout::new(mesh, &base, &edge_verts, &trees);
-    let mut out = Assembly::new(mesh, &base, &edge_verts, &trees);
+    let layout = Layout::new(mesh, &base, &edge_verts, &forest);
+    let mut out = Assembly::new(mesh, &base, &edge_verts, &forest);
     let inputs = PartInputs {
         mesh,
         edges,
@@ -152,25 +222,32 @@ pub fn subdivide_with(
     let mut pools: [Vec<TrianglePart>; 2] = Default::default();
     let mut waiting: Option<usize> = None;
     let mut start = 0;
-    let all_leaves: usize = trees.iter().map(|t| t.leaves.len()).sum();
+    let all_leaves = forest.leaves();
     let (trim_leaves, mut untrimmed) = ((all_leaves / TRIM_SHARE).max(TRIM_MIN_LEAVES), 0);
-    while start < trees.len() || waiting.is_some() {
-        let end = round_end(&trees, start);
-        untrimmed += trees[start..end].iter().map(|t| t.leaves.len()).sum::<usize>();
+    while start < count || waiting.is_some() {
+        let end = round_end(&forest, start);
+        untrimmed += (start..end).map(|t| forest.tree(t).leaves.len()).sum::<usize>();
         let [filling, filled] = &mut pools;
         filling.resize_with(filling.len().max(end - start), TrianglePart::default);
-        let (round, parts) = (&mut trees[start..end], &mut filling[..end - start]);
+        let parts = &mut filling[..end - start];
         rayon::join(
             || waiting.map(|n| out.append(&filled[..n])),
-            || {
-                round.par_iter_mut().zip(parts.par_iter_mut()).enumerate().for_each_init(
+            || match &mut forest {
+                Forest::Each(trees) => trees[start..end].par_iter_mut().zip(parts).enumerate().for_each_init(
                     Local::default,
                     |local, (i, (tree, part))| {
+                        // Freed once drawn: see `ROUND_LEAVES`.
                         let tree = std::mem::take(tree);
                         part.fill(&inputs, start + i, &tree, local);
                         progress.advance(1);
                     },
-                )
+                ),
+                Forest::Shared { plan, .. } => {
+                    parts.par_iter_mut().enumerate().for_each_init(Local::default, |local, (i, part)| {
+                        part.fill_planned(&inputs, start + i, plan, local);
+                        progress.advance(1);
+                    })
+                }
             },
         );
         if untrimmed >= trim_leaves {
@@ -191,11 +268,11 @@ pub fn subdivide_with(
 
 /// The end of the round of trees starting at `start`: at least one tree,
 /// then as many as fit in [`ROUND_LEAVES`].
-fn round_end(trees: &[Tree], start: usize) -> usize {
+fn round_end(forest: &Forest, start: usize) -> usize {
     let mut leaves = 0;
     let mut end = start;
-    while end < trees.len() && (end == start || leaves + trees[end].leaves.len() <= ROUND_LEAVES) {
-        leaves += trees[end].leaves.len();
+    while end < forest.len() && (end == start || leaves + forest.tree(end).leaves.len() <= ROUND_LEAVES) {
+        leaves += forest.tree(end).leaves.len();
         end += 1;
     }
     end
@@ -482,12 +559,12 @@ struct Layout {
 }
 
 impl Layout {
-    fn new(mesh: &Mesh, base: &BaseSlots, edges: &[EdgeVertices], trees: &[Tree]) -> Self {
+    fn new(mesh: &Mesh, base: &BaseSlots, edges: &[EdgeVertices], forest: &Forest) -> Self {
         let offset = |start: usize, v: Vec<u32>| v.into_iter().map(|x| x + start as u32).collect::<Vec<u32>>();
         let edge_position = offset(mesh.positions.len(), prefix_sums(edges.iter().map(|e| e.positions.len() as u32)));
         let edge_uv = offset(base.uvs.len(), prefix_sums(edges.iter().map(|e| e.uvs.len() as u32)));
         let edge_normal = offset(base.normals.len(), prefix_sums(edges.iter().map(|e| e.normals.len() as u32)));
-        let interior = prefix_sums(trees.iter().map(|t| t.interior.len() as u32));
+        let interior = prefix_sums((0..forest.len()).map(|t| forest.tree(t).interior.len() as u32));
         Layout {
             tri_position: offset(*edge_position.last().unwrap() as usize, interior.clone()),
             tri_uv: offset(*edge_uv.last().unwrap() as usize, interior.clone()),
@@ -532,63 +609,193 @@ struct PartInputs<'a> {
 impl TrianglePart {
     /// Refills this part with base triangle `t`'s; `local` is scratch.
     fn fill(&mut self, inputs: &PartInputs, t: usize, tree: &Tree, local: &mut Local) {
-        let PartInputs { mesh, edges, base, points, edge_verts, layout, settings, butterfly } = *inputs;
-        let rule = settings.midpoint;
+        let PartInputs { edges, points, settings, .. } = *inputs;
         let mut memo = Memo::default();
         // Room for every vertex at once: growing the map rehashes it, and
         // rayon makes a new `Local` for each task it splits off.
         let on_sides: usize = edges.sides[t].iter().map(|s| points[s.id()].len()).sum();
         local.reset(3 + on_sides + tree.interior.len());
         for (k, &key) in lattice::CORNERS.iter().enumerate() {
-            let c = mesh.triangles[t][k];
-            let corner = Corner::new(c.position, base.corner_uv[t][k], base.corner_normal[t][k]);
-            let frame =
-                Frame { position: mesh.positions[c.position as usize], normal: mesh.normals[c.normal as usize] };
-            local.add(key, Vertex { corner, frame, uv: mesh.uvs[c.uv as usize] });
+            local.add(key, corner_vertex(inputs, t, k));
         }
         for k in 0..3 {
             let side = edges.sides[t][k];
-            let e = side.id();
-            let (uv_classes, normal_classes) = (edges.uv_classes[e], edges.normal_classes[e]);
-            let (uc, nc) = (edges.uv_class[t][k], edges.normal_class[t][k]);
-            for (i, &c) in points[e].iter().enumerate() {
-                let s = side_distance(side, c);
-                let i = i as u32;
-                let corner = Corner::new(
-                    layout.edge_position[e] + i,
-                    layout.edge_uv[e] + i * uv_classes + uc,
-                    layout.edge_normal[e] + i * normal_classes + nc,
-                );
-                let ev = &edge_verts[e];
-                let (i, uc, nc) = (i as usize, uc as usize, nc as usize);
-                let frame = Frame { position: ev.positions[i], normal: ev.normals[i * ev.normal_classes + nc] };
-                let uv = ev.uvs[i * ev.uv_classes + uc];
-                local.add(lattice::on_side(k, s), Vertex { corner, frame, uv });
+            for (i, &c) in points[side.id()].iter().enumerate() {
+                local.add(lattice::on_side(k, side_distance(side, c)), side_vertex(inputs, t, k, i));
             }
         }
         let first_interior = local.verts.len();
-        let patch = (rule == MidpointRule::Pn).then(|| {
-            let smooth = edges.sides[t].map(|s| edges.kinds[s.id()] == EdgeKind::Smooth);
-            midpoint::PnPatch::new(std::array::from_fn(|k| local.verts[k].frame), smooth)
-        });
+        let patch = pn_patch(inputs, t, &local.verts);
         for (l, &[m, a, b]) in tree.interior.iter().enumerate() {
-            let (va, vb) = (local.get(a), local.get(b));
-            let l = l as u32;
-            let corner = Corner::new(layout.tri_position[t] + l, layout.tri_uv[t] + l, layout.tri_normal[t] + l);
-            let frame = match (&patch, butterfly) {
-                (Some(patch), _) => patch.eval(lattice::weights(m)),
-                (None, Some(bf)) => Frame {
-                    position: bf.position(&mut memo, t, m),
-                    normal: midpoint::mean_normal(va.frame.normal, vb.frame.normal),
-                },
-                (None, None) => midpoint::split(rule, true, va.frame, vb.frame),
-            };
-            local.add(m, Vertex { corner, frame, uv: (va.uv + vb.uv) * 0.5 });
+            let v = interior_vertex(inputs, t, l, m, [local.get(a), local.get(b)], patch.as_ref(), &mut memo);
+            local.add(m, v);
         }
         self.triangles.clear();
         triangulate_leaves(&tree.leaves, local, settings.repair, &mut self.triangles);
         self.interior.clear();
         self.interior.extend_from_slice(&local.verts[first_interior..]);
+    }
+
+    /// [`TrianglePart::fill`] from a shared tree's `plan`: the same
+    /// vertices, made in the same order by the same operations, and the
+    /// same triangles, with vertices found by their number in the plan
+    /// rather than by lattice key.
+    fn fill_planned(&mut self, inputs: &PartInputs, t: usize, plan: &Plan, local: &mut Local) {
+        let mut memo = Memo::default();
+        let verts = &mut local.verts;
+        verts.clear();
+        verts.extend((0..3).map(|k| corner_vertex(inputs, t, k)));
+        let n = plan.side_points.len();
+        for k in 0..3 {
+            // The plan numbers a side's points from the side's first
+            // corner; the edge lists them from its `lo` end.
+            let forward = inputs.edges.sides[t][k].forward();
+            verts.extend((0..n).map(|j| side_vertex(inputs, t, k, if forward { j } else { n - 1 - j })));
+        }
+        let first_interior = verts.len();
+        let patch = pn_patch(inputs, t, verts);
+        for (l, &(m, [a, b])) in plan.interior.iter().enumerate() {
+            let parents = [verts[a as usize], verts[b as usize]];
+            let v = interior_vertex(inputs, t, l, m, parents, patch.as_ref(), &mut memo);
+            verts.push(v);
+        }
+        self.triangles.clear();
+        self.triangles.extend(plan.triangles.iter().map(|tri| tri.map(|v| verts[v as usize].corner)));
+        self.interior.clear();
+        self.interior.extend_from_slice(&verts[first_interior..]);
+    }
+}
+
+/// Base triangle `t`'s corner `k` as a vertex.
+fn corner_vertex(inputs: &PartInputs, t: usize, k: usize) -> Vertex {
+    let PartInputs { mesh, base, .. } = *inputs;
+    let c = mesh.triangles[t][k];
+    let corner = Corner::new(c.position, base.corner_uv[t][k], base.corner_normal[t][k]);
+    let frame = Frame { position: mesh.positions[c.position as usize], normal: mesh.normals[c.normal as usize] };
+    Vertex { corner, frame, uv: mesh.uvs[c.uv as usize] }
+}
+
+/// The `i`-th vertex of the edge on base triangle `t`'s side `k` (in the
+/// edge's order), with the UV and normal of the triangle's side of it.
+fn side_vertex(inputs: &PartInputs, t: usize, k: usize, i: usize) -> Vertex {
+    let PartInputs { edges, edge_verts, layout, .. } = *inputs;
+    let e = edges.sides[t][k].id();
+    let (uv_classes, normal_classes) = (edges.uv_classes[e], edges.normal_classes[e]);
+    let (uc, nc) = (edges.uv_class[t][k], edges.normal_class[t][k]);
+    let i32 = i as u32;
+    let corner = Corner::new(
+        layout.edge_position[e] + i32,
+        layout.edge_uv[e] + i32 * uv_classes + uc,
+        layout.edge_normal[e] + i32 * normal_classes + nc,
+    );
+    let ev = &edge_verts[e];
+    let (uc, nc) = (uc as usize, nc as usize);
+    let frame = Frame { position: ev.positions[i], normal: ev.normals[i * ev.normal_classes + nc] };
+    Vertex { corner, frame, uv: ev.uvs[i * ev.uv_classes + uc] }
+}
+
+/// PN triangles' patch of base triangle `t`, whose corners are the first
+/// three of `verts`; `None` under the other rules.
+fn pn_patch(inputs: &PartInputs, t: usize, verts: &[Vertex]) -> Option<midpoint::PnPatch> {
+    (inputs.settings.midpoint == MidpointRule::Pn).then(|| {
+        let smooth = inputs.edges.sides[t].map(|s| inputs.edges.kinds[s.id()] == EdgeKind::Smooth);
+        midpoint::PnPatch::new(std::array::from_fn(|k| verts[k].frame), smooth)
+    })
+}
+
+/// Base triangle `t`'s `l`-th interior vertex, key `m`, splitting the edge
+/// between `parents`.
+fn interior_vertex(
+    inputs: &PartInputs,
+    t: usize,
+    l: usize,
+    m: Key,
+    parents: [Vertex; 2],
+    patch: Option<&midpoint::PnPatch>,
+    memo: &mut Memo,
+) -> Vertex {
+    let PartInputs { layout, settings, butterfly, .. } = *inputs;
+    let [va, vb] = parents;
+    let l = l as u32;
+    let corner = Corner::new(layout.tri_position[t] + l, layout.tri_uv[t] + l, layout.tri_normal[t] + l);
+    let frame = match (patch, butterfly) {
+        (Some(patch), _) => patch.eval(lattice::weights(m)),
+        (None, Some(bf)) => {
+            Frame { position: bf.position(memo, t, m), normal: midpoint::mean_normal(va.frame.normal, vb.frame.normal) }
+        }
+        (None, None) => midpoint::split(settings.midpoint, true, va.frame, vb.frame),
+    };
+    Vertex { corner, frame, uv: (va.uv + vb.uv) * 0.5 }
+}
+
+/// A shared tree drawn by number: a base triangle's vertices are numbered
+/// its corners 0, 1, 2, then each side's points from the side's first
+/// corner (side `k`'s `j`-th is `3 + k n + j`, `n` points a side), then the
+/// interior vertices in creation order.
+///
+/// Invariants: every side holds the same points, a set the same from
+/// either end, so that every edge holds them whichever way its faces run;
+/// every leaf's sides hold no vertex but their ends, so each leaf is drawn
+/// as the repair draws it, whatever the triangle's shape.
+struct Plan {
+    /// Each side's points, distances from its first corner, sorted.
+    side_points: Vec<u32>,
+    /// Per interior vertex, its key and its parents' numbers.
+    interior: Vec<(Key, [u32; 2])>,
+    /// The triangles, as vertex numbers.
+    triangles: Vec<[u32; 3]>,
+}
+
+impl Plan {
+    /// `tree`'s plan under `repair`; `None` where it breaks the invariants.
+    fn new(tree: &Tree, repair: Repair) -> Option<Plan> {
+        let mut side_points = tree.side_points[0].clone();
+        side_points.sort_unstable();
+        side_points.dedup();
+        let mirrored: Vec<u32> = side_points.iter().rev().map(|&s| lattice::N - s).collect();
+        let sorted = |s: &Vec<u32>| {
+            let mut s = s.clone();
+            s.sort_unstable();
+            s
+        };
+        if mirrored != side_points || tree.side_points.iter().any(|s| sorted(s) != side_points) {
+            return None;
+        }
+        let n = side_points.len();
+        let mut number = KeyMap::default();
+        number.reset(3 + 3 * n + tree.interior.len());
+        for (k, &key) in lattice::CORNERS.iter().enumerate() {
+            number.insert(key, k as u32);
+        }
+        for k in 0..3 {
+            for (j, &s) in side_points.iter().enumerate() {
+                number.insert(lattice::on_side(k, s), (3 + k * n + j) as u32);
+            }
+        }
+        let first_interior = 3 + 3 * n;
+        for (l, v) in tree.interior.iter().enumerate() {
+            number.insert(v[0], (first_interior + l) as u32);
+        }
+        let interior = tree
+            .interior
+            .iter()
+            .map(|&[m, a, b]| Some((m, [number.get(a)?, number.get(b)?])))
+            .collect::<Option<Vec<_>>>()?;
+        let (mut chains, mut keys) = (Chains::default(), Vec::new());
+        let has = |m: Key| number.contains(m);
+        // Bare sides: the repair does not look at the triangle's shape.
+        let flat = [Vec3::ZERO, Vec3::X, Vec3::Y];
+        let mut triangles = Vec::with_capacity(tree.leaves.len());
+        for leaf in &tree.leaves {
+            chains.find(leaf, &has);
+            if chains.sides().iter().any(|c| c.len() != 2) {
+                return None;
+            }
+            keys.clear();
+            chains.repair(&flat, repair, &mut keys);
+            triangles.extend(keys.iter().map(|tri| tri.map(|k| number.get(k).expect("a leaf's corners are vertices"))));
+        }
+        Some(Plan { side_points, interior, triangles })
     }
 }
 
@@ -720,9 +927,9 @@ fn extend_first(first: &mut Vec<u32>, slots: u32, n: usize) {
 impl Assembly {
     /// Base and edge vertices, with room for every interior vertex (their
     /// count is known) and for one triangle per leaf (a lower bound).
-    fn new(mesh: &Mesh, base: &BaseSlots, edge_verts: &[EdgeVertices], trees: &[Tree]) -> Self {
-        let interior: usize = trees.iter().map(|t| t.interior.len()).sum();
-        let leaves: usize = trees.iter().map(|t| t.leaves.len()).sum();
+    fn new(mesh: &Mesh, base: &BaseSlots, edge_verts: &[EdgeVertices], forest: &Forest) -> Self {
+        let interior: usize = (0..forest.len()).map(|t| forest.tree(t).interior.len()).sum();
+        let leaves = forest.leaves();
         let edge: usize = edge_verts.iter().map(|e| e.positions.len()).sum();
         let mut out = Assembly {
             positions: Vec::with_capacity(mesh.positions.len() + edge + interior),
@@ -733,7 +940,7 @@ impl Assembly {
             uv_first: Vec::with_capacity(mesh.positions.len() + edge + interior + 1),
             normal_first: Vec::with_capacity(mesh.positions.len() + edge + interior + 1),
             triangles: Vec::with_capacity(leaves),
-            triangle_first: Vec::with_capacity(trees.len() + 1),
+            triangle_first: Vec::with_capacity(forest.len() + 1),
         };
         out.triangle_first.push(0);
         out.positions.extend_from_slice(&mesh.positions);
@@ -885,6 +1092,49 @@ mod tests {
             let boundary_length: f32 = boundary_edges(&out.mesh).iter().map(|(a, b)| (*a - *b).length()).sum();
             assert!(boundary_length < outline * 1.05, "{boundary_length}");
         }
+    }
+
+    #[test]
+    fn a_shared_tree_is_drawn_as_its_copies_are() {
+        use crate::edges::EdgeTable;
+        use crate::midpoint::MidpointRule;
+        use crate::refine::{self, Budget};
+        use crate::subdivide::{subdivide_shared_with, subdivide_with, Plan, Settings};
+        // Seams and creases on every edge, and a smooth grid whose
+        // triangles run both ways along its edges.
+        let meshes = [tetrahedron(), crate::prepare(&crate::synthetic::plane_mesh(3), &Options::default()).unwrap().0];
+        let rules = [MidpointRule::Hermite, MidpointRule::Linear, MidpointRule::Pn, MidpointRule::Butterfly];
+        for (mesh, level, rule, repair) in meshes.iter().flat_map(|m| {
+            [0, 1, 3].into_iter().flat_map(move |l| {
+                rules.into_iter().flat_map(move |r| [Repair::Balanced, Repair::Seed].map(|p| (m, l, r, p)))
+            })
+        }) {
+            let edges = EdgeTable::new(mesh);
+            let settings = Settings { midpoint: rule, repair, max_triangles: u64::MAX };
+            let tree = refine::uniform_tree(level, mesh.triangles.len(), u64::MAX).unwrap();
+            assert!(Plan::new(&tree, repair).is_some());
+            let copies = vec![tree.clone(); mesh.triangles.len()];
+            let silent = &crate::progress::Silent;
+            let each = subdivide_with(mesh, &edges, copies, &settings, silent).unwrap();
+            let shared = subdivide_shared_with(mesh, &edges, tree, &settings, silent).unwrap();
+            assert_eq!(shared.triangles.len(), mesh.triangles.len() << (2 * level));
+            // Bit for bit (NaN-free: `==` on floats is enough here).
+            assert!(shared == each, "level {level}, {rule:?}, {repair:?}");
+        }
+        // A tree with a leaf finer than the others has no plan, and is
+        // drawn as its copies are all the same.
+        let uneven = refine::build_tree([Vec2::ZERO, Vec2::X, Vec2::Y], &Budget::new(u64::MAX), |n| {
+            n.level == 0 || (n.level == 1 && n.child == 0)
+        })
+        .unwrap();
+        assert!(Plan::new(&uneven, Repair::Balanced).is_none());
+        let mesh = &meshes[1];
+        let edges = EdgeTable::new(mesh);
+        let settings = Settings { max_triangles: u64::MAX, ..Settings::default() };
+        let silent = &crate::progress::Silent;
+        let copies = vec![uneven.clone(); mesh.triangles.len()];
+        let each = subdivide_with(mesh, &edges, copies, &settings, silent).unwrap();
+        assert!(subdivide_shared_with(mesh, &edges, uneven, &settings, silent).unwrap() == each);
     }
 
     fn boundary_edges(mesh: &Mesh) -> Vec<(Vec3, Vec3)> {
