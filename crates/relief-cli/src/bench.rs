@@ -382,9 +382,13 @@ fn plot(points: &[Point]) -> String {
 /// noise map every 8 quads, so the output grows with n^2 at a constant
 /// density — timed `runs` times. Prints the median seconds and output
 /// triangles per second, and the process's peak resident memory per output
-/// triangle (Linux: `VmHWM`).
-pub fn speed(triangles: u64, runs: usize) -> Result<()> {
-    let (mesh, map, options) = relief::synthetic::speed_case(triangles)?;
+/// triangle (Linux: `VmHWM`). `uniform`: the same grid in uniform
+/// subdivision, every triangle to level 4.
+pub fn speed(triangles: u64, runs: usize, uniform: bool) -> Result<()> {
+    let (mesh, map, options) = match uniform {
+        true => relief::synthetic::uniform_speed_case(triangles),
+        false => relief::synthetic::speed_case(triangles)?,
+    };
     let n = ((mesh.triangles.len() / 2) as f64).sqrt().round() as u32;
     let mut timed = Vec::new();
     let mut out = 0;

@@ -133,6 +133,9 @@ enum BenchCommand {
         /// Timed runs; the median is printed.
         #[arg(long, default_value_t = 3, value_name = "R")]
         runs: usize,
+        /// Uniform subdivision (every grid triangle to level 4) instead of the error mode.
+        #[arg(long)]
+        uniform: bool,
     },
 }
 
@@ -411,7 +414,9 @@ pub fn run() -> Result<()> {
         Some(Command::Displace(args)) => displace(&args),
         Some(Command::Derivative(args)) => derivative(&args),
         Some(Command::Bench(BenchCommand::Fidelity { output, quick })) => crate::bench::fidelity(&output, quick),
-        Some(Command::Bench(BenchCommand::Speed { triangles, runs })) => crate::bench::speed(triangles, runs),
+        Some(Command::Bench(BenchCommand::Speed { triangles, runs, uniform })) => {
+            crate::bench::speed(triangles, runs, uniform)
+        }
         Some(Command::Check { mesh, json }) => check(&mesh, json),
         Some(Command::Render { mesh, output, wireframe, view }) => render(&mesh, &output, &view.view(wireframe)),
         Some(Command::Convert { input, output, uv_set, ascii }) => convert(&input, &output, uv_set, ascii),

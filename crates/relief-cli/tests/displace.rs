@@ -124,31 +124,35 @@ fn hermite_midpoints_bulge_the_sphere_outwards() {
 #[test]
 fn output_bytes_do_not_depend_on_the_thread_count_or_sync() {
     let dir = tempfile::tempdir().unwrap();
-    let run = |global: &[&str]| {
-        let out = dir.path().join(format!("{}.obj", global.join("")));
+    let run = |global: &[&str], mode: &[&str]| {
+        let out = dir.path().join(format!("{}{}.obj", global.join(""), mode.join("")));
         let mesh = example("spot_quadrangulated.obj").display().to_string();
         let map = example("bricks.png").display().to_string();
-        let args = [
-            "displace",
-            &mesh,
-            "--map",
-            &map,
-            "-o",
-            out.to_str().unwrap(),
-            "--strength",
-            "0.02",
-            "--tolerance",
-            "1e-3",
-            "-q",
-        ];
-        relief_ok(global.iter().chain(&args));
+        let args = ["displace", &mesh, "--map", &map, "-o", out.to_str().unwrap(), "--strength", "0.02", "-q"];
+        relief_ok(global.iter().chain(&args).chain(mode));
         std::fs::read(out).unwrap()
     };
-    let one = run(&["--threads", "1"]);
-    assert!(one.len() > 100_000);
-    assert!(one == run(&["--threads", "2"]), "outputs differ between 1 and 2 threads");
-    // Waiting for the disk changes nothing written.
-    assert!(one == run(&["--sync"]), "outputs differ with --sync");
+    // The error mode, and uniform subdivision's shared tree.
+    for mode in [&["--tolerance", "1e-3"][..], &["--refine", "uniform", "--max-level", "2"]] {
+        let one = run(&["--threads", "1"], mode);
+        assert!(one.len() > 100_000);
+        assert!(one == run(&["--threads", "2"], mode), "{mode:?}: outputs differ between 1 and 2 threads");
+        // Waiting for the disk changes nothing written.
+        assert!(one == run(&["--sync"], mode), "{mode:?}: outputs differ with --sync");
+    }
+}
+
+#[test]
+fn bench_speed_times_the_error_mode_and_uniform_subdivision() {
+    for extra in [None, Some("--uniform")] {
+        let args = ["bench", "speed", "--triangles", "20000", "--runs", "1"].into_iter().chain(extra);
+        let out = relief_ok(args);
+        let text = String::from_utf8_lossy(&out.stdout);
+        // "grid AxA (B base triangles) -> C triangles: ..."
+        let made: f64 = text.split(" -> ").nth(1).and_then(|s| s.split(' ').next()).unwrap().parse().unwrap();
+        assert!((made / 20_000.0 - 1.0).abs() < 0.2, "{extra:?}: {text}");
+        assert!(text.contains("stages of the median run: "), "{text}");
+    }
 }
 
 #[test]

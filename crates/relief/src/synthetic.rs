@@ -80,6 +80,24 @@ pub fn speed_case(triangles: u64) -> crate::Result<(Mesh, HeightMap, Options)> {
     Ok((tiled_grid(n), map, options))
 }
 
+/// Levels of [`uniform_speed_case`]: 256 triangles per base triangle.
+pub const UNIFORM_SPEED_LEVEL: u32 = 4;
+
+/// [`speed_case`] in uniform subdivision: the grid with every triangle
+/// split to [`UNIFORM_SPEED_LEVEL`], about `triangles` in all.
+pub fn uniform_speed_case(triangles: u64) -> (Mesh, HeightMap, Options) {
+    let per_base = 4f64.powi(UNIFORM_SPEED_LEVEL as i32);
+    let n = ((triangles as f64 / per_base / 2.0).sqrt().round() as u32).max(1);
+    let options = Options {
+        strength: 0.05,
+        refine: crate::Refine::Uniform,
+        max_level: UNIFORM_SPEED_LEVEL,
+        max_triangles: u64::MAX / 2,
+        ..Options::default()
+    };
+    (tiled_grid(n), plane_map(256, noise_2d), options)
+}
+
 /// The tests' reproducible random numbers: a linear congruential
 /// generator (Numerical Recipes' constants), its top 24 bits used.
 #[cfg(test)]
@@ -114,5 +132,8 @@ mod tests {
         assert!((made / 100_000.0 - 1.0).abs() < 0.15, "{made}");
         // The tiles repeat the map, so the UVs reach past 1.
         assert!(mesh.uvs.iter().any(|uv| uv.x > 1.0));
+        let (mesh, map, options) = uniform_speed_case(100_000);
+        let made = crate::displace(&mesh, &map, &options).unwrap().mesh.triangles.len() as f64;
+        assert!((made / 100_000.0 - 1.0).abs() < 0.15, "{made}");
     }
 }
