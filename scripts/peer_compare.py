@@ -6,7 +6,9 @@ map to ~1.5M triangles (subdivision level 5), written as binary PLY.
 
 Relief runs three ways: in its default error mode at a tolerance found to
 give Blender's triangle count within 5%, with --budget set to that count,
-and in the seed's derivative mode at a tolerance found the same way.
+and in the seed's derivative mode at a tolerance found the same way; then
+in uniform subdivision at levels 5 and 6 (991 232 and 3 964 928
+triangles: no level gives Blender's count, so triangles per second).
 Prints medians and ratios: in-process (Blender's modifier evaluation
 against Relief's pipeline stages, from --report) and whole process (start
 to the written file).
@@ -104,7 +106,8 @@ r_pipe = {m: [] for m in modes}
 r_proc = {m: [] for m in modes}
 r_tris = {}
 uniform = ["--refine", "uniform", "--max-level", level]
-peers, u_sub, u_pipe, u1_sub, u1_pipe = {}, [], [], [], []
+uniform6 = ["--refine", "uniform", "--max-level", str(int(level) + 1)]
+peers, u_sub, u_pipe, u_proc, u1_sub, u1_pipe, u6_pipe, u6_proc = {}, [], [], [], [], [], [], []
 for _ in range(runs):
     b_eval.append(statistics.median(blender(3)["evaluate_seconds"]))
     b_proc.append(blender(0)["process_seconds"])
@@ -119,6 +122,11 @@ for _ in range(runs):
     u_tris = r["triangles"]
     u_sub.append(r["subdivision_seconds"])
     u_pipe.append(r["pipeline_seconds"])
+    u_proc.append(r["process_seconds"])
+    r = relief_run(uniform6)
+    u6_tris = r["triangles"]
+    u6_pipe.append(r["pipeline_seconds"])
+    u6_proc.append(r["process_seconds"])
     # The peers' subdivision runs on one core.
     r = relief_run(uniform, threads=1)
     u1_sub.append(r["subdivision_seconds"])
@@ -135,6 +143,16 @@ for m, flags in modes.items():
     print(f"Relief {' '.join(flags)} -> {n} triangles ({100 * n / target:.1f}%): pipeline {med(r_pipe[m]):.3f} s "
           f"({n / med(r_pipe[m]) / 1e6:.2f} M tris/s, {med(b_eval) / med(r_pipe[m]):.2f}x Blender's modifiers), "
           f"whole process {med(r_proc[m]):.3f} s ({med(b_proc) / med(r_proc[m]):.2f}x Blender's)")
+# Uniform subdivision makes 4^level triangles per triangle, Blender's
+# Catmull-Clark 1.5x as many at its level: no level matches its count, so
+# these compare triangles per second (the job one level finer is above
+# 2M triangles).
+b_rate, b_proc_rate = target / med(b_eval), target / med(b_proc)
+for flags, n, pipe, proc in [(uniform, u_tris, u_pipe, u_proc), (uniform6, u6_tris, u6_pipe, u6_proc)]:
+    rate, proc_rate = n / med(pipe), n / med(proc)
+    print(f"Relief {' '.join(flags)} -> {n} triangles: pipeline {med(pipe):.3f} s ({rate / 1e6:.2f} M tris/s, "
+          f"{rate / b_rate:.2f}x Blender's modifiers per triangle), whole process {med(proc):.3f} s "
+          f"({proc_rate / 1e6:.2f} M tris/s, {proc_rate / b_proc_rate:.2f}x Blender's whole process per triangle)")
 print(f"(medians of {runs} runs, interleaved)")
 print(f"subdivision alone, Suzanne {level} times 1-to-4, in process:")
 for name, (n, seconds) in peers.items():

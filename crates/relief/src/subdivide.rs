@@ -250,7 +250,8 @@ fn assemble(
                 }
             },
         );
-        if untrimmed >= trim_leaves {
+        // A shared tree frees nothing as it goes: no trims.
+        if untrimmed >= trim_leaves && matches!(forest, Forest::Each(_)) {
             crate::memory::release_for(all_leaves);
             untrimmed = 0;
         }
