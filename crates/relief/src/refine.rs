@@ -27,6 +27,9 @@
 //! interpolation by less than the node is over the tolerance cannot bring
 //! it within, and is passed over unscanned.
 //!
+//! Uniform subdivision needs no decisions: [`uniform_tree`] is the one
+//! tree every base triangle has, built once.
+//!
 //! Invariants: the work per base triangle is independent (run in parallel,
 //! results in triangle order); the total number of leaves never exceeds the
 //! cap without the run ending in [`Error::TooManyTriangles`].

@@ -18,6 +18,10 @@
 //!    by round (a round is about [`ROUND_LEAVES`] leaves), so that only one
 //!    round's parts exist beside the output.
 //!
+//! A tree every base triangle shares (uniform subdivision) is turned into a
+//! plan once, and step 4 draws each triangle from it by vertex number,
+//! with no lattice key looked up ([`subdivide_shared_with`]).
+//!
 //! Invariants of the output: positions are shared wherever the base mesh
 //! shares them (so a watertight base stays watertight); each position's UV
 //! and normal slots are contiguous (`uv_first`, `normal_first`); triangles
