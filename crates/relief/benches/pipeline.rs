@@ -6,7 +6,10 @@
 //!   ([`relief::synthetic::speed_case`]) at about `N` output triangles, for
 //!   each `N` in `RELIEF_BENCH_SIZES` (comma-separated; default 2000000,
 //!   `2000000,10000000,50000000` for the cost's growth with size — the
-//!   50M group takes hours, its stages being run ten times each).
+//!   50M group takes hours, its stages being run ten times each);
+//! - `grid_uniform_<N>`: the same sizes in uniform subdivision
+//!   ([`relief::synthetic::uniform_speed_case`]): the pipeline and its
+//!   subdivision from the shared tree.
 //!
 //! Run: `cargo bench -p relief --bench pipeline`
 
@@ -30,7 +33,30 @@ fn bench(c: &mut Criterion) {
     for size in sizes.split(',').map(|s| s.trim().parse::<u64>().expect("RELIEF_BENCH_SIZES: comma-separated counts")) {
         let (mesh, map, options) = relief::synthetic::speed_case(size).unwrap();
         stages(c, &format!("grid_noise_{size}"), &mesh, &map, &options);
+        uniform(c, size);
     }
+}
+
+/// `relief bench speed --uniform`'s job: the pipeline and subdivision from
+/// the shared tree (the stage that does nearly all of its work).
+fn uniform(c: &mut Criterion, size: u64) {
+    let (mesh, map, options) = relief::synthetic::uniform_speed_case(size);
+    let out = relief::displace(&mesh, &map, &options).unwrap();
+    let mut group = c.benchmark_group(format!("grid_uniform_{size}"));
+    group.sample_size(10);
+    group.throughput(Throughput::Elements(out.mesh.triangles.len() as u64));
+    group.bench_function("pipeline", |b| b.iter(|| relief::displace(&mesh, &map, &options).unwrap()));
+    let (base, _) = relief::prepare(&mesh, &options).unwrap();
+    let table = edges::EdgeTable::new(&base);
+    let settings = subdivide::Settings { max_triangles: u64::MAX, ..Default::default() };
+    let silent = &relief::progress::Silent;
+    group.bench_function("subdivide", |b| {
+        b.iter(|| {
+            let tree = refine::uniform_tree(options.max_level, base.triangles.len(), u64::MAX).unwrap();
+            subdivide::subdivide_shared_with(&base, &table, tree, &settings, silent).unwrap()
+        })
+    });
+    group.finish();
 }
 
 /// The pipeline, then each stage on the previous stage's output.
