@@ -133,8 +133,8 @@ pub fn subdivide_with(
 /// (uniform subdivision: [`crate::refine::uniform_tree`]). Every triangle
 /// is drawn from one plan made of the tree, with no lattice key looked up:
 /// the same output as `subdivide_with` given a copy of the tree per
-/// triangle (a test compares them), at a third of its time on Suzanne at
-/// level 6. A tree the plan cannot draw alone (leaves with points on their
+/// triangle (a test compares them), in two thirds of its time (Suzanne at
+/// level 6: 0.369 -> 0.243 s, medians of 7). A tree the plan cannot draw alone (leaves with points on their
 /// sides, or sides split unlike each other) is copied, and drawn so.
 pub fn subdivide_shared_with(
     mesh: &Mesh,
