@@ -304,37 +304,66 @@ impl BaseSlots {
 
 /// Groups an attribute's distinct values by position: `(first, values,
 /// slot of each corner)`, values in order of first use.
+///
+/// Each position's distinct values are chained in one flat array (a
+/// position has one, or a few at seams and creases): a list per position
+/// made a million small allocations on a mesh of a million triangles.
 fn distinct_per_position<T: Copy + PartialEq>(
     mesh: &Mesh,
     value: impl Fn(&Corner) -> T,
 ) -> (Vec<u32>, Vec<T>, Vec<[u32; 3]>) {
-    let mut lists: Vec<Vec<T>> = vec![Vec::new(); mesh.positions.len()];
+    const NONE: u32 = u32::MAX;
+    /// A distinct value, the next one at its position and its place there.
+    struct Link<T> {
+        value: T,
+        next: u32,
+        local: u32,
+    }
+    let n = mesh.positions.len();
+    let (mut head, mut tail, mut count) = (vec![NONE; n], vec![NONE; n], vec![0u32; n]);
+    let mut links: Vec<Link<T>> = Vec::with_capacity(n);
     let local: Vec<[u32; 3]> = mesh
         .triangles
         .iter()
         .map(|tri| {
             tri.map(|c| {
-                let list = &mut lists[c.position as usize];
-                let v = value(&c);
+                let (p, v) = (c.position as usize, value(&c));
+                let mut e = head[p];
                 // Exact comparison: equal values mean the same attribute.
-                match list.iter().position(|x| *x == v) {
-                    Some(i) => i as u32,
-                    None => {
-                        list.push(v);
-                        list.len() as u32 - 1
-                    }
+                while e != NONE && links[e as usize].value != v {
+                    e = links[e as usize].next;
                 }
+                if e != NONE {
+                    return links[e as usize].local;
+                }
+                let id = links.len() as u32;
+                links.push(Link { value: v, next: NONE, local: count[p] });
+                match tail[p] {
+                    NONE => head[p] = id,
+                    last => links[last as usize].next = id,
+                }
+                tail[p] = id;
+                count[p] += 1;
+                count[p] - 1
             })
         })
         .collect();
-    let first = prefix_sums(lists.iter().map(|l| l.len() as u32));
+    let first = prefix_sums(count.iter().copied());
+    let mut values = Vec::with_capacity(links.len());
+    for &h in &head {
+        let mut e = h;
+        while e != NONE {
+            values.push(links[e as usize].value);
+            e = links[e as usize].next;
+        }
+    }
     let corner = mesh
         .triangles
         .iter()
         .zip(&local)
         .map(|(tri, l)| std::array::from_fn(|k| first[tri[k].position as usize] + l[k]))
         .collect();
-    (first, lists.into_iter().flatten().collect(), corner)
+    (first, values, corner)
 }
 
 /// `[0, a, a + b, ...]`: the running sums of `counts`, one more than them.
@@ -1097,6 +1126,32 @@ mod tests {
             let boundary_length: f32 = boundary_edges(&out.mesh).iter().map(|(a, b)| (*a - *b).length()).sum();
             assert!(boundary_length < outline * 1.05, "{boundary_length}");
         }
+    }
+
+    #[test]
+    fn base_slots_group_each_positions_distinct_values_in_first_use_order() {
+        // Positions with one to three distinct UVs, met in any order.
+        let mut rng = crate::synthetic::TestRandom(99);
+        let triangles: Vec<[Corner; 3]> =
+            (0..2000).map(|_| std::array::from_fn(|_| Corner::new(rng.below(200), rng.below(600), 0))).collect();
+        let uvs = (0..600).map(|i| Vec2::new((i % 3) as f32, 0.0)).collect();
+        let mesh = Mesh { positions: vec![Vec3::ZERO; 201], uvs, triangles, ..Mesh::default() };
+        let (first, values, corner) = super::distinct_per_position(&mesh, |c| mesh.uvs[c.uv as usize]);
+        // The reference: a list per position, searched.
+        let mut lists: Vec<Vec<Vec2>> = vec![Vec::new(); 201];
+        for (tri, slots) in mesh.triangles.iter().zip(&corner) {
+            for (c, &slot) in tri.iter().zip(slots) {
+                let (list, v) = (&mut lists[c.position as usize], mesh.uvs[c.uv as usize]);
+                let i = list.iter().position(|x| *x == v).unwrap_or_else(|| {
+                    list.push(v);
+                    list.len() - 1
+                });
+                assert_eq!(slot, first[c.position as usize] + i as u32);
+            }
+        }
+        assert_eq!(values, lists.concat());
+        assert_eq!(first.len(), 202);
+        assert_eq!(first[200], first[201], "position 200 is never used");
     }
 
     #[test]
