@@ -144,17 +144,17 @@ pub fn subdivide_shared_with(
     progress: &dyn crate::progress::Progress,
 ) -> Result<Refined> {
     let forest = match Plan::new(&tree, settings.repair) {
-        Some(plan) => Forest::Shared { tree: Box::new(tree), plan, count: mesh.triangles.len() },
+        Some(plan) => Forest::Shared { plan, count: mesh.triangles.len() },
         None => Forest::Each(vec![tree; mesh.triangles.len()]),
     };
     assemble(mesh, edges, forest, settings, progress)
 }
 
 /// The trees subdivision draws: one per base triangle, each freed once
-/// drawn, or one that every base triangle shares, with its [`Plan`].
+/// drawn, or one that every base triangle shares, as its [`Plan`].
 enum Forest {
     Each(Vec<Tree>),
-    Shared { tree: Box<Tree>, plan: Plan, count: usize },
+    Shared { plan: Plan, count: usize },
 }
 
 impl Forest {
@@ -165,16 +165,25 @@ impl Forest {
         }
     }
 
-    /// Base triangle `t`'s tree (empty once an `Each` tree is drawn).
-    fn tree(&self, t: usize) -> &Tree {
+    /// Base triangle `t`'s leaves (none once an `Each` tree is drawn; for
+    /// a shared tree, its plan's triangles, a leaf's sides being bare).
+    fn leaves(&self, t: usize) -> usize {
         match self {
-            Forest::Each(trees) => &trees[t],
-            Forest::Shared { tree, .. } => tree,
+            Forest::Each(trees) => trees[t].leaves.len(),
+            Forest::Shared { plan, .. } => plan.triangles.len(),
         }
     }
 
-    fn leaves(&self) -> usize {
-        (0..self.len()).map(|t| self.tree(t).leaves.len()).sum()
+    /// Base triangle `t`'s interior vertices.
+    fn interior(&self, t: usize) -> usize {
+        match self {
+            Forest::Each(trees) => trees[t].interior.len(),
+            Forest::Shared { plan, .. } => plan.interior.len(),
+        }
+    }
+
+    fn all_leaves(&self) -> usize {
+        (0..self.len()).map(|t| self.leaves(t)).sum()
     }
 
     /// Per base edge, the split points ([`edge_points`]).
@@ -226,11 +235,11 @@ fn assemble(
     let mut pools: [Vec<TrianglePart>; 2] = Default::default();
     let mut waiting: Option<usize> = None;
     let mut start = 0;
-    let all_leaves = forest.leaves();
+    let all_leaves = forest.all_leaves();
     let (trim_leaves, mut untrimmed) = ((all_leaves / TRIM_SHARE).max(TRIM_MIN_LEAVES), 0);
     while start < count || waiting.is_some() {
         let end = round_end(&forest, start);
-        untrimmed += (start..end).map(|t| forest.tree(t).leaves.len()).sum::<usize>();
+        untrimmed += (start..end).map(|t| forest.leaves(t)).sum::<usize>();
         let [filling, filled] = &mut pools;
         filling.resize_with(filling.len().max(end - start), TrianglePart::default);
         let parts = &mut filling[..end - start];
@@ -276,8 +285,8 @@ fn assemble(
 fn round_end(forest: &Forest, start: usize) -> usize {
     let mut leaves = 0;
     let mut end = start;
-    while end < forest.len() && (end == start || leaves + forest.tree(end).leaves.len() <= ROUND_LEAVES) {
-        leaves += forest.tree(end).leaves.len();
+    while end < forest.len() && (end == start || leaves + forest.leaves(end) <= ROUND_LEAVES) {
+        leaves += forest.leaves(end);
         end += 1;
     }
     end
@@ -598,7 +607,7 @@ impl Layout {
         let edge_position = offset(mesh.positions.len(), prefix_sums(edges.iter().map(|e| e.positions.len() as u32)));
         let edge_uv = offset(base.uvs.len(), prefix_sums(edges.iter().map(|e| e.uvs.len() as u32)));
         let edge_normal = offset(base.normals.len(), prefix_sums(edges.iter().map(|e| e.normals.len() as u32)));
-        let interior = prefix_sums((0..forest.len()).map(|t| forest.tree(t).interior.len() as u32));
+        let interior = prefix_sums((0..forest.len()).map(|t| forest.interior(t) as u32));
         Layout {
             tri_position: offset(*edge_position.last().unwrap() as usize, interior.clone()),
             tri_uv: offset(*edge_uv.last().unwrap() as usize, interior.clone()),
@@ -783,18 +792,17 @@ struct Plan {
 impl Plan {
     /// `tree`'s plan under `repair`; `None` where it breaks the invariants.
     fn new(tree: &Tree, repair: Repair) -> Option<Plan> {
-        let mut side_points = tree.side_points[0].clone();
-        side_points.sort_unstable();
-        side_points.dedup();
-        let mirrored: Vec<u32> = side_points.iter().rev().map(|&s| lattice::N - s).collect();
-        let sorted = |s: &Vec<u32>| {
+        let [a, b, c] = tree.side_points.each_ref().map(|s| {
             let mut s = s.clone();
             s.sort_unstable();
+            s.dedup();
             s
-        };
-        if mirrored != side_points || tree.side_points.iter().any(|s| sorted(s) != side_points) {
+        });
+        let mirrored = a.iter().rev().map(|&s| lattice::N - s);
+        if a != b || a != c || !mirrored.eq(a.iter().copied()) {
             return None;
         }
+        let side_points = a;
         let n = side_points.len();
         let mut number = KeyMap::default();
         number.reset(3 + 3 * n + tree.interior.len());
@@ -962,8 +970,8 @@ impl Assembly {
     /// Base and edge vertices, with room for every interior vertex (their
     /// count is known) and for one triangle per leaf (a lower bound).
     fn new(mesh: &Mesh, base: &BaseSlots, edge_verts: &[EdgeVertices], forest: &Forest) -> Self {
-        let interior: usize = (0..forest.len()).map(|t| forest.tree(t).interior.len()).sum();
-        let leaves = forest.leaves();
+        let interior: usize = (0..forest.len()).map(|t| forest.interior(t)).sum();
+        let leaves = forest.all_leaves();
         let edge: usize = edge_verts.iter().map(|e| e.positions.len()).sum();
         let mut out = Assembly {
             positions: Vec::with_capacity(mesh.positions.len() + edge + interior),
