@@ -372,7 +372,8 @@ pub fn displace_field(
     progress.stage("normals", 0);
     let normals = match options.normals {
         Normals::Angle => {
-            normals::angle_weighted_into(&positions, &refined.triangles, std::mem::take(&mut refined.normals))
+            let directions = std::mem::take(&mut refined.normals);
+            normals::angle_weighted_into(&positions, &refined.triangles, refined.owners(), directions)
         }
         Normals::Analytic => normals::analytic(&base, &refined, map, options.strength),
     };

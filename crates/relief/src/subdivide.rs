@@ -59,9 +59,19 @@ pub struct Refined {
     /// `triangle_first[b]..triangle_first[b + 1]`. Not a base triangle per
     /// triangle: 4 bytes a triangle that most jobs never read.
     pub triangle_first: Vec<u32>,
+    /// Per base triangle, its interior vertices' normal slots (and the
+    /// count at the end): `interior_normal_first[b]..interior_normal_first[b
+    /// + 1]`, which only base triangle `b`'s triangles use, so that their
+    /// sums can be made in parallel ([`crate::normals::Owners`]).
+    pub interior_normal_first: Vec<u32>,
 }
 
 impl Refined {
+    /// Which normal slots each base triangle's triangles alone use.
+    pub fn owners(&self) -> crate::normals::Owners<'_> {
+        crate::normals::Owners { triangle_first: &self.triangle_first, slot_first: &self.interior_normal_first }
+    }
+
     /// Per triangle, the value of the base triangle it came from.
     pub fn per_triangle<T: Copy>(&self, per_base: &[T]) -> Vec<T> {
         let counts = self.triangle_first.windows(2).map(|w| (w[1] - w[0]) as usize);
@@ -277,7 +287,7 @@ fn assemble(
     }
     // Read by every round: freed only now.
     drop(edge_verts);
-    Ok(out.finish())
+    Ok(out.finish(layout.tri_normal))
 }
 
 /// The end of the round of trees starting at `start`: at least one tree,
@@ -1023,8 +1033,9 @@ impl Assembly {
         }
     }
 
-    fn finish(self) -> Refined {
+    fn finish(self, interior_normal_first: Vec<u32>) -> Refined {
         Refined {
+            interior_normal_first,
             positions: self.positions,
             uvs: self.uvs,
             uv_first: self.uv_first,
