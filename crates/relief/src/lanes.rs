@@ -22,6 +22,10 @@ pub struct Lanes3 {
 impl Lanes3 {
     pub const ZERO: Lanes3 = Lanes3 { x: Vec4::ZERO, y: Vec4::ZERO, z: Vec4::ZERO };
 
+    pub fn add(&self, o: &Lanes3) -> Lanes3 {
+        Lanes3 { x: self.x + o.x, y: self.y + o.y, z: self.z + o.z }
+    }
+
     pub fn sub(&self, o: &Lanes3) -> Lanes3 {
         Lanes3 { x: self.x - o.x, y: self.y - o.y, z: self.z - o.z }
     }
@@ -49,10 +53,23 @@ impl Lanes3 {
         self.x * o.x + self.y * o.y + self.z * o.z
     }
 
+    /// glam's `Vec3::normalize_or`: lanes whose length's reciprocal is not
+    /// finite and positive take `fallback`'s.
+    pub fn normalize_or(&self, fallback: &Lanes3) -> Lanes3 {
+        let rcp = Vec4::ONE / self.dot(self).map(f32::sqrt);
+        let keep = rcp.is_finite_mask() & rcp.cmpgt(Vec4::ZERO);
+        self.scale(rcp).select_or(keep, fallback)
+    }
+
+    /// Lanes where `keep` is false take `other`'s.
+    pub fn select_or(&self, keep: glam::BVec4A, other: &Lanes3) -> Lanes3 {
+        let s = |a: Vec4, b: Vec4| Vec4::select(keep, a, b);
+        Lanes3 { x: s(self.x, other.x), y: s(self.y, other.y), z: s(self.z, other.z) }
+    }
+
     /// Lanes where `keep` is false become zero.
     pub fn select(&self, keep: glam::BVec4A) -> Lanes3 {
-        let s = |v: Vec4| Vec4::select(keep, v, Vec4::ZERO);
-        Lanes3 { x: s(self.x), y: s(self.y), z: s(self.z) }
+        self.select_or(keep, &Lanes3::ZERO)
     }
 
     pub fn abs(&self) -> Lanes3 {

@@ -11,7 +11,9 @@
 //! midpoint. The normal is always the normalised mean. Both rules are
 //! symmetric in the endpoints, so the two faces of an edge agree on it.
 
-use glam::Vec3;
+use glam::{Vec3, Vec4};
+
+use crate::lanes::Lanes3;
 
 /// How midpoints of smooth edges are placed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -47,6 +49,43 @@ pub fn split(rule: MidpointRule, smooth: bool, a: Frame, b: Frame) -> Frame {
         _ => (a.position + b.position) * 0.5,
     };
     Frame { position, normal: mean_normal(a.normal, b.normal) }
+}
+
+/// [`split`] of four smooth edges under `rule` (Hermite or linear), an
+/// edge per lane of [`Lanes3`]: the same bits as `split(rule, true, a[i],
+/// b[i])`, each lane doing its operations. Uniform subdivision makes most
+/// of its vertices so: the scalar Hermite midpoint is a chain of three
+/// divisions and three square roots, and the mean normal another, which
+/// one vertex after the other barely overlapped (Hermite and `split` were
+/// 9% of the CPU samples of Suzanne at level 6). Edges with a coordinate
+/// that is not finite take the scalar code, as do the other rules.
+pub fn split4(rule: MidpointRule, a: [Frame; 4], b: [Frame; 4]) -> [Frame; 4] {
+    let lanes =
+        |f: &[Frame; 4], normal: bool| Lanes3::from_points(f.map(|f| if normal { f.normal } else { f.position }));
+    let (pa, pb, na, nb) = (lanes(&a, false), lanes(&b, false), lanes(&a, true), lanes(&b, true));
+    let finite = [&pa, &pb, &na, &nb].iter().all(|l| l.is_finite());
+    if !finite || !matches!(rule, MidpointRule::Hermite | MidpointRule::Linear) {
+        return std::array::from_fn(|i| split(rule, true, a[i], b[i]));
+    }
+    let mid = pa.add(&pb).scale(Vec4::splat(0.5));
+    let position = match rule {
+        MidpointRule::Hermite => {
+            let e = pb.sub(&pa);
+            // Finite corners: `e` may overflow but is never NaN, so the
+            // vector `max` picks what the scalar one does.
+            let scale = e.abs().max_element();
+            let usable = scale.cmpgt(Vec4::ZERO) & scale.cmplt(Vec4::INFINITY);
+            let unit = e.divide(scale);
+            let length = unit.dot(&unit).map(f32::sqrt);
+            let tangent = |n: &Lanes3| unit.sub(&n.scale(unit.dot(n))).normalize_or(&Lanes3::ZERO).scale(length);
+            let curve = mid.add(&tangent(&na).sub(&tangent(&nb)).scale(Vec4::splat(0.125) * scale));
+            curve.select_or(usable, &mid)
+        }
+        _ => mid,
+    };
+    let normal = na.add(&nb).normalize_or(&na);
+    let (position, normal) = (position.to_points(), normal.to_points());
+    std::array::from_fn(|i| Frame { position: position[i], normal: normal[i] })
 }
 
 /// The seed's Hermite midpoint.
@@ -147,6 +186,42 @@ mod tests {
     fn on_circle(angle: f32) -> Frame {
         let n = Vec3::new(angle.cos(), angle.sin(), 0.0);
         Frame { position: n, normal: n }
+    }
+
+    #[test]
+    fn four_lane_splits_are_the_scalar_ones_bit_for_bit() {
+        let mut rng = crate::synthetic::TestRandom(5);
+        let mut random = || rng.unit() - 0.5;
+        let mut frames = Vec::new();
+        for i in 0..40_000 {
+            let scale = [1.0, 1e-3, 1e4, 1e-30, 1e30, 3e38][i % 6];
+            let position = Vec3::new(random(), random(), random()) * scale;
+            let normal = Vec3::new(random(), random(), random()).normalize_or(Vec3::Z);
+            frames.push(Frame { position, normal });
+        }
+        // Repeated ends, opposite normals, a normal along the edge, zero
+        // normals, and coordinates that are not numbers.
+        let n = frames.len();
+        for i in (0..n).step_by(53) {
+            let (a, b) = (frames[i], frames[(i + 1) % n]);
+            let special = match i % 5 {
+                0 => a,
+                1 => Frame { position: b.position, normal: -a.normal },
+                2 => Frame { position: b.position, normal: (b.position - a.position).normalize_or(Vec3::X) },
+                3 => Frame { position: b.position, normal: Vec3::ZERO },
+                _ => Frame { position: Vec3::new(f32::NAN, 0.0, f32::INFINITY), normal: b.normal },
+            };
+            frames[(i + 1) % n] = special;
+        }
+        let bits = |f: Frame| [f.position, f.normal].map(|v| v.to_array().map(f32::to_bits));
+        for rule in [MidpointRule::Hermite, MidpointRule::Linear, MidpointRule::Pn] {
+            for g in frames.chunks_exact(8) {
+                let (a, b) = (std::array::from_fn(|i| g[2 * i]), std::array::from_fn(|i| g[2 * i + 1]));
+                for (i, lane) in split4(rule, a, b).into_iter().enumerate() {
+                    assert_eq!(bits(lane), bits(split(rule, true, a[i], b[i])), "{rule:?} {:?} {:?}", a[i], b[i]);
+                }
+            }
+        }
     }
 
     #[test]

@@ -258,14 +258,19 @@ pub fn angle_weighted_into(
     buffer.par_iter_mut().for_each(|s| *s = Vec3::ZERO);
     let corners = |t: usize| triangles[t].map(|c| positions[c.position as usize]);
     accumulate(triangles, buffer, owners, |first, out| {
-        let mut groups = out.chunks_exact_mut(4);
+        let (groups, rest) = out.as_chunks_mut::<4>();
         let mut t = first;
-        for group in &mut groups {
+        for group in groups {
             let terms = corner_terms4(&[corners(t), corners(t + 1), corners(t + 2), corners(t + 3)]);
-            group.copy_from_slice(&terms);
+            // Row by row: `copy_from_slice`, or assigning the array, called
+            // `memcpy` for each 144 bytes (3% of the instructions at level 5).
+            #[allow(clippy::manual_memcpy)]
+            for i in 0..4 {
+                group[i] = terms[i];
+            }
             t += 4;
         }
-        for term in groups.into_remainder() {
+        for term in rest {
             let (n, angles) = face_normal_and_angles(corners(t));
             *term = angles.map(|a| n * a);
             t += 1;

@@ -642,7 +642,11 @@ struct Vertex {
 /// after round, so that returning freed memory does not take theirs.
 #[derive(Default)]
 struct TrianglePart {
-    interior: Vec<Vertex>,
+    /// All the triangle's vertices, the interior ones from
+    /// `first_interior`: the scratch list they were made in, swapped in
+    /// whole rather than copied (2 M vertices of 44 bytes at level 6).
+    verts: Vec<Vertex>,
+    first_interior: usize,
     triangles: Vec<[Corner; 3]>,
 }
 
@@ -680,13 +684,13 @@ impl TrianglePart {
         let first_interior = local.verts.len();
         let patch = pn_patch(inputs, t, &local.verts);
         for (l, &[m, a, b]) in tree.interior.iter().enumerate() {
-            let v = interior_vertex(inputs, t, l, m, [local.get(a), local.get(b)], patch.as_ref(), &mut memo);
-            local.add(m, v);
+            let parents = [local.get(a), local.get(b)];
+            let frame = interior_frame(inputs, t, m, parents, patch.as_ref(), &mut memo);
+            local.add(m, interior_vertex(inputs, t, l, parents, frame));
         }
         self.triangles.clear();
         triangulate_leaves(&tree.leaves, local, settings.repair, &mut self.triangles);
-        self.interior.clear();
-        self.interior.extend_from_slice(&local.verts[first_interior..]);
+        self.keep_vertices(&mut local.verts, first_interior);
     }
 
     /// [`TrianglePart::fill`] from a shared tree's `plan`: the same
@@ -707,15 +711,43 @@ impl TrianglePart {
         }
         let first_interior = verts.len();
         let patch = pn_patch(inputs, t, verts);
-        for (l, &(m, [a, b])) in plan.interior.iter().enumerate() {
-            let parents = [verts[a as usize], verts[b as usize]];
-            let v = interior_vertex(inputs, t, l, m, parents, patch.as_ref(), &mut memo);
-            verts.push(v);
+        if patch.is_none() && inputs.butterfly.is_none() {
+            // Four at a time, in the plan's schedule, each into its place.
+            verts.resize(first_interior + plan.interior.len(), verts[0]);
+            for group in &plan.schedule {
+                let parents = group.map(|l| plan.interior[l as usize].1.map(|p| verts[p as usize]));
+                let frames = midpoint::split4(
+                    inputs.settings.midpoint,
+                    parents.map(|[a, _]| a.frame),
+                    parents.map(|[_, b]| b.frame),
+                );
+                // By index: zipping the arrays by value copied them through
+                // `memcpy` calls (1.5% of the instructions at level 5).
+                for i in 0..4 {
+                    let l = group[i] as usize;
+                    verts[first_interior + l] = interior_vertex(inputs, t, l, parents[i], frames[i]);
+                }
+            }
+        } else {
+            for (l, &(m, [a, b])) in plan.interior.iter().enumerate() {
+                let parents = [verts[a as usize], verts[b as usize]];
+                let frame = interior_frame(inputs, t, m, parents, patch.as_ref(), &mut memo);
+                verts.push(interior_vertex(inputs, t, l, parents, frame));
+            }
         }
         self.triangles.clear();
         self.triangles.extend(plan.triangles.iter().map(|tri| tri.map(|v| verts[v as usize].corner)));
-        self.interior.clear();
-        self.interior.extend_from_slice(&verts[first_interior..]);
+        self.keep_vertices(verts, first_interior);
+    }
+
+    fn interior(&self) -> &[Vertex] {
+        &self.verts[self.first_interior..]
+    }
+
+    /// Takes `verts` (swapping its buffer for this part's old one).
+    fn keep_vertices(&mut self, verts: &mut Vec<Vertex>, first_interior: usize) {
+        std::mem::swap(&mut self.verts, verts);
+        self.first_interior = first_interior;
     }
 }
 
@@ -756,29 +788,33 @@ fn pn_patch(inputs: &PartInputs, t: usize, verts: &[Vertex]) -> Option<midpoint:
     })
 }
 
-/// Base triangle `t`'s `l`-th interior vertex, key `m`, splitting the edge
-/// between `parents`.
-fn interior_vertex(
+/// Base triangle `t`'s `l`-th interior vertex, splitting the edge between
+/// `parents`, at `frame` ([`interior_frame`]).
+fn interior_vertex(inputs: &PartInputs, t: usize, l: usize, parents: [Vertex; 2], frame: Frame) -> Vertex {
+    let layout = inputs.layout;
+    let l = l as u32;
+    let corner = Corner::new(layout.tri_position[t] + l, layout.tri_uv[t] + l, layout.tri_normal[t] + l);
+    Vertex { corner, frame, uv: (parents[0].uv + parents[1].uv) * 0.5 }
+}
+
+/// The position and normal of base triangle `t`'s interior vertex of key
+/// `m`, splitting the edge between `parents`, under the midpoint rule.
+fn interior_frame(
     inputs: &PartInputs,
     t: usize,
-    l: usize,
     m: Key,
     parents: [Vertex; 2],
     patch: Option<&midpoint::PnPatch>,
     memo: &mut Memo,
-) -> Vertex {
-    let PartInputs { layout, settings, butterfly, .. } = *inputs;
+) -> Frame {
     let [va, vb] = parents;
-    let l = l as u32;
-    let corner = Corner::new(layout.tri_position[t] + l, layout.tri_uv[t] + l, layout.tri_normal[t] + l);
-    let frame = match (patch, butterfly) {
+    match (patch, inputs.butterfly) {
         (Some(patch), _) => patch.eval(lattice::weights(m)),
         (None, Some(bf)) => {
             Frame { position: bf.position(memo, t, m), normal: midpoint::mean_normal(va.frame.normal, vb.frame.normal) }
         }
-        (None, None) => midpoint::split(settings.midpoint, true, va.frame, vb.frame),
-    };
-    Vertex { corner, frame, uv: (va.uv + vb.uv) * 0.5 }
+        (None, None) => midpoint::split(inputs.settings.midpoint, true, va.frame, vb.frame),
+    }
 }
 
 /// A shared tree drawn by number: a base triangle's vertices are numbered
@@ -795,6 +831,11 @@ struct Plan {
     side_points: Vec<u32>,
     /// Per interior vertex, its key and its parents' numbers.
     interior: Vec<(Key, [u32; 2])>,
+    /// The interior vertices (by index in `interior`) four at a time, in
+    /// an order that makes every vertex's parents before it: by depth
+    /// (parents' depth plus one), each depth's in creation order, its last
+    /// group filled up by repeating its first (made twice, the same).
+    schedule: Vec<[u32; 4]>,
     /// The triangles, as vertex numbers.
     triangles: Vec<[u32; 3]>,
 }
@@ -833,6 +874,7 @@ impl Plan {
             .iter()
             .map(|&[m, a, b]| Some((m, [number.get(a)?, number.get(b)?])))
             .collect::<Option<Vec<_>>>()?;
+        let schedule = schedule(&interior, first_interior);
         let (mut chains, mut keys) = (Chains::default(), Vec::new());
         let has = |m: Key| number.contains(m);
         // Bare sides: the repair does not look at the triangle's shape.
@@ -847,8 +889,22 @@ impl Plan {
             chains.repair(&flat, repair, &mut keys);
             triangles.extend(keys.iter().map(|tri| tri.map(|k| number.get(k).expect("a leaf's corners are vertices"))));
         }
-        Some(Plan { side_points, interior, triangles })
+        Some(Plan { side_points, interior, schedule, triangles })
     }
+}
+
+/// [`Plan::schedule`] of `interior` vertices, numbered from `first`.
+fn schedule(interior: &[(Key, [u32; 2])], first: usize) -> Vec<[u32; 4]> {
+    let mut depth = vec![0u32; first + interior.len()];
+    let mut by_depth: Vec<Vec<u32>> = Vec::new();
+    for (l, &(_, [a, b])) in interior.iter().enumerate() {
+        let d = depth[a as usize].max(depth[b as usize]) + 1;
+        depth[first + l] = d;
+        by_depth.resize_with(by_depth.len().max(d as usize), Vec::new);
+        by_depth[d as usize - 1].push(l as u32);
+    }
+    let groups = by_depth.iter().flat_map(|level| level.chunks(4));
+    groups.map(|g| std::array::from_fn(|i| g.get(i).copied().unwrap_or(g[0]))).collect()
 }
 
 /// The vertices one base triangle knows, found by lattice key.
@@ -1013,7 +1069,7 @@ impl Assembly {
     /// One round's parts, in base-triangle order.
     fn append(&mut self, parts: &[TrianglePart]) {
         let triangles: usize = parts.iter().map(|p| p.triangles.len()).sum();
-        let interior: usize = parts.iter().map(|p| p.interior.len()).sum();
+        let interior: usize = parts.iter().map(|p| p.interior().len()).sum();
         crate::memory::reserve_populated(&mut self.triangles, triangles);
         crate::memory::reserve_populated(&mut self.positions, interior);
         crate::memory::reserve_populated(&mut self.uvs, interior);
@@ -1021,13 +1077,13 @@ impl Assembly {
         crate::memory::reserve_populated(&mut self.uv_first, interior);
         crate::memory::reserve_populated(&mut self.normal_first, interior);
         for part in parts {
-            for v in &part.interior {
+            for v in part.interior() {
                 self.positions.push(v.frame.position);
                 self.uvs.push(v.uv);
                 self.normals.push(v.frame.normal);
             }
-            extend_first(&mut self.uv_first, 1, part.interior.len());
-            extend_first(&mut self.normal_first, 1, part.interior.len());
+            extend_first(&mut self.uv_first, 1, part.interior().len());
+            extend_first(&mut self.normal_first, 1, part.interior().len());
             self.triangles.extend_from_slice(&part.triangles);
             self.triangle_first.push(self.triangles.len() as u32);
         }
