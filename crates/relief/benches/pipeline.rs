@@ -119,10 +119,7 @@ fn stages(c: &mut Criterion, name: &str, mesh: &relief::Mesh, map: &HeightMap, o
     group.bench_function("displace", |b| b.iter(|| relief::displace::displace(&refined, map, &params)));
     let positions = relief::displace::displace(&refined, map, &params);
     group.bench_function("normals", |b| {
-        b.iter(|| {
-            let sums = vec![glam::Vec3::ZERO; refined.normals.len()];
-            normals::angle_weighted_into(&positions, &refined.triangles, refined.owners(), sums)
-        })
+        b.iter(|| normals::angle_weighted(&positions, &refined.triangles, refined.normals.len()))
     });
     group.bench_function("write_obj", |b| {
         b.iter(|| {

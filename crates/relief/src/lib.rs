@@ -372,8 +372,7 @@ pub fn displace_field(
     progress.stage("normals", 0);
     let normals = match options.normals {
         Normals::Angle => {
-            let directions = std::mem::take(&mut refined.normals);
-            normals::angle_weighted_into(&positions, &refined.triangles, refined.owners(), directions)
+            normals::angle_weighted_into(&positions, &refined.triangles, std::mem::take(&mut refined.normals))
         }
         Normals::Analytic => normals::analytic(&base, &refined, map, options.strength),
     };

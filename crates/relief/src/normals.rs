@@ -236,28 +236,20 @@ fn corners_around_positions(mesh: &Mesh) -> Vec<Vec<(u32, u8)>> {
 
 /// Output normals: for `slots` normal slots, the normalised angle-weighted
 /// sum of the faces whose corners use each slot. Deterministic whatever the
-/// thread count: each slot's terms are summed in triangle order. With no
-/// [`Owners`] known, the sums are serial (the terms are not).
+/// thread count: per-corner terms are computed in parallel, then summed in
+/// triangle order.
 pub fn angle_weighted(positions: &[Vec3], triangles: &[[Corner; 3]], slots: usize) -> Vec<Vec3> {
-    let owners = [0, triangles.len() as u32];
-    let owners = Owners { triangle_first: &owners, slot_first: &[0, 0] };
-    angle_weighted_into(positions, triangles, owners, vec![Vec3::ZERO; slots])
+    angle_weighted_into(positions, triangles, vec![Vec3::ZERO; slots])
 }
 
 /// [`angle_weighted`] summed in `buffer`, which holds one value per normal
-/// slot and is overwritten, with `owners` saying which slots can be summed
-/// in parallel. The pipeline passes the displacement directions, done with
-/// by then, whose pages are already the process's (a new array's are
-/// faulted in at ~2.5 us each here).
-pub fn angle_weighted_into(
-    positions: &[Vec3],
-    triangles: &[[Corner; 3]],
-    owners: Owners,
-    mut buffer: Vec<Vec3>,
-) -> Vec<Vec3> {
+/// slot and is overwritten: the pipeline passes the displacement
+/// directions, done with by then, whose pages are already the process's
+/// (a new array's are faulted in at ~2.5 us each here).
+pub fn angle_weighted_into(positions: &[Vec3], triangles: &[[Corner; 3]], mut buffer: Vec<Vec3>) -> Vec<Vec3> {
     buffer.par_iter_mut().for_each(|s| *s = Vec3::ZERO);
     let corners = |t: usize| triangles[t].map(|c| positions[c.position as usize]);
-    accumulate(triangles, buffer, owners, |first, out| {
+    accumulate(triangles, buffer, |first, out| {
         let (groups, rest) = out.as_chunks_mut::<4>();
         let mut t = first;
         for group in groups {
@@ -278,145 +270,62 @@ pub fn angle_weighted_into(
     })
 }
 
-/// Which normal slots only one base triangle's triangles use: base
-/// triangle `b` makes triangles `triangle_first[b]..triangle_first[b + 1]`
-/// and alone uses slots `slot_first[b]..slot_first[b + 1]` (its interior
-/// vertices'). Slots outside every such range are shared.
-#[derive(Clone, Copy, Debug)]
-pub struct Owners<'a> {
-    pub triangle_first: &'a [u32],
-    pub slot_first: &'a [u32],
-}
+/// Triangles whose corner terms are computed at once (in parallel) before
+/// they are summed: a bounded buffer, where one term per triangle of a
+/// 50M-triangle mesh took 1.7 GB at the run's peak.
+const CHUNK: usize = 1 << 16;
 
-/// About how many triangles one task sums: whole base triangles up to
-/// this many, or a share of one larger than it.
-const TASK: usize = 1 << 13;
-
-/// Triangles whose corner terms are made at once, in a buffer on the
-/// stack (a multiple of four: [`corner_terms4`] takes four).
+/// Triangles whose corner terms one task computes (a multiple of four:
+/// only a chunk's last task has triangles left over from its groups of
+/// four).
 const GROUP: usize = 256;
-
-/// About how many triangles a round's tasks sum before the shared slots'
-/// terms they put aside are added: a bound on those (48 bytes a triangle
-/// where no slot is owned).
-const ROUND: usize = 1 << 18;
-
-/// One task: its triangles, and the slots it alone adds to (empty for a
-/// share of a base triangle, whose slots the other shares use too).
-struct Task {
-    triangles: std::ops::Range<usize>,
-    owned: std::ops::Range<usize>,
-}
-
-/// The tasks of `owners`, in triangle order, their owned slots increasing.
-fn tasks(owners: Owners) -> Vec<Task> {
-    let (tf, sf) = (owners.triangle_first, owners.slot_first);
-    let at = |b: usize| (tf[b] as usize, sf[b] as usize);
-    let mut out = Vec::new();
-    let mut first = 0;
-    for b in 0..tf.len().saturating_sub(1) {
-        let ((t0, s0), (t1, s1)) = (at(b), at(b + 1));
-        if t1 - t0 > TASK {
-            if first < b {
-                out.push(Task { triangles: at(first).0..t0, owned: at(first).1..s0 });
-            }
-            for t in (t0..t1).step_by(TASK) {
-                out.push(Task { triangles: t..(t + TASK).min(t1), owned: s1..s1 });
-            }
-            first = b + 1;
-        } else if t1 - at(first).0 >= TASK {
-            out.push(Task { triangles: at(first).0..t1, owned: at(first).1..s1 });
-            first = b + 1;
-        }
-    }
-    let last = tf.len().saturating_sub(1);
-    if first < last {
-        out.push(Task { triangles: at(first).0..at(last).0, owned: at(first).1..at(last).1 });
-    }
-    out
-}
 
 /// Per normal slot, the normalised sum of the corner terms over the
 /// corners using it: `fill(first, out)` writes the terms of triangles
-/// `first..first + out.len()`. Each slot's terms are added in triangle
-/// order, so the result does not depend on the thread count: a task adds
-/// its terms to the slots it owns at once, in parallel with the others, and
-/// puts the rest aside; those are added in task order after each round.
-/// Before, every term was written to a buffer and all were summed on one
-/// core.
+/// `first..first + out.len()`. Terms are computed in parallel chunk by
+/// chunk and summed in triangle order, so the result does not depend on the
+/// thread count. A chunk is summed (serially) while the next one's terms
+/// are computed: one after the other, the sums left a core idle
+/// (criterion normals 42.9 -> 36.1 ms; peer job 0.097 -> 0.088 s).
 /// `sums` comes zeroed, one per slot.
 fn accumulate(
     triangles: &[[Corner; 3]],
     mut sums: Vec<Vec3>,
-    owners: Owners,
     fill: impl Fn(usize, &mut [[Vec3; 3]]) + Sync,
 ) -> Vec<Vec3> {
-    let tasks = tasks(owners);
-    debug_assert_eq!(tasks.last().map_or(0, |t| t.triangles.end), triangles.len());
-    let mut aside: Vec<Vec<(u32, Vec3)>> = Vec::new();
-    let mut start = 0;
-    while start < tasks.len() {
-        let mut end = start + 1;
-        let mut count = tasks[start].triangles.len();
-        while end < tasks.len() && count + tasks[end].triangles.len() <= ROUND {
-            count += tasks[end].triangles.len();
-            end += 1;
-        }
-        let round = &tasks[start..end];
-        aside.resize_with(aside.len().max(round.len()), Vec::new);
-        let owned = split_owned(&mut sums, round);
-        round.par_iter().zip(owned).zip(&mut aside[..round.len()]).for_each(|((task, owned), aside)| {
-            aside.clear();
-            sum_task(triangles, task, owned, aside, &fill);
-        });
-        for aside in &aside[..round.len()] {
-            for &(slot, term) in aside {
-                sums[slot as usize] += term;
-            }
-        }
-        start = end;
+    let mut terms: [Vec<[Vec3; 3]>; 2] = Default::default();
+    // The chunk whose terms are in `terms[1]`, not summed yet.
+    let mut waiting: Option<usize> = None;
+    let starts = (0..triangles.len()).step_by(CHUNK).map(Some).chain([None]);
+    for start in starts {
+        let [next, ready] = &mut terms;
+        rayon::join(
+            || {
+                if let Some(first) = waiting {
+                    for (tri, term) in triangles[first..].iter().zip(ready.iter()) {
+                        for (c, t) in tri.iter().zip(term) {
+                            sums[c.normal as usize] += *t;
+                        }
+                    }
+                }
+            },
+            || {
+                // Every term is written: the buffer's last contents are
+                // kept rather than cleared (a memset of 2 MiB a chunk).
+                match start {
+                    Some(start) => {
+                        next.resize((start + CHUNK).min(triangles.len()) - start, [Vec3::ZERO; 3]);
+                        next.par_chunks_mut(GROUP).enumerate().for_each(|(g, out)| fill(start + g * GROUP, out));
+                    }
+                    None => next.clear(),
+                }
+            },
+        );
+        waiting = start;
+        terms.swap(0, 1);
     }
     sums.par_iter_mut().for_each(|n| *n = n.normalize_or(Vec3::Z));
     sums
-}
-
-/// Each task's owned slots, as disjoint slices of `sums`.
-fn split_owned<'s>(sums: &'s mut [Vec3], tasks: &[Task]) -> Vec<&'s mut [Vec3]> {
-    let mut rest = sums;
-    let mut offset = 0;
-    let mut out = Vec::with_capacity(tasks.len());
-    for task in tasks {
-        let (_, tail) = std::mem::take(&mut rest).split_at_mut(task.owned.start - offset);
-        let (mine, tail) = tail.split_at_mut(task.owned.len());
-        out.push(mine);
-        rest = tail;
-        offset = task.owned.end;
-    }
-    out
-}
-
-/// One task's terms, made [`GROUP`] at a time: added to `owned` (the
-/// task's slots from `task.owned.start`) in order, or put `aside`.
-fn sum_task(
-    triangles: &[[Corner; 3]],
-    task: &Task,
-    owned: &mut [Vec3],
-    aside: &mut Vec<(u32, Vec3)>,
-    fill: &impl Fn(usize, &mut [[Vec3; 3]]),
-) {
-    let mut terms = [[Vec3::ZERO; 3]; GROUP];
-    for first in task.triangles.clone().step_by(GROUP) {
-        let n = GROUP.min(task.triangles.end - first);
-        fill(first, &mut terms[..n]);
-        for (tri, term) in triangles[first..first + n].iter().zip(&terms[..n]) {
-            for (c, &t) in tri.iter().zip(term) {
-                match (c.normal as usize).checked_sub(task.owned.start).and_then(|i| owned.get_mut(i)) {
-                    Some(sum) => *sum += t,
-                    None => aside.push((c.normal, t)),
-                }
-            }
-        }
-    }
 }
 
 /// Output normals from the map's gradient: at each corner, the normal of
@@ -451,7 +360,7 @@ pub fn analytic(base: &Mesh, refined: &Refined, map: &HeightMap, strength: f32) 
         })
     };
     let fill = |first: usize, out: &mut [[Vec3; 3]]| out.iter_mut().zip(first..).for_each(|(o, t)| *o = term(t));
-    accumulate(&refined.triangles, vec![Vec3::ZERO; refined.normals.len()], refined.owners(), fill)
+    accumulate(&refined.triangles, vec![Vec3::ZERO; refined.normals.len()], fill)
 }
 
 /// `dP/du` and `dP/dv` of a base triangle, `None` when its UVs are degenerate.
@@ -568,55 +477,6 @@ mod tests {
         let mut off = fold(Some(vec![0, 0]));
         complete(&mut off, std::f32::consts::PI);
         assert_ne!(off.triangles[0][0].normal, off.triangles[1][1].normal);
-    }
-
-    /// Triangles of base triangles with `counts` triangles each, over
-    /// `shared` shared slots and each base triangle's own; random corners.
-    fn owned_case(counts: &[usize], shared: u32) -> (Vec<Vec3>, Vec<[Corner; 3]>, Vec<u32>, Vec<u32>) {
-        let mut rng = crate::synthetic::TestRandom(11);
-        let (mut triangles, mut triangle_first, mut slot_first) = (Vec::new(), vec![0u32], vec![shared]);
-        for &n in counts {
-            let (s0, own) = (*slot_first.last().unwrap(), 1 + n as u32 / 3);
-            for _ in 0..n {
-                triangles.push(std::array::from_fn(|_| {
-                    let slot = if rng.below(4) == 0 { rng.below(shared) } else { s0 + rng.below(own) };
-                    Corner::new(rng.below(5000), 0, slot)
-                }));
-            }
-            triangle_first.push(triangles.len() as u32);
-            slot_first.push(s0 + own);
-        }
-        let positions = (0..5000).map(|_| Vec3::new(rng.unit(), rng.unit(), rng.unit())).collect();
-        (positions, triangles, triangle_first, slot_first)
-    }
-
-    #[test]
-    fn owned_slots_sum_in_parallel_to_the_serial_sums() {
-        // Small base triangles that share tasks, ones of a task's size and
-        // over, and one split into shares of several tasks.
-        let counts = [3, 0, 700, 1, TASK, TASK + 1, 5 * TASK + 17, 2, 40, TASK - 1, 9, 300];
-        let (positions, triangles, triangle_first, slot_first) = owned_case(&counts, 50);
-        let slots = *slot_first.last().unwrap() as usize;
-        let mut serial = vec![Vec3::ZERO; slots];
-        for tri in &triangles {
-            let (n, angles) = face_normal_and_angles(tri.map(|c| positions[c.position as usize]));
-            for (c, a) in tri.iter().zip(angles) {
-                serial[c.normal as usize] += n * a;
-            }
-        }
-        let serial: Vec<_> = serial.iter().map(|n| n.normalize_or(Vec3::Z).to_array().map(f32::to_bits)).collect();
-        let owners = Owners { triangle_first: &triangle_first, slot_first: &slot_first };
-        let tasks = tasks(owners);
-        assert!(tasks
-            .windows(2)
-            .all(|w| w[0].triangles.end == w[1].triangles.start && w[0].owned.end <= w[1].owned.start));
-        assert!(tasks.iter().all(|t| t.triangles.len() <= 2 * TASK) && tasks.len() > 8);
-        let owned = angle_weighted_into(&positions, &triangles, owners, vec![Vec3::ONE; slots]);
-        let plain = angle_weighted(&positions, &triangles, slots);
-        for (k, sums) in [owned, plain].iter().enumerate() {
-            let bits: Vec<_> = sums.iter().map(|n| n.to_array().map(f32::to_bits)).collect();
-            assert!(bits == serial, "{k}");
-        }
     }
 
     #[test]

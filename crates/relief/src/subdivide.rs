@@ -59,19 +59,9 @@ pub struct Refined {
     /// `triangle_first[b]..triangle_first[b + 1]`. Not a base triangle per
     /// triangle: 4 bytes a triangle that most jobs never read.
     pub triangle_first: Vec<u32>,
-    /// Per base triangle, its interior vertices' normal slots (and the
-    /// count at the end): `interior_normal_first[b]..interior_normal_first[b
-    /// + 1]`, which only base triangle `b`'s triangles use, so that their
-    /// sums can be made in parallel ([`crate::normals::Owners`]).
-    pub interior_normal_first: Vec<u32>,
 }
 
 impl Refined {
-    /// Which normal slots each base triangle's triangles alone use.
-    pub fn owners(&self) -> crate::normals::Owners<'_> {
-        crate::normals::Owners { triangle_first: &self.triangle_first, slot_first: &self.interior_normal_first }
-    }
-
     /// Per triangle, the value of the base triangle it came from.
     pub fn per_triangle<T: Copy>(&self, per_base: &[T]) -> Vec<T> {
         let counts = self.triangle_first.windows(2).map(|w| (w[1] - w[0]) as usize);
@@ -287,7 +277,7 @@ fn assemble(
     }
     // Read by every round: freed only now.
     drop(edge_verts);
-    Ok(out.finish(layout.tri_normal))
+    Ok(out.finish())
 }
 
 /// The end of the round of trees starting at `start`: at least one tree,
@@ -642,13 +632,17 @@ struct Vertex {
 /// after round, so that returning freed memory does not take theirs.
 #[derive(Default)]
 struct TrianglePart {
-    /// All the triangle's vertices, the interior ones from
-    /// `first_interior`: the scratch list they were made in, swapped in
-    /// whole rather than copied (2 M vertices of 44 bytes at level 6).
+    /// The triangle's interior vertices, from `first_interior`: the whole
+    /// scratch list they were made in when it is long, swapped in rather
+    /// than copied (2 M vertices of 44 bytes at level 6).
     verts: Vec<Vertex>,
     first_interior: usize,
     triangles: Vec<[Corner; 3]>,
 }
+
+/// Interior vertices from which a part takes its scratch list whole
+/// ([`TrianglePart::keep_vertices`]).
+const SWAP_MIN_VERTICES: usize = 256;
 
 /// What every part reads.
 #[derive(Clone, Copy)]
@@ -744,10 +738,21 @@ impl TrianglePart {
         &self.verts[self.first_interior..]
     }
 
-    /// Takes `verts` (swapping its buffer for this part's old one).
+    /// Keeps `verts`' interior vertices: a long list by taking it whole
+    /// (swapping its buffer for this part's old one), a short one by
+    /// copying. Swapped, the scratch buffer of the next triangle is the old
+    /// buffer of some part, cold in the cache: a million base triangles
+    /// at level 0 made subdivision 0.69-0.71 -> 0.79-0.83 s (`--threads 1`)
+    /// before short lists were copied again.
     fn keep_vertices(&mut self, verts: &mut Vec<Vertex>, first_interior: usize) {
-        std::mem::swap(&mut self.verts, verts);
-        self.first_interior = first_interior;
+        if verts.len() - first_interior >= SWAP_MIN_VERTICES {
+            std::mem::swap(&mut self.verts, verts);
+            self.first_interior = first_interior;
+        } else {
+            self.verts.clear();
+            self.verts.extend_from_slice(&verts[first_interior..]);
+            self.first_interior = 0;
+        }
     }
 }
 
@@ -1089,9 +1094,8 @@ impl Assembly {
         }
     }
 
-    fn finish(self, interior_normal_first: Vec<u32>) -> Refined {
+    fn finish(self) -> Refined {
         Refined {
-            interior_normal_first,
             positions: self.positions,
             uvs: self.uvs,
             uv_first: self.uv_first,
