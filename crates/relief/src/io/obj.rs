@@ -35,8 +35,11 @@ pub fn read(path: &Path) -> Result<Mesh> {
 /// Reads an OBJ file with its material names and libraries.
 pub fn read_document(path: &Path) -> Result<Document> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let text = String::from_utf8_lossy(&bytes);
-    parse_document(&text).map_err(|(line, message)| Error::Parse { path: path.to_path_buf(), line, message })
+    parse_in_chunks(&bytes, CHUNK_BYTES).map_err(|(line, message)| Error::Parse {
+        path: path.to_path_buf(),
+        line,
+        message,
+    })
 }
 
 /// A parse failure: the 1-based line and what was wrong.
@@ -49,12 +52,57 @@ pub fn parse(text: &str) -> Result<Mesh, ParseError> {
 
 /// Parses OBJ text with its material names and libraries.
 pub fn parse_document(text: &str) -> Result<Document, ParseError> {
+    parse_in_chunks(text.as_bytes(), CHUNK_BYTES)
+}
+
+/// About how much text one task parses. The text is cut at line ends into
+/// chunks parsed in parallel, each knowing how many vertices, UVs and
+/// normals come before it (counted first, also in parallel), so indices,
+/// relative ones too, resolve as they do in one pass; the smoothing group
+/// and material a chunk starts in are its predecessor's, filled in as the
+/// chunks are joined. One pass was most of reading a million-triangle
+/// OBJ (~1 s for 70 MB).
+const CHUNK_BYTES: usize = 1 << 20;
+
+/// [`parse_document`] of `bytes` (invalid UTF-8 replaced, as
+/// `String::from_utf8_lossy` does) with chunks of about `chunk_bytes`.
+/// Each chunk is made text on its own, in parallel: a line end is never
+/// inside a character, so the chunks' texts join into the whole's.
+fn parse_in_chunks(bytes: &[u8], chunk_bytes: usize) -> Result<Document, ParseError> {
+    let pieces = split_lines(bytes, chunk_bytes);
+    let texts: Vec<std::borrow::Cow<str>> = pieces.par_iter().map(|p| String::from_utf8_lossy(p)).collect();
+    let chunks: Vec<&str> = texts.iter().map(|t| t.as_ref()).collect();
+    let counts: Vec<[usize; 4]> = match chunks.len() {
+        1 => vec![[0; 4]],
+        _ => chunks.par_iter().map(|c| count_statements(c)).collect(),
+    };
+    // Before each chunk: lines, positions, UVs and normals.
+    let before: Vec<[usize; 4]> = counts
+        .iter()
+        .scan([0; 4], |sum, c| {
+            let here = *sum;
+            (0..4).for_each(|k| sum[k] += c[k]);
+            Some(here)
+        })
+        .collect();
+    let parsed: Vec<Result<Parser, ParseError>> = chunks
+        .par_iter()
+        .zip(&before)
+        .map(|(chunk, b)| {
+            let mut parser = Parser { before: [b[1], b[2], b[3]], ..Parser::default() };
+            for (i, line) in chunk.lines().enumerate() {
+                parser.line(line).map_err(|message| (b[0] + i + 1, message))?;
+            }
+            Ok(parser)
+        })
+        .collect();
     let mut parser = Parser::default();
-    for (i, line) in text.lines().enumerate() {
-        parser.line(line).map_err(|message| (i + 1, message))?;
+    for chunk in parsed {
+        parser.join(chunk?);
     }
     if parser.mesh.triangles.is_empty() {
-        return Err((text.lines().count().max(1), "the file has no faces".to_string()));
+        let lines: usize = chunks.iter().map(|c| c.lines().count()).sum();
+        return Err((lines.max(1), "the file has no faces".to_string()));
     }
     let mut mesh = parser.mesh;
     if parser.saw_smoothing {
@@ -72,13 +120,54 @@ pub fn parse_document(text: &str) -> Result<Document, ParseError> {
     Ok(Document { mesh, materials, material_libraries: parser.libraries, ..Document::default() })
 }
 
+/// `bytes` cut into pieces of about `size` bytes, each ending at a line
+/// end (the last at the end).
+fn split_lines(bytes: &[u8], size: usize) -> Vec<&[u8]> {
+    let mut out = Vec::new();
+    let mut rest = bytes;
+    while rest.len() > size {
+        let Some(end) = rest[size..].iter().position(|&b| b == b'\n') else {
+            break;
+        };
+        let (chunk, tail) = rest.split_at(size + end + 1);
+        out.push(chunk);
+        rest = tail;
+    }
+    out.push(rest);
+    out
+}
+
+/// A chunk's lines, `v`, `vt` and `vn` statements (what [`Parser::line`]
+/// adds one of each for).
+fn count_statements(chunk: &str) -> [usize; 4] {
+    let mut counts = [0; 4];
+    for line in chunk.lines() {
+        counts[0] += 1;
+        match strip_comment(line).split_ascii_whitespace().next() {
+            Some("v") => counts[1] += 1,
+            Some("vt") => counts[2] += 1,
+            Some("vn") => counts[3] += 1,
+            _ => {}
+        }
+    }
+    counts
+}
+
+/// One pass's state over a chunk of the file, or, joined, over the file.
 struct Parser {
     mesh: Mesh,
+    /// Positions, UVs and normals before this chunk.
+    before: [usize; 3],
     groups: Vec<u32>,
     group: u32,
+    /// Triangles made before this chunk's first `s` (theirs is the group
+    /// the chunk starts in), `None` before it.
+    group_set: Option<usize>,
     saw_smoothing: bool,
     materials: Vec<u32>,
     material: u32,
+    /// Triangles made before this chunk's first `usemtl`, as `group_set`.
+    material_set: Option<usize>,
     material_names: Vec<String>,
     libraries: Vec<String>,
     polygon: Vec<Corner>,
@@ -88,14 +177,60 @@ impl Default for Parser {
     fn default() -> Self {
         Parser {
             mesh: Mesh::default(),
+            before: [0; 3],
             groups: Vec::new(),
             group: 0,
+            group_set: None,
             saw_smoothing: false,
             materials: Vec::new(),
             material: NONE,
+            material_set: None,
             material_names: Vec::new(),
             libraries: Vec::new(),
             polygon: Vec::new(),
+        }
+    }
+}
+
+impl Parser {
+    /// Appends the next chunk's parse: its triangles before its first `s`
+    /// and `usemtl` take this state's group and material, and its
+    /// material names are numbered among this state's.
+    fn join(&mut self, chunk: Parser) {
+        let Parser { mesh, groups, group_set, materials, material_set, material_names, .. } = chunk;
+        let ids: Vec<u32> = material_names.iter().map(|name| self.material_id(name)).collect();
+        let inherit = |set: Option<usize>| set.unwrap_or(groups.len());
+        self.groups
+            .extend(groups.iter().enumerate().map(|(t, &g)| if t < inherit(group_set) { self.group } else { g }));
+        let material = |t: usize, m: u32| match t < inherit(material_set) {
+            true => self.material,
+            false if m == NONE => NONE,
+            false => ids[m as usize],
+        };
+        let joined: Vec<u32> = materials.iter().enumerate().map(|(t, &m)| material(t, m)).collect();
+        self.materials.extend(joined);
+        if group_set.is_some() {
+            self.group = chunk.group;
+        }
+        if material_set.is_some() {
+            self.material = ids[chunk.material as usize];
+        }
+        self.saw_smoothing |= chunk.saw_smoothing;
+        self.libraries.extend(chunk.libraries);
+        self.mesh.positions.extend_from_slice(&mesh.positions);
+        self.mesh.uvs.extend_from_slice(&mesh.uvs);
+        self.mesh.normals.extend_from_slice(&mesh.normals);
+        self.mesh.triangles.extend_from_slice(&mesh.triangles);
+    }
+
+    /// The number of material `name`, added if new.
+    fn material_id(&mut self, name: &str) -> u32 {
+        match self.material_names.iter().position(|n| n == name) {
+            Some(m) => m as u32,
+            None => {
+                self.material_names.push(name.to_string());
+                self.material_names.len() as u32 - 1
+            }
         }
     }
 }
@@ -120,20 +255,15 @@ impl Parser {
             Some("f") => self.face(tokens)?,
             Some("s") => {
                 self.saw_smoothing = true;
+                self.group_set.get_or_insert(self.mesh.triangles.len());
                 self.group = match tokens.next() {
                     None | Some("off") => 0,
                     Some(g) => g.parse().map_err(|_| format!("bad smoothing group '{g}'"))?,
                 };
             }
             Some("usemtl") => {
-                let name = rest_of_line(line, "usemtl");
-                self.material = match self.material_names.iter().position(|n| n == name) {
-                    Some(m) => m as u32,
-                    None => {
-                        self.material_names.push(name.to_string());
-                        self.material_names.len() as u32 - 1
-                    }
-                };
+                self.material_set.get_or_insert(self.mesh.triangles.len());
+                self.material = self.material_id(rest_of_line(line, "usemtl"));
             }
             Some("mtllib") => self.libraries.push(rest_of_line(line, "mtllib").to_string()),
             _ => {}
@@ -159,20 +289,45 @@ impl Parser {
     }
 
     fn corner(&self, token: &str) -> Result<Corner, String> {
-        let mut parts = token.split('/');
-        let position = index(parts.next(), self.mesh.positions.len(), "vertex", token)?;
-        let uv = index(parts.next(), self.mesh.uvs.len(), "texture coordinate", token)?;
+        let mut parts = Fields(Some(token));
+        let [positions, uvs, normals] = self.before;
+        let position = index(parts.next(), positions + self.mesh.positions.len(), "vertex", token)?;
+        let uv = index(parts.next(), uvs + self.mesh.uvs.len(), "texture coordinate", token)?;
         // Files without any `vn` (exporters that write normal indices and
         // no normals, like OpenSubdiv's test meshes) get their normals made
         // later; indices into normals that do exist must be valid.
+        let normals = normals + self.mesh.normals.len();
         let normal = match parts.next() {
-            Some(_) if self.mesh.normals.is_empty() => NONE,
-            field => index(field, self.mesh.normals.len(), "normal", token)?,
+            Some(_) if normals == 0 => NONE,
+            field => index(field, normals, "normal", token)?,
         };
         if position == NONE || parts.next().is_some() {
             return Err(format!("bad face corner '{token}'"));
         }
         Ok(Corner::new(position, uv, normal))
+    }
+}
+
+/// A face corner's fields, as `token.split('/')` gives them: by a byte
+/// search, where the general pattern searcher's set-up for each short
+/// token was 15% of reading a large OBJ (`perf record`).
+struct Fields<'a>(Option<&'a str>);
+
+impl<'a> Iterator for Fields<'a> {
+    type Item = &'a str;
+
+    fn next(&mut self) -> Option<&'a str> {
+        let rest = self.0?;
+        match rest.bytes().position(|b| b == b'/') {
+            Some(i) => {
+                self.0 = Some(&rest[i + 1..]);
+                Some(&rest[..i])
+            }
+            None => {
+                self.0 = None;
+                Some(rest)
+            }
+        }
     }
 }
 
@@ -369,6 +524,65 @@ mod tests {
             let (l, message) = parse(text).unwrap_err();
             assert_eq!(l, line, "{text}");
             assert!(message.contains(needle), "{message}");
+        }
+    }
+
+    /// An OBJ text with every statement whose state crosses lines:
+    /// relative indices, normals that appear only after some faces,
+    /// smoothing groups, materials and libraries, comments, CRLF ends.
+    fn stateful_text() -> String {
+        let mut text = String::from("mtllib a.mtl\n# start\n");
+        for i in 0..60 {
+            text += &format!("v {i} {} 0\r\nv {i} 1 {}\nvt 0.{i} 0.5\n", i % 7, i % 3);
+            if i == 20 {
+                text += "vn 0 0 1\n";
+            }
+            match i % 9 {
+                0 => text += &format!("usemtl m{}\n", i % 4),
+                4 => text += &format!("s {}\n", i % 5),
+                7 => text += "s off\nmtllib b.mtl\n",
+                _ => {}
+            }
+            if i > 0 {
+                text += &format!("f -1/-1/1 -2/-1/1 -3/{}/1 # a quad's half\n", i);
+                text += &format!("f {}/1 -1/-1 -2/1 {}/1\n", 2 * i - 1, 2 * i + 2);
+            }
+        }
+        text
+    }
+
+    #[test]
+    fn chunks_parse_as_one_pass_does() {
+        let text = stateful_text();
+        let whole = parse_in_chunks(text.as_bytes(), usize::MAX).unwrap();
+        assert!(whole.materials.len() == 4 && whole.mesh.smoothing.is_some() && whole.material_libraries.len() > 2);
+        let normals = whole.mesh.triangles.iter().filter(|t| t[0].normal != NONE).count();
+        assert!(normals > 0 && normals < whole.mesh.triangles.len());
+        for size in [1, 7, 64, 500, 4096] {
+            let chunked = parse_in_chunks(text.as_bytes(), size).unwrap();
+            assert!(split_lines(text.as_bytes(), size).len() > text.len() / (size + 80), "{size}");
+            assert_eq!(chunked.mesh, whole.mesh, "{size}");
+            assert_eq!(
+                (&chunked.materials, &chunked.material_libraries),
+                (&whole.materials, &whole.material_libraries)
+            );
+        }
+        // Bytes that are not UTF-8 read as the whole text's replacement.
+        let mut bytes = text.replace("usemtl m1", "usemtl m\u{1}1").into_bytes();
+        bytes.iter_mut().filter(|b| **b == 1).for_each(|b| *b = 0xff);
+        let lossy = parse_document(&String::from_utf8_lossy(&bytes)).unwrap();
+        assert!(lossy.materials.iter().any(|m| m.contains('\u{fffd}')));
+        for size in [1, 64, 4096] {
+            let chunked = parse_in_chunks(&bytes, size).unwrap();
+            assert_eq!((chunked.mesh, chunked.materials), (lossy.mesh.clone(), lossy.materials.clone()), "{size}");
+        }
+        // An error late in the file names its line whatever the chunks.
+        let bad = text.replace("f 79/1 -1/-1 -2/1 82/1", "f 79/1 -1/-1 -2/1 9999/1");
+        let line = bad.lines().position(|l| l.contains("9999")).unwrap() + 1;
+        for size in [1, 64, usize::MAX] {
+            let (l, message) = parse_in_chunks(bad.as_bytes(), size).unwrap_err();
+            assert_eq!(l, line, "{size}");
+            assert!(message.contains("out of range"), "{message}");
         }
     }
 
