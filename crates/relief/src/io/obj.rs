@@ -35,7 +35,7 @@ pub fn read(path: &Path) -> Result<Mesh> {
 /// Reads an OBJ file with its material names and libraries.
 pub fn read_document(path: &Path) -> Result<Document> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    parse_in_chunks(&bytes, CHUNK_BYTES).map_err(|(line, message)| Error::Parse {
+    parse_in_chunks(&bytes, chunk_bytes()).map_err(|(line, message)| Error::Parse {
         path: path.to_path_buf(),
         line,
         message,
@@ -52,7 +52,17 @@ pub fn parse(text: &str) -> Result<Mesh, ParseError> {
 
 /// Parses OBJ text with its material names and libraries.
 pub fn parse_document(text: &str) -> Result<Document, ParseError> {
-    parse_in_chunks(text.as_bytes(), CHUNK_BYTES)
+    parse_in_chunks(text.as_bytes(), chunk_bytes())
+}
+
+/// [`CHUNK_BYTES`], or the whole text on one thread, where the counting
+/// pass and the joins would cost without a second core to share the work
+/// (the result is the same: a test parses with chunks from 1 byte up).
+fn chunk_bytes() -> usize {
+    match rayon::current_num_threads() {
+        1 => usize::MAX,
+        _ => CHUNK_BYTES,
+    }
 }
 
 /// About how much text one task parses. The text is cut at line ends into
@@ -575,6 +585,15 @@ mod tests {
         for size in [1, 64, 4096] {
             let chunked = parse_in_chunks(&bytes, size).unwrap();
             assert_eq!((chunked.mesh, chunked.materials), (lossy.mesh.clone(), lossy.materials.clone()), "{size}");
+        }
+        // The bundled edge cases (some of them errors), chunk by chunk.
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../relief-cli/tests/data/obj-edge-cases");
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let bytes = std::fs::read(entry.unwrap().path()).unwrap();
+            let whole = parse_in_chunks(&bytes, usize::MAX).map(|d| (d.mesh, d.materials));
+            for size in [1, 16, 256] {
+                assert_eq!(parse_in_chunks(&bytes, size).map(|d| (d.mesh, d.materials)), whole, "{size}");
+            }
         }
         // An error late in the file names its line whatever the chunks.
         let bad = text.replace("f 79/1 -1/-1 -2/1 82/1", "f 79/1 -1/-1 -2/1 9999/1");
