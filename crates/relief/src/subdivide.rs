@@ -20,7 +20,9 @@
 //!
 //! A tree every base triangle shares (uniform subdivision) is turned into a
 //! plan once, and step 4 draws each triangle from it by vertex number,
-//! with no lattice key looked up ([`subdivide_shared_with`]).
+//! with no lattice key looked up ([`subdivide_shared_with`]), making the
+//! interior vertices four at a time by depth ([`midpoint::split4`]) but
+//! numbering them in creation order, as the per-triangle path does.
 //!
 //! Invariants of the output: positions are shared wherever the base mesh
 //! shares them (so a watertight base stays watertight); each position's UV
