@@ -213,12 +213,9 @@ fn assemble(
     let points = forest.edge_points(edges);
     let butterfly = (rule == MidpointRule::Butterfly).then(|| Butterfly::new(mesh, edges));
     let butterfly = butterfly.as_ref();
-    let edge_verts: Vec<EdgeVertices> = (0..edges.len())
-        .into_par_iter()
-        .map(|e| EdgeVertices::new(mesh, edges, e, &points[e], rule, butterfly))
-        .collect();
+    let edge_verts = EdgeVertices::new(mesh, edges, &points, rule, butterfly);
     let layout = Layout::new(mesh, &base, &edge_verts, &forest);
-    let mut out = Assembly::new(mesh, &base, &edge_verts, &forest);
+    let mut out = Assembly::new(mesh, edges, &base, &edge_verts, &forest);
     let inputs = PartInputs {
         mesh,
         edges,
@@ -501,93 +498,161 @@ pub(crate) fn count_leaves(tree: &Tree, has: impl Fn(Key) -> bool) -> u64 {
     total
 }
 
-/// The vertices on one base edge: a position each, and `uv_classes` UVs and
-/// `normal_classes` normals each (vertex-major).
+/// The vertices on the base edges, edge by edge in flat arrays: edge `e`'s
+/// `position_first[e]..position_first[e + 1]`, each with
+/// `edges.uv_classes[e]` UVs and `edges.normal_classes[e]` normals
+/// (vertex-major) from `uv_first[e]` and `normal_first[e]`. Flat rather
+/// than three arrays per edge: a million-triangle base mesh has 1.5 M
+/// edges, whose 88-byte records alone were 130 MB of fresh pages.
 struct EdgeVertices {
+    position_first: Vec<u32>,
     positions: Vec<Vec3>,
+    uv_first: Vec<u32>,
     uvs: Vec<Vec2>,
+    normal_first: Vec<u32>,
     normals: Vec<Vec3>,
-    uv_classes: usize,
-    normal_classes: usize,
+}
+
+/// Edges whose vertices one task makes.
+const EDGE_BLOCK: usize = 1 << 10;
+
+/// One block's share of the [`EdgeVertices`] arrays.
+struct EdgeBlock<'a> {
+    edges: std::ops::Range<usize>,
+    positions: &'a mut [Vec3],
+    uvs: &'a mut [Vec2],
+    normals: &'a mut [Vec3],
 }
 
 impl EdgeVertices {
-    fn new(mesh: &Mesh, edges: &EdgeTable, e: usize, ts: &[u32], rule: MidpointRule, bf: Option<&Butterfly>) -> Self {
-        let uv_classes = edges.uv_classes[e] as usize;
-        let normal_classes = edges.normal_classes[e] as usize;
-        let ends = |(t, k): (u32, u8)| {
-            let tri = &mesh.triangles[t as usize];
-            let (a, b) = (tri[k as usize], tri[(k as usize + 1) % 3]);
-            if edges.sides[t as usize][k as usize].forward() {
-                (a, b)
-            } else {
-                (b, a)
+    fn new(mesh: &Mesh, edges: &EdgeTable, points: &[Vec<u32>], rule: MidpointRule, bf: Option<&Butterfly>) -> Self {
+        let n = edges.len();
+        let position_first = prefix_sums(points.iter().map(|p| p.len() as u32));
+        let uv_first = prefix_sums((0..n).map(|e| points[e].len() as u32 * edges.uv_classes[e]));
+        let normal_first = prefix_sums((0..n).map(|e| points[e].len() as u32 * edges.normal_classes[e]));
+        let mut positions = vec![Vec3::ZERO; position_first[n] as usize];
+        let mut uvs = vec![Vec2::ZERO; uv_first[n] as usize];
+        let mut normals = vec![Vec3::ZERO; normal_first[n] as usize];
+        let mut blocks = Vec::with_capacity(n.div_ceil(EDGE_BLOCK));
+        let (mut p, mut u, mut m) = (&mut positions[..], &mut uvs[..], &mut normals[..]);
+        for e0 in (0..n).step_by(EDGE_BLOCK) {
+            let e1 = (e0 + EDGE_BLOCK).min(n);
+            let take = |first: &[u32]| (first[e1] - first[e0]) as usize;
+            let (bp, rest) = std::mem::take(&mut p).split_at_mut(take(&position_first));
+            p = rest;
+            let (bu, rest) = std::mem::take(&mut u).split_at_mut(take(&uv_first));
+            u = rest;
+            let (bm, rest) = std::mem::take(&mut m).split_at_mut(take(&normal_first));
+            m = rest;
+            blocks.push(EdgeBlock { edges: e0..e1, positions: bp, uvs: bu, normals: bm });
+        }
+        let firsts = [&position_first, &uv_first, &normal_first];
+        blocks.into_par_iter().for_each(|block| {
+            let [p0, u0, n0] = firsts.map(|f| f[block.edges.start] as usize);
+            for e in block.edges.clone() {
+                let [p, u, m] = firsts.map(|f| f[e] as usize..f[e + 1] as usize);
+                let out = (
+                    &mut block.positions[p.start - p0..p.end - p0],
+                    &mut block.uvs[u.start - u0..u.end - u0],
+                    &mut block.normals[m.start - n0..m.end - n0],
+                );
+                fill_edge(mesh, edges, e, &points[e], rule, bf, out);
             }
-        };
-        let uv_side = |c: usize| ends(edges.uv_class_sides[edges.uv_class_first[e] as usize + c]);
-        let n_side = |c: usize| ends(edges.normal_class_sides[edges.normal_class_first[e] as usize + c]);
-        let [lo, hi] = edges.ends[e].map(|p| mesh.positions[p as usize]);
-        let positions = if let Some(bf) = bf {
-            let (t, k) = edges.uv_class_sides[edges.uv_class_first[e] as usize];
-            let side = edges.sides[t as usize][k as usize];
-            let mut memo = Memo::default();
-            ts.iter()
-                .map(|&c| bf.position(&mut memo, t as usize, lattice::on_side(k as usize, side_distance(side, c))))
-                .collect()
-        } else if edges.kinds[e] == EdgeKind::Smooth {
-            let (a, b) = n_side(0);
-            let frame = |c: Corner, p| Frame { position: p, normal: mesh.normals[c.normal as usize] };
-            let (fa, fb) = (frame(a, lo), frame(b, hi));
-            if rule == MidpointRule::Pn {
-                // The edge's own curve at each point: exact, not recursive.
-                ts.iter().map(|&t| midpoint::pn_edge(fa, fb, t as f32 / lattice::N as f32).position).collect()
-            } else {
-                let mid = |x: Frame, y: Frame| midpoint::split(rule, true, x, y);
-                fill_dyadic(ts, fa, fb, mid).iter().map(|f| f.position).collect()
+        });
+        EdgeVertices { position_first, positions, uv_first, uvs, normal_first, normals }
+    }
+
+    /// Edge `e`'s vertex count.
+    fn count(&self, e: usize) -> usize {
+        (self.position_first[e + 1] - self.position_first[e]) as usize
+    }
+}
+
+/// Edge `e`'s vertices at its split points `ts` into `out`: positions,
+/// UVs and normals (vertex-major, a UV per UV class and a normal per normal
+/// class).
+fn fill_edge(
+    mesh: &Mesh,
+    edges: &EdgeTable,
+    e: usize,
+    ts: &[u32],
+    rule: MidpointRule,
+    bf: Option<&Butterfly>,
+    (positions, uvs, normals): (&mut [Vec3], &mut [Vec2], &mut [Vec3]),
+) {
+    let uv_classes = edges.uv_classes[e] as usize;
+    let normal_classes = edges.normal_classes[e] as usize;
+    let ends = |(t, k): (u32, u8)| {
+        let tri = &mesh.triangles[t as usize];
+        let (a, b) = (tri[k as usize], tri[(k as usize + 1) % 3]);
+        if edges.sides[t as usize][k as usize].forward() {
+            (a, b)
+        } else {
+            (b, a)
+        }
+    };
+    let uv_side = |c: usize| ends(edges.uv_class_sides[edges.uv_class_first[e] as usize + c]);
+    let n_side = |c: usize| ends(edges.normal_class_sides[edges.normal_class_first[e] as usize + c]);
+    let [lo, hi] = edges.ends[e].map(|p| mesh.positions[p as usize]);
+    if let Some(bf) = bf {
+        let (t, k) = edges.uv_class_sides[edges.uv_class_first[e] as usize];
+        let side = edges.sides[t as usize][k as usize];
+        let mut memo = Memo::default();
+        for (out, &c) in positions.iter_mut().zip(ts) {
+            *out = bf.position(&mut memo, t as usize, lattice::on_side(k as usize, side_distance(side, c)));
+        }
+    } else if edges.kinds[e] == EdgeKind::Smooth {
+        let (a, b) = n_side(0);
+        let frame = |c: Corner, p| Frame { position: p, normal: mesh.normals[c.normal as usize] };
+        let (fa, fb) = (frame(a, lo), frame(b, hi));
+        if rule == MidpointRule::Pn {
+            // The edge's own curve at each point: exact, not recursive.
+            for (out, &t) in positions.iter_mut().zip(ts) {
+                *out = midpoint::pn_edge(fa, fb, t as f32 / lattice::N as f32).position;
             }
         } else {
-            fill_dyadic(ts, lo, hi, |x, y| (x + y) * 0.5)
-        };
-        let mut uvs = vec![Vec2::ZERO; ts.len() * uv_classes];
-        for c in 0..uv_classes {
-            let (a, b) = uv_side(c);
-            let values = fill_dyadic(ts, mesh.uvs[a.uv as usize], mesh.uvs[b.uv as usize], |x, y| (x + y) * 0.5);
-            values.iter().enumerate().for_each(|(i, v)| uvs[i * uv_classes + c] = *v);
+            let mid = |x: Frame, y: Frame| midpoint::split(rule, true, x, y);
+            fill_dyadic(ts, fa, fb, mid, |i, f| positions[i] = f.position);
         }
-        let mut normals = vec![Vec3::ZERO; ts.len() * normal_classes];
-        for c in 0..normal_classes {
-            let (a, b) = n_side(c);
-            let (na, nb) = (mesh.normals[a.normal as usize], mesh.normals[b.normal as usize]);
-            let values = if rule == MidpointRule::Pn && edges.kinds[e] == EdgeKind::Smooth {
-                let (fa, fb) = (Frame { position: lo, normal: na }, Frame { position: hi, normal: nb });
-                ts.iter().map(|&t| midpoint::pn_edge(fa, fb, t as f32 / lattice::N as f32).normal).collect()
-            } else {
-                fill_dyadic(ts, na, nb, midpoint::mean_normal)
-            };
-            values.iter().enumerate().for_each(|(i, v)| normals[i * normal_classes + c] = *v);
+    } else {
+        fill_dyadic(ts, lo, hi, |x, y| (x + y) * 0.5, |i, p| positions[i] = p);
+    }
+    for c in 0..uv_classes {
+        let (a, b) = uv_side(c);
+        let (ua, ub) = (mesh.uvs[a.uv as usize], mesh.uvs[b.uv as usize]);
+        fill_dyadic(ts, ua, ub, |x, y| (x + y) * 0.5, |i, v| uvs[i * uv_classes + c] = v);
+    }
+    for c in 0..normal_classes {
+        let (a, b) = n_side(c);
+        let (na, nb) = (mesh.normals[a.normal as usize], mesh.normals[b.normal as usize]);
+        if rule == MidpointRule::Pn && edges.kinds[e] == EdgeKind::Smooth {
+            let (fa, fb) = (Frame { position: lo, normal: na }, Frame { position: hi, normal: nb });
+            for (i, &t) in ts.iter().enumerate() {
+                normals[i * normal_classes + c] = midpoint::pn_edge(fa, fb, t as f32 / lattice::N as f32).normal;
+            }
+        } else {
+            fill_dyadic(ts, na, nb, midpoint::mean_normal, |i, v| normals[i * normal_classes + c] = v);
         }
-        EdgeVertices { positions, uvs, normals, uv_classes, normal_classes }
     }
 }
 
 /// Values at the sorted dyadic points `ts` of `[0, N]`, each the `mid` of
-/// the values at the ends of the interval it halves.
-fn fill_dyadic<T: Copy + Default>(ts: &[u32], lo: T, hi: T, mid: impl Fn(T, T) -> T) -> Vec<T> {
-    fn go<T: Copy>(ts: &[u32], out: &mut [T], a: u32, b: u32, va: T, vb: T, mid: &impl Fn(T, T) -> T) {
+/// the values at the ends of the interval it halves, given to `put` with
+/// their index in `ts`.
+fn fill_dyadic<T: Copy>(ts: &[u32], lo: T, hi: T, mid: impl Fn(T, T) -> T, mut put: impl FnMut(usize, T)) {
+    fn go<T: Copy>(ts: &[u32], a: u32, b: u32, va: T, vb: T, mid: &impl Fn(T, T) -> T, put: &mut impl FnMut(usize, T)) {
         if b - a < 2 {
             return;
         }
         let m = (a + b) / 2;
         if let Ok(i) = ts.binary_search(&m) {
             let v = mid(va, vb);
-            out[i] = v;
-            go(ts, out, a, m, va, v, mid);
-            go(ts, out, m, b, v, vb, mid);
+            put(i, v);
+            go(ts, a, m, va, v, mid, put);
+            go(ts, m, b, v, vb, mid, put);
         }
     }
-    let mut out = vec![T::default(); ts.len()];
-    go(ts, &mut out, 0, lattice::N, lo, hi, &mid);
-    out
+    go(ts, 0, lattice::N, lo, hi, &mid, &mut put);
 }
 
 /// Where each kind of vertex and slot starts in the output arrays.
@@ -604,16 +669,16 @@ struct Layout {
 }
 
 impl Layout {
-    fn new(mesh: &Mesh, base: &BaseSlots, edges: &[EdgeVertices], forest: &Forest) -> Self {
-        let offset = |start: usize, v: Vec<u32>| v.into_iter().map(|x| x + start as u32).collect::<Vec<u32>>();
-        let edge_position = offset(mesh.positions.len(), prefix_sums(edges.iter().map(|e| e.positions.len() as u32)));
-        let edge_uv = offset(base.uvs.len(), prefix_sums(edges.iter().map(|e| e.uvs.len() as u32)));
-        let edge_normal = offset(base.normals.len(), prefix_sums(edges.iter().map(|e| e.normals.len() as u32)));
+    fn new(mesh: &Mesh, base: &BaseSlots, edges: &EdgeVertices, forest: &Forest) -> Self {
+        let offset = |start: usize, v: &[u32]| v.iter().map(|x| x + start as u32).collect::<Vec<u32>>();
+        let edge_position = offset(mesh.positions.len(), &edges.position_first);
+        let edge_uv = offset(base.uvs.len(), &edges.uv_first);
+        let edge_normal = offset(base.normals.len(), &edges.normal_first);
         let interior = prefix_sums((0..forest.len()).map(|t| forest.interior(t) as u32));
         Layout {
-            tri_position: offset(*edge_position.last().unwrap() as usize, interior.clone()),
-            tri_uv: offset(*edge_uv.last().unwrap() as usize, interior.clone()),
-            tri_normal: offset(*edge_normal.last().unwrap() as usize, interior),
+            tri_position: offset(*edge_position.last().unwrap() as usize, &interior),
+            tri_uv: offset(*edge_uv.last().unwrap() as usize, &interior),
+            tri_normal: offset(*edge_normal.last().unwrap() as usize, &interior),
             edge_position,
             edge_uv,
             edge_normal,
@@ -653,7 +718,7 @@ struct PartInputs<'a> {
     edges: &'a EdgeTable,
     base: &'a BaseSlots,
     points: &'a [Vec<u32>],
-    edge_verts: &'a [EdgeVertices],
+    edge_verts: &'a EdgeVertices,
     layout: &'a Layout,
     settings: &'a Settings,
     butterfly: Option<&'a Butterfly<'a>>,
@@ -780,10 +845,14 @@ fn side_vertex(inputs: &PartInputs, t: usize, k: usize, i: usize) -> Vertex {
         layout.edge_uv[e] + i32 * uv_classes + uc,
         layout.edge_normal[e] + i32 * normal_classes + nc,
     );
-    let ev = &edge_verts[e];
-    let (uc, nc) = (uc as usize, nc as usize);
-    let frame = Frame { position: ev.positions[i], normal: ev.normals[i * ev.normal_classes + nc] };
-    Vertex { corner, frame, uv: ev.uvs[i * ev.uv_classes + uc] }
+    let ev = edge_verts;
+    let (p, u, n) = (
+        ev.position_first[e] + i32,
+        ev.uv_first[e] + i32 * uv_classes + uc,
+        ev.normal_first[e] + i32 * normal_classes + nc,
+    );
+    let frame = Frame { position: ev.positions[p as usize], normal: ev.normals[n as usize] };
+    Vertex { corner, frame, uv: ev.uvs[u as usize] }
 }
 
 /// PN triangles' patch of base triangle `t`, whose corners are the first
@@ -1042,16 +1111,14 @@ fn extend_first(first: &mut Vec<u32>, slots: u32, n: usize) {
 impl Assembly {
     /// Base and edge vertices, with room for every interior vertex (their
     /// count is known) and for one triangle per leaf (a lower bound).
-    fn new(mesh: &Mesh, base: &BaseSlots, edge_verts: &[EdgeVertices], forest: &Forest) -> Self {
+    fn new(mesh: &Mesh, edges: &EdgeTable, base: &BaseSlots, edge_verts: &EdgeVertices, forest: &Forest) -> Self {
         let interior: usize = (0..forest.len()).map(|t| forest.interior(t)).sum();
         let leaves = forest.all_leaves();
-        let edge: usize = edge_verts.iter().map(|e| e.positions.len()).sum();
+        let edge = edge_verts.positions.len();
         let mut out = Assembly {
             positions: Vec::with_capacity(mesh.positions.len() + edge + interior),
-            uvs: Vec::with_capacity(base.uvs.len() + edge_verts.iter().map(|e| e.uvs.len()).sum::<usize>() + interior),
-            normals: Vec::with_capacity(
-                base.normals.len() + edge_verts.iter().map(|e| e.normals.len()).sum::<usize>() + interior,
-            ),
+            uvs: Vec::with_capacity(base.uvs.len() + edge_verts.uvs.len() + interior),
+            normals: Vec::with_capacity(base.normals.len() + edge_verts.normals.len() + interior),
             uv_first: Vec::with_capacity(mesh.positions.len() + edge + interior + 1),
             normal_first: Vec::with_capacity(mesh.positions.len() + edge + interior + 1),
             triangles: Vec::with_capacity(leaves),
@@ -1063,12 +1130,12 @@ impl Assembly {
         out.normals.extend_from_slice(&base.normals);
         out.uv_first.extend_from_slice(&base.uv_first);
         out.normal_first.extend_from_slice(&base.normal_first);
-        for ev in edge_verts {
-            out.positions.extend_from_slice(&ev.positions);
-            out.uvs.extend_from_slice(&ev.uvs);
-            out.normals.extend_from_slice(&ev.normals);
-            extend_first(&mut out.uv_first, ev.uv_classes as u32, ev.positions.len());
-            extend_first(&mut out.normal_first, ev.normal_classes as u32, ev.positions.len());
+        out.positions.extend_from_slice(&edge_verts.positions);
+        out.uvs.extend_from_slice(&edge_verts.uvs);
+        out.normals.extend_from_slice(&edge_verts.normals);
+        for e in 0..edges.len() {
+            extend_first(&mut out.uv_first, edges.uv_classes[e], edge_verts.count(e));
+            extend_first(&mut out.normal_first, edges.normal_classes[e], edge_verts.count(e));
         }
         out
     }
