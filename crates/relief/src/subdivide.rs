@@ -189,11 +189,28 @@ impl Forest {
     }
 
     /// Per base edge, the split points ([`edge_points`]).
-    fn edge_points(&self, edges: &EdgeTable) -> Vec<Vec<u32>> {
+    fn edge_points(&self, edges: &EdgeTable) -> EdgePoints {
         match self {
-            Forest::Each(trees) => edge_points(edges, trees),
-            // Every side holds the same points, the same from either end.
-            Forest::Shared { plan, .. } => vec![plan.side_points.clone(); edges.len()],
+            Forest::Each(trees) => EdgePoints::Each(edge_points(edges, trees)),
+            // Every side holds the same points, the same from either end:
+            // one list, not a copy per edge (1.5 M small arrays for a
+            // million-triangle base mesh at level 1).
+            Forest::Shared { plan, .. } => EdgePoints::Same(plan.side_points.clone()),
+        }
+    }
+}
+
+/// Each base edge's split points: its own, or one list every edge has.
+enum EdgePoints {
+    Each(Vec<Vec<u32>>),
+    Same(Vec<u32>),
+}
+
+impl EdgePoints {
+    fn get(&self, e: usize) -> &[u32] {
+        match self {
+            EdgePoints::Each(points) => &points[e],
+            EdgePoints::Same(points) => points,
         }
     }
 }
@@ -525,11 +542,12 @@ struct EdgeBlock<'a> {
 }
 
 impl EdgeVertices {
-    fn new(mesh: &Mesh, edges: &EdgeTable, points: &[Vec<u32>], rule: MidpointRule, bf: Option<&Butterfly>) -> Self {
+    fn new(mesh: &Mesh, edges: &EdgeTable, points: &EdgePoints, rule: MidpointRule, bf: Option<&Butterfly>) -> Self {
         let n = edges.len();
-        let position_first = prefix_sums(points.iter().map(|p| p.len() as u32));
-        let uv_first = prefix_sums((0..n).map(|e| points[e].len() as u32 * edges.uv_classes[e]));
-        let normal_first = prefix_sums((0..n).map(|e| points[e].len() as u32 * edges.normal_classes[e]));
+        let count = |e: usize| points.get(e).len() as u32;
+        let position_first = prefix_sums((0..n).map(count));
+        let uv_first = prefix_sums((0..n).map(|e| count(e) * edges.uv_classes[e]));
+        let normal_first = prefix_sums((0..n).map(|e| count(e) * edges.normal_classes[e]));
         let mut positions = vec![Vec3::ZERO; position_first[n] as usize];
         let mut uvs = vec![Vec2::ZERO; uv_first[n] as usize];
         let mut normals = vec![Vec3::ZERO; normal_first[n] as usize];
@@ -556,7 +574,7 @@ impl EdgeVertices {
                     &mut block.uvs[u.start - u0..u.end - u0],
                     &mut block.normals[m.start - n0..m.end - n0],
                 );
-                fill_edge(mesh, edges, e, &points[e], rule, bf, out);
+                fill_edge(mesh, edges, e, points.get(e), rule, bf, out);
             }
         });
         EdgeVertices { position_first, positions, uv_first, uvs, normal_first, normals }
@@ -717,7 +735,7 @@ struct PartInputs<'a> {
     mesh: &'a Mesh,
     edges: &'a EdgeTable,
     base: &'a BaseSlots,
-    points: &'a [Vec<u32>],
+    points: &'a EdgePoints,
     edge_verts: &'a EdgeVertices,
     layout: &'a Layout,
     settings: &'a Settings,
@@ -731,14 +749,14 @@ impl TrianglePart {
         let mut memo = Memo::default();
         // Room for every vertex at once: growing the map rehashes it, and
         // rayon makes a new `Local` for each task it splits off.
-        let on_sides: usize = edges.sides[t].iter().map(|s| points[s.id()].len()).sum();
+        let on_sides: usize = edges.sides[t].iter().map(|s| points.get(s.id()).len()).sum();
         local.reset(3 + on_sides + tree.interior.len());
         for (k, &key) in lattice::CORNERS.iter().enumerate() {
             local.add(key, corner_vertex(inputs, t, k));
         }
         for k in 0..3 {
             let side = edges.sides[t][k];
-            for (i, &c) in points[side.id()].iter().enumerate() {
+            for (i, &c) in points.get(side.id()).iter().enumerate() {
                 local.add(lattice::on_side(k, side_distance(side, c)), side_vertex(inputs, t, k, i));
             }
         }
