@@ -541,6 +541,28 @@ struct EdgeBlock<'a> {
     normals: &'a mut [Vec3],
 }
 
+impl<'a> EdgeBlock<'a> {
+    /// The arrays cut into blocks of [`EDGE_BLOCK`] edges by their `firsts`
+    /// (positions', UVs' and normals').
+    fn split(
+        firsts: [&[u32]; 3],
+        (mut p, mut u, mut m): (&'a mut [Vec3], &'a mut [Vec2], &'a mut [Vec3]),
+    ) -> Vec<EdgeBlock<'a>> {
+        let n = firsts[0].len() - 1;
+        let mut blocks = Vec::with_capacity(n.div_ceil(EDGE_BLOCK));
+        for e0 in (0..n).step_by(EDGE_BLOCK) {
+            let e1 = (e0 + EDGE_BLOCK).min(n);
+            let [tp, tu, tm] = firsts.map(|f| (f[e1] - f[e0]) as usize);
+            let (positions, uvs, normals);
+            (positions, p) = std::mem::take(&mut p).split_at_mut(tp);
+            (uvs, u) = std::mem::take(&mut u).split_at_mut(tu);
+            (normals, m) = std::mem::take(&mut m).split_at_mut(tm);
+            blocks.push(EdgeBlock { edges: e0..e1, positions, uvs, normals });
+        }
+        blocks
+    }
+}
+
 impl EdgeVertices {
     fn new(mesh: &Mesh, edges: &EdgeTable, points: &EdgePoints, rule: MidpointRule, bf: Option<&Butterfly>) -> Self {
         let n = edges.len();
@@ -551,20 +573,8 @@ impl EdgeVertices {
         let mut positions = vec![Vec3::ZERO; position_first[n] as usize];
         let mut uvs = vec![Vec2::ZERO; uv_first[n] as usize];
         let mut normals = vec![Vec3::ZERO; normal_first[n] as usize];
-        let mut blocks = Vec::with_capacity(n.div_ceil(EDGE_BLOCK));
-        let (mut p, mut u, mut m) = (&mut positions[..], &mut uvs[..], &mut normals[..]);
-        for e0 in (0..n).step_by(EDGE_BLOCK) {
-            let e1 = (e0 + EDGE_BLOCK).min(n);
-            let take = |first: &[u32]| (first[e1] - first[e0]) as usize;
-            let (bp, rest) = std::mem::take(&mut p).split_at_mut(take(&position_first));
-            p = rest;
-            let (bu, rest) = std::mem::take(&mut u).split_at_mut(take(&uv_first));
-            u = rest;
-            let (bm, rest) = std::mem::take(&mut m).split_at_mut(take(&normal_first));
-            m = rest;
-            blocks.push(EdgeBlock { edges: e0..e1, positions: bp, uvs: bu, normals: bm });
-        }
-        let firsts = [&position_first, &uv_first, &normal_first];
+        let firsts = [&position_first[..], &uv_first[..], &normal_first[..]];
+        let blocks = EdgeBlock::split(firsts, (&mut positions, &mut uvs, &mut normals));
         blocks.into_par_iter().for_each(|block| {
             let [p0, u0, n0] = firsts.map(|f| f[block.edges.start] as usize);
             for e in block.edges.clone() {
