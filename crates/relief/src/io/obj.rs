@@ -106,10 +106,17 @@ fn parse_in_chunks(bytes: &[u8], chunk_bytes: usize) -> Result<Document, ParseEr
             Ok(parser)
         })
         .collect();
-    let mut parser = Parser::default();
-    for chunk in parsed {
-        parser.join(chunk?);
-    }
+    // One chunk is the whole file's parse already: no copy into a join.
+    let parser = match parsed.len() {
+        1 => parsed.into_iter().next().expect("one chunk")?,
+        _ => {
+            let mut joined = Parser::default();
+            for chunk in parsed {
+                joined.join(chunk?);
+            }
+            joined
+        }
+    };
     if parser.mesh.triangles.is_empty() {
         let lines: usize = chunks.iter().map(|c| c.lines().count()).sum();
         return Err((lines.max(1), "the file has no faces".to_string()));
