@@ -160,7 +160,7 @@ fn count_statements(chunk: &str) -> [usize; 4] {
     let mut counts = [0; 4];
     for line in chunk.lines() {
         counts[0] += 1;
-        match strip_comment(line).split_ascii_whitespace().next() {
+        match statement(line).1.next() {
             Some("v") => counts[1] += 1,
             Some("vt") => counts[2] += 1,
             Some("vn") => counts[3] += 1,
@@ -254,8 +254,7 @@ impl Parser {
 
 impl Parser {
     fn line(&mut self, line: &str) -> Result<(), String> {
-        let line = strip_comment(line);
-        let mut tokens = line.split_ascii_whitespace();
+        let (line, mut tokens) = statement(line);
         match tokens.next() {
             Some("v") => {
                 let [x, y, z] = numbers::<3>(&mut tokens, 3, "vertex")?;
@@ -352,6 +351,14 @@ impl<'a> Iterator for Fields<'a> {
 fn rest_of_line<'a>(line: &'a str, tag: &str) -> &'a str {
     let line = line.trim_start();
     line.strip_prefix(tag).unwrap_or(line).trim()
+}
+
+/// A line without its comment, and its words (the first is the
+/// statement): one rule for the parser and the chunks' counting pass,
+/// whose counts must match what the parser adds.
+fn statement(line: &str) -> (&str, std::str::SplitAsciiWhitespace<'_>) {
+    let line = strip_comment(line);
+    (line, line.split_ascii_whitespace())
 }
 
 /// The line before a `#` that starts a word: MSVC writes NaN as `1.#IND`,
