@@ -54,23 +54,65 @@ pub fn release_for(leaves: usize) {
 /// `MADV_POPULATE_WRITE`), rather than page by page as it is first written.
 pub fn reserve_populated<T>(v: &mut Vec<T>, additional: usize) {
     v.reserve(additional);
+    if let Some((first, last)) = spare_pages(v, additional) {
+        populate(first, last);
+    }
+}
+
+/// [`reserve_populated`] with the room split between the threads: the
+/// system backs pages for two threads at once about twice as fast as for
+/// one (256 MB: 0.17-0.20 s on one, 0.084-0.098 s on two, measured in a
+/// small C program on these machines).
+pub fn reserve_populated_in_parallel<T>(v: &mut Vec<T>, additional: usize) {
+    use rayon::prelude::*;
+    v.reserve(additional);
+    let Some((first, last)) = spare_pages(v, additional) else {
+        return;
+    };
+    let page = page_size();
+    let pages = (last - first) / page;
+    let pieces = rayon::current_num_threads().clamp(1, pages.max(1));
+    (0..pieces).into_par_iter().for_each(|i| {
+        let (a, b) = (first + pages * i / pieces * page, first + pages * (i + 1) / pieces * page);
+        populate(a, b);
+    });
+}
+
+/// The whole pages inside `v`'s spare room for `additional` elements, as
+/// addresses (`None` when there is none, or off Linux).
+fn spare_pages<T>(v: &Vec<T>, additional: usize) -> Option<(usize, usize)> {
+    if !cfg!(target_os = "linux") {
+        return None;
+    }
+    let page = page_size();
+    let start = v.as_ptr() as usize + v.len() * std::mem::size_of::<T>();
+    let end = start + additional.min(v.capacity() - v.len()) * std::mem::size_of::<T>();
+    let (first, last) = (start.div_ceil(page) * page, end / page * page);
+    (last > first).then_some((first, last))
+}
+
+fn page_size() -> usize {
     #[cfg(target_os = "linux")]
     {
         // SAFETY: sysconf reads a constant of the system.
-        let page = usize::try_from(unsafe { libc::sysconf(libc::_SC_PAGESIZE) }).unwrap_or(4096).max(1);
-        let start = v.as_ptr() as usize + v.len() * std::mem::size_of::<T>();
-        let end = start + additional * std::mem::size_of::<T>();
-        let (first, last) = (start.div_ceil(page) * page, end / page * page);
-        if last > first {
-            // SAFETY: the range lies inside `v`'s allocation (its spare
-            // capacity, page-aligned inwards); populating pages changes no
-            // byte a program can read. Errors (older kernels) leave the
-            // pages to fault in as usual.
-            unsafe {
-                libc::madvise(first as *mut libc::c_void, last - first, libc::MADV_POPULATE_WRITE);
-            }
-        }
+        usize::try_from(unsafe { libc::sysconf(libc::_SC_PAGESIZE) }).unwrap_or(4096).max(1)
     }
+    #[cfg(not(target_os = "linux"))]
+    4096
+}
+
+/// Backs the pages from `first` to `last` (page-aligned addresses inside
+/// one allocation's spare room) with memory.
+fn populate(first: usize, last: usize) {
+    #[cfg(target_os = "linux")]
+    // SAFETY: the range lies inside a vector's spare capacity (see
+    // `spare_pages`); populating pages changes no byte a program can read.
+    // Errors (older kernels) leave the pages to fault in as usual.
+    unsafe {
+        libc::madvise(first as *mut libc::c_void, last - first, libc::MADV_POPULATE_WRITE);
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = (first, last);
 }
 
 #[cfg(test)]
@@ -85,5 +127,15 @@ mod tests {
         assert!(v.iter().copied().eq(0..1000));
         v.extend(0..1 << 20);
         assert_eq!(v[1000 + 12345], 12345);
+    }
+
+    #[test]
+    fn room_populated_in_parallel_keeps_the_contents_and_makes_the_room() {
+        let mut v: Vec<u64> = (0..777).collect();
+        reserve_populated_in_parallel(&mut v, 3 << 20);
+        assert!(v.capacity() >= 777 + (3 << 20));
+        assert!(v.iter().copied().eq(0..777));
+        v.extend(0..3 << 20);
+        assert_eq!(v[777 + 54321], 54321);
     }
 }

@@ -22,7 +22,9 @@
 //! plan once, and step 4 draws each triangle from it by vertex number,
 //! with no lattice key looked up ([`subdivide_shared_with`]), making the
 //! interior vertices four at a time by depth ([`midpoint::split4`]) but
-//! numbering them in creation order, as the per-triangle path does.
+//! numbering them in creation order, as the per-triangle path does. As
+//! every triangle then makes the same counts, step 5 goes: each triangle
+//! writes straight into its place in the output, in parallel.
 //!
 //! Invariants of the output: positions are shared wherever the base mesh
 //! shares them (so a watertight base stays watertight); each position's UV
@@ -243,6 +245,14 @@ fn assemble(
         settings,
         butterfly,
     };
+    let trees = match &mut forest {
+        Forest::Shared { plan, count } => {
+            out.draw_shared(&inputs, plan, *count, progress)?;
+            return Ok(out.finish());
+        }
+        Forest::Each(trees) => trees,
+    };
+    let all_leaves = trees.iter().map(|t| t.leaves.len()).sum::<usize>();
     // Two pools: one round's parts are appended to the output while the
     // next round's are filled. The append is a serial copy into fresh
     // pages, ~15 ms a round on the peer job; overlapped, the stage went
@@ -251,18 +261,17 @@ fn assemble(
     let mut pools: [Vec<TrianglePart>; 2] = Default::default();
     let mut waiting: Option<usize> = None;
     let mut start = 0;
-    let all_leaves = forest.all_leaves();
     let (trim_leaves, mut untrimmed) = ((all_leaves / TRIM_SHARE).max(TRIM_MIN_LEAVES), 0);
     while start < count || waiting.is_some() {
-        let end = round_end(&forest, start);
-        untrimmed += (start..end).map(|t| forest.leaves(t)).sum::<usize>();
+        let end = round_end(trees, start);
+        untrimmed += trees[start..end].iter().map(|t| t.leaves.len()).sum::<usize>();
         let [filling, filled] = &mut pools;
         filling.resize_with(filling.len().max(end - start), TrianglePart::default);
         let parts = &mut filling[..end - start];
         rayon::join(
             || waiting.map(|n| out.append(&filled[..n])),
-            || match &mut forest {
-                Forest::Each(trees) => trees[start..end].par_iter_mut().zip(parts).enumerate().for_each_init(
+            || {
+                trees[start..end].par_iter_mut().zip(parts).enumerate().for_each_init(
                     Local::default,
                     |local, (i, (tree, part))| {
                         // Freed once drawn: see `ROUND_LEAVES`.
@@ -270,17 +279,10 @@ fn assemble(
                         part.fill(&inputs, start + i, &tree, local);
                         progress.advance(1);
                     },
-                ),
-                Forest::Shared { plan, .. } => {
-                    parts.par_iter_mut().enumerate().for_each_init(Local::default, |local, (i, part)| {
-                        part.fill_planned(&inputs, start + i, plan, local);
-                        progress.advance(1);
-                    })
-                }
+                )
             },
         );
-        // A shared tree frees nothing as it goes: no trims.
-        if untrimmed >= trim_leaves && matches!(forest, Forest::Each(_)) {
+        if untrimmed >= trim_leaves {
             crate::memory::release_for(all_leaves);
             untrimmed = 0;
         }
@@ -298,11 +300,11 @@ fn assemble(
 
 /// The end of the round of trees starting at `start`: at least one tree,
 /// then as many as fit in [`ROUND_LEAVES`].
-fn round_end(forest: &Forest, start: usize) -> usize {
+fn round_end(trees: &[Tree], start: usize) -> usize {
     let mut leaves = 0;
     let mut end = start;
-    while end < forest.len() && (end == start || leaves + forest.leaves(end) <= ROUND_LEAVES) {
-        leaves += forest.leaves(end);
+    while end < trees.len() && (end == start || leaves + trees[end].leaves.len() <= ROUND_LEAVES) {
+        leaves += trees[end].leaves.len();
         end += 1;
     }
     end
@@ -782,53 +784,6 @@ impl TrianglePart {
         self.keep_vertices(&mut local.verts, first_interior);
     }
 
-    /// [`TrianglePart::fill`] from a shared tree's `plan`: the same
-    /// vertices, made in the same order by the same operations, and the
-    /// same triangles, with vertices found by their number in the plan
-    /// rather than by lattice key.
-    fn fill_planned(&mut self, inputs: &PartInputs, t: usize, plan: &Plan, local: &mut Local) {
-        let mut memo = Memo::default();
-        let verts = &mut local.verts;
-        verts.clear();
-        verts.extend((0..3).map(|k| corner_vertex(inputs, t, k)));
-        let n = plan.side_points.len();
-        for k in 0..3 {
-            // The plan numbers a side's points from the side's first
-            // corner; the edge lists them from its `lo` end.
-            let forward = inputs.edges.sides[t][k].forward();
-            verts.extend((0..n).map(|j| side_vertex(inputs, t, k, if forward { j } else { n - 1 - j })));
-        }
-        let first_interior = verts.len();
-        let patch = pn_patch(inputs, t, verts);
-        if patch.is_none() && inputs.butterfly.is_none() {
-            // Four at a time, in the plan's schedule, each into its place.
-            verts.resize(first_interior + plan.interior.len(), verts[0]);
-            for group in &plan.schedule {
-                let parents = group.map(|l| plan.interior[l as usize].1.map(|p| verts[p as usize]));
-                let frames = midpoint::split4(
-                    inputs.settings.midpoint,
-                    parents.map(|[a, _]| a.frame),
-                    parents.map(|[_, b]| b.frame),
-                );
-                // By index: zipping the arrays by value copied them through
-                // `memcpy` calls (1.5% of the instructions at level 5).
-                for i in 0..4 {
-                    let l = group[i] as usize;
-                    verts[first_interior + l] = interior_vertex(inputs, t, l, parents[i], frames[i]);
-                }
-            }
-        } else {
-            for (l, &(m, [a, b])) in plan.interior.iter().enumerate() {
-                let parents = [verts[a as usize], verts[b as usize]];
-                let frame = interior_frame(inputs, t, m, parents, patch.as_ref(), &mut memo);
-                verts.push(interior_vertex(inputs, t, l, parents, frame));
-            }
-        }
-        self.triangles.clear();
-        self.triangles.extend(plan.triangles.iter().map(|tri| tri.map(|v| verts[v as usize].corner)));
-        self.keep_vertices(verts, first_interior);
-    }
-
     fn interior(&self) -> &[Vertex] {
         &self.verts[self.first_interior..]
     }
@@ -849,6 +804,50 @@ impl TrianglePart {
             self.first_interior = 0;
         }
     }
+}
+
+/// Base triangle `t`'s vertices drawn from a shared tree's `plan`
+/// into `verts` (by their number in the plan); returns where its
+/// interior vertices start. The same vertices, made in the same order
+/// by the same operations, as [`TrianglePart::fill`] makes of the tree.
+fn planned_vertices(inputs: &PartInputs, t: usize, plan: &Plan, verts: &mut Vec<Vertex>) -> usize {
+    let mut memo = Memo::default();
+    verts.clear();
+    verts.extend((0..3).map(|k| corner_vertex(inputs, t, k)));
+    let n = plan.side_points.len();
+    for k in 0..3 {
+        // The plan numbers a side's points from the side's first
+        // corner; the edge lists them from its `lo` end.
+        let forward = inputs.edges.sides[t][k].forward();
+        verts.extend((0..n).map(|j| side_vertex(inputs, t, k, if forward { j } else { n - 1 - j })));
+    }
+    let first_interior = verts.len();
+    let patch = pn_patch(inputs, t, verts);
+    if patch.is_none() && inputs.butterfly.is_none() {
+        // Four at a time, in the plan's schedule, each into its place.
+        verts.resize(first_interior + plan.interior.len(), verts[0]);
+        for group in &plan.schedule {
+            let parents = group.map(|l| plan.interior[l as usize].1.map(|p| verts[p as usize]));
+            let frames = midpoint::split4(
+                inputs.settings.midpoint,
+                parents.map(|[a, _]| a.frame),
+                parents.map(|[_, b]| b.frame),
+            );
+            // By index: zipping the arrays by value copied them through
+            // `memcpy` calls (1.5% of the instructions at level 5).
+            for i in 0..4 {
+                let l = group[i] as usize;
+                verts[first_interior + l] = interior_vertex(inputs, t, l, parents[i], frames[i]);
+            }
+        }
+    } else {
+        for (l, &(m, [a, b])) in plan.interior.iter().enumerate() {
+            let parents = [verts[a as usize], verts[b as usize]];
+            let frame = interior_frame(inputs, t, m, parents, patch.as_ref(), &mut memo);
+            verts.push(interior_vertex(inputs, t, l, parents, frame));
+        }
+    }
+    first_interior
 }
 
 /// Base triangle `t`'s corner `k` as a vertex.
@@ -1191,6 +1190,60 @@ impl Assembly {
         }
     }
 
+    /// Every base triangle's vertices and triangles from a shared `plan`,
+    /// written in parallel straight into their places: every triangle
+    /// makes the plan's counts, so where each one's go is known before any
+    /// is made. Nothing is kept and copied, as the rounds of per-triangle
+    /// trees are ([`Assembly::append`]), and the output's fresh pages are
+    /// backed by both threads rather than by the append's one.
+    fn draw_shared(
+        &mut self,
+        inputs: &PartInputs,
+        plan: &Plan,
+        count: usize,
+        progress: &dyn crate::progress::Progress,
+    ) -> Result<()> {
+        let (per_triangle, per_interior) = (plan.triangles.len(), plan.interior.len());
+        let triangles = count * per_triangle;
+        let max = inputs.settings.max_triangles;
+        if (self.triangles.len() + triangles) as u64 > max {
+            return Err(Error::TooManyTriangles { limit: max });
+        }
+        let interior = count * per_interior;
+        crate::memory::reserve_populated_in_parallel(&mut self.triangles, triangles);
+        crate::memory::reserve_populated_in_parallel(&mut self.positions, interior);
+        crate::memory::reserve_populated_in_parallel(&mut self.uvs, interior);
+        crate::memory::reserve_populated_in_parallel(&mut self.normals, interior);
+        for first in [&mut self.uv_first, &mut self.normal_first] {
+            let last = *first.last().expect("a first array starts with 0");
+            crate::memory::reserve_populated_in_parallel(first, interior);
+            first.par_extend((1..=interior as u32).into_par_iter().map(|i| last + i));
+        }
+        let first_triangle = *self.triangle_first.last().expect("triangle_first starts with 0");
+        self.triangle_first.extend((1..=count).map(|t| first_triangle + (t * per_triangle) as u32));
+        // Written in place, not first filled with zeros and then written
+        // (the zeros' pass over the ~200 MB of level 6 took ~10 ms of the
+        // stage's ~0.19 s).
+        let out = Drawn {
+            triangles: &mut self.triangles.spare_capacity_mut()[..triangles],
+            positions: &mut self.positions.spare_capacity_mut()[..interior],
+            uvs: &mut self.uvs.spare_capacity_mut()[..interior],
+            normals: &mut self.normals.spare_capacity_mut()[..interior],
+        };
+        draw_planned(inputs, plan, 0..count, out, progress);
+        // SAFETY: `draw_planned` has written every element of the four
+        // ranges: each base triangle writes its `per_triangle` triangles
+        // and `per_interior` vertices, or panics (and these lengths are
+        // never set).
+        unsafe {
+            self.triangles.set_len(self.triangles.len() + triangles);
+            self.positions.set_len(self.positions.len() + interior);
+            self.uvs.set_len(self.uvs.len() + interior);
+            self.normals.set_len(self.normals.len() + interior);
+        }
+        Ok(())
+    }
+
     fn finish(self) -> Refined {
         Refined {
             positions: self.positions,
@@ -1201,6 +1254,76 @@ impl Assembly {
             triangles: self.triangles,
             triangle_first: self.triangle_first,
         }
+    }
+}
+
+/// The room a range of base triangles draws from a shared plan into:
+/// their triangles and their interior vertices' positions, UVs and
+/// normals, in base-triangle order, not yet written.
+struct Drawn<'a> {
+    triangles: &'a mut [std::mem::MaybeUninit<[Corner; 3]>],
+    positions: &'a mut [std::mem::MaybeUninit<Vec3>],
+    uvs: &'a mut [std::mem::MaybeUninit<Vec2>],
+    normals: &'a mut [std::mem::MaybeUninit<Vec3>],
+}
+
+impl<'a> Drawn<'a> {
+    /// The first `n` base triangles' output, and the rest's.
+    fn split(self, n: usize, plan: &Plan) -> (Drawn<'a>, Drawn<'a>) {
+        let (t, v) = (n * plan.triangles.len(), n * plan.interior.len());
+        let (ta, tb) = self.triangles.split_at_mut(t);
+        let (pa, pb) = self.positions.split_at_mut(v);
+        let (ua, ub) = self.uvs.split_at_mut(v);
+        let (na, nb) = self.normals.split_at_mut(v);
+        (
+            Drawn { triangles: ta, positions: pa, uvs: ua, normals: na },
+            Drawn { triangles: tb, positions: pb, uvs: ub, normals: nb },
+        )
+    }
+}
+
+/// Base triangles whose leaves one task draws from a shared plan, at
+/// most (a range is halved until it holds one triangle or fewer leaves).
+const DRAW_LEAVES: usize = 1 << 12;
+
+/// Base triangles `range` drawn from `plan` into `out`, halving the range
+/// between the threads; every element of `out` is written.
+fn draw_planned(
+    inputs: &PartInputs,
+    plan: &Plan,
+    range: std::ops::Range<usize>,
+    out: Drawn,
+    progress: &dyn crate::progress::Progress,
+) {
+    if range.len() > 1 && range.len() * plan.triangles.len() > DRAW_LEAVES {
+        let half = range.len() / 2;
+        let (a, b) = out.split(half, plan);
+        let mid = range.start + half;
+        rayon::join(
+            || draw_planned(inputs, plan, range.start..mid, a, progress),
+            || draw_planned(inputs, plan, mid..range.end, b, progress),
+        );
+        return;
+    }
+    let (per_triangle, per_interior) = (plan.triangles.len(), plan.interior.len());
+    let mut verts = Vec::new();
+    for (i, t) in range.enumerate() {
+        let first_interior = planned_vertices(inputs, t, plan, &mut verts);
+        let at = i * per_interior..(i + 1) * per_interior;
+        let interior = &verts[first_interior..];
+        assert_eq!(interior.len(), per_interior, "a plan's triangle makes its interior vertices");
+        for (((v, p), uv), n) in
+            interior.iter().zip(&mut out.positions[at.clone()]).zip(&mut out.uvs[at.clone()]).zip(&mut out.normals[at])
+        {
+            p.write(v.frame.position);
+            uv.write(v.uv);
+            n.write(v.frame.normal);
+        }
+        let triangles = &mut out.triangles[i * per_triangle..(i + 1) * per_triangle];
+        for (o, tri) in triangles.iter_mut().zip(&plan.triangles) {
+            o.write(tri.map(|v| verts[v as usize].corner));
+        }
+        progress.advance(1);
     }
 }
 
