@@ -79,14 +79,19 @@ pub struct EdgeTable {
 impl EdgeTable {
     /// Builds the table for `mesh`.
     pub fn new(mesh: &Mesh) -> Self {
-        let mut table = EdgeTable { sides: Vec::with_capacity(mesh.triangles.len()), ..EdgeTable::default() };
+        let mut table = EdgeTable::default();
+        // The arrays the walk fills are backed by both threads first: the
+        // walk is serial, and faulting fresh pages in was a large part of
+        // it (see `classify`).
+        crate::memory::reserve_populated_in_parallel(&mut table.sides, mesh.triangles.len());
         // Each `lo` position's edges, chained: a position has a few, and
         // the chains are read near where the triangles' indices point,
         // where a hash map of every edge missed the cache on most probes
         // (a 1 M-triangle mesh: 0.79 s for the table, most of it there).
         let mut first = vec![NONE; mesh.positions.len()];
-        let mut next: Vec<u32> = Vec::with_capacity(mesh.triangles.len() * 3 / 2 + 3);
-        table.ends.reserve(mesh.triangles.len() * 3 / 2 + 3);
+        let mut next: Vec<u32> = Vec::new();
+        crate::memory::reserve_populated_in_parallel(&mut next, mesh.triangles.len() * 3 / 2 + 3);
+        crate::memory::reserve_populated_in_parallel(&mut table.ends, mesh.triangles.len() * 3 / 2 + 3);
         for tri in &mesh.triangles {
             table.sides.push(std::array::from_fn(|k| {
                 let (a, b) = (tri[k].position, tri[(k + 1) % 3].position);
@@ -131,7 +136,8 @@ impl EdgeTable {
             count[e + 1] += count[e];
         }
         self.face_first = count.clone();
-        self.face_sides = vec![(0, 0); self.sides.len() * 3];
+        crate::memory::reserve_populated_in_parallel(&mut self.face_sides, self.sides.len() * 3);
+        self.face_sides.resize(self.sides.len() * 3, (0, 0));
         for (t, sides) in self.sides.iter().enumerate() {
             for (k, s) in sides.iter().enumerate() {
                 self.face_sides[count[s.id()] as usize] = (t as u32, k as u8);
@@ -141,41 +147,100 @@ impl EdgeTable {
     }
 
     /// Groups each edge's sides into UV and normal classes and sets its kind.
+    /// Edges are classified in parallel blocks, each block's results then
+    /// appended in edge order; each side's class is then found in parallel,
+    /// in triangle order, among its edge's classes (most edges have one).
+    /// Serial, with each side's class written as its edge was classified,
+    /// this was most of the table's time on a 1 M-triangle mesh; with the
+    /// arrays' pages backed by both threads first (here and in the walk),
+    /// the `edges` stage there went 0.32 -> 0.21 s (medians of 7
+    /// interleaved runs, 2 threads).
     fn classify(&mut self, mesh: &Mesh) {
+        use rayon::prelude::*;
         self.gather_faces();
-        let triangles = self.sides.len();
-        self.uv_class = vec![[0; 3]; triangles];
-        self.normal_class = vec![[0; 3]; triangles];
+        let blocks: Vec<Classified> = (0..self.len().div_ceil(CLASSIFY_BLOCK))
+            .into_par_iter()
+            .map(|b| self.classify_block(mesh, b * CLASSIFY_BLOCK..((b + 1) * CLASSIFY_BLOCK).min(self.len())))
+            .collect();
+        // Backed by both threads before they are filled: fresh pages were
+        // most of the appends' time.
+        let edges = self.len();
+        let (uv_reps, normal_reps) =
+            blocks.iter().fold((0, 0), |(u, n), b| (u + b.uv_sides.len(), n + b.normal_sides.len()));
+        crate::memory::reserve_populated_in_parallel(&mut self.kinds, edges);
+        crate::memory::reserve_populated_in_parallel(&mut self.uv_classes, edges);
+        crate::memory::reserve_populated_in_parallel(&mut self.normal_classes, edges);
+        crate::memory::reserve_populated_in_parallel(&mut self.uv_class_first, edges + 1);
+        crate::memory::reserve_populated_in_parallel(&mut self.normal_class_first, edges + 1);
+        crate::memory::reserve_populated_in_parallel(&mut self.uv_class_sides, uv_reps);
+        crate::memory::reserve_populated_in_parallel(&mut self.normal_class_sides, normal_reps);
         self.uv_class_first.push(0);
         self.normal_class_first.push(0);
-        // Moved out for the loop, which writes the per-side classes.
-        let face_sides = std::mem::take(&mut self.face_sides);
-        // Reused from edge to edge: allocated per edge, they were most of
-        // the classification's time on large meshes.
+        for block in &blocks {
+            self.kinds.extend_from_slice(&block.kinds);
+            self.uv_classes.extend_from_slice(&block.uv_classes);
+            self.normal_classes.extend_from_slice(&block.normal_classes);
+            for (classes, first, sides, reps) in [
+                (&block.uv_classes, &mut self.uv_class_first, &mut self.uv_class_sides, &block.uv_sides),
+                (
+                    &block.normal_classes,
+                    &mut self.normal_class_first,
+                    &mut self.normal_class_sides,
+                    &block.normal_sides,
+                ),
+            ] {
+                sides.extend_from_slice(reps);
+                let mut last = *first.last().expect("starts with 0");
+                first.extend(classes.iter().map(|&c| {
+                    last += c;
+                    last
+                }));
+            }
+        }
+        let class_of = |t: usize, k: usize, first: &[u32], reps: &[(u32, u8)], key: &dyn Fn(u32, u8) -> [u32; 6]| {
+            let e = self.sides[t][k].id();
+            let reps = &reps[first[e] as usize..first[e + 1] as usize];
+            if reps.len() == 1 {
+                return 0;
+            }
+            let mine = key(t as u32, k as u8);
+            reps.iter().position(|&(u, j)| key(u, j) == mine).expect("a side's key is one of its edge's") as u32
+        };
+        let uv_key = |t, k| self.canonical_pair(mesh, t, k, |c| mesh.uvs[c.uv as usize].extend(0.0));
+        let n_key = |t, k| self.canonical_pair(mesh, t, k, |c| mesh.normals[c.normal as usize]);
+        let (uv_class, normal_class) = (0..self.sides.len())
+            .into_par_iter()
+            .map(|t| {
+                let uv = std::array::from_fn(|k| class_of(t, k, &self.uv_class_first, &self.uv_class_sides, &uv_key));
+                let n =
+                    std::array::from_fn(|k| class_of(t, k, &self.normal_class_first, &self.normal_class_sides, &n_key));
+                (uv, n)
+            })
+            .unzip();
+        (self.uv_class, self.normal_class) = (uv_class, normal_class);
+    }
+
+    /// The classes of edges `range`.
+    fn classify_block(&self, mesh: &Mesh, range: std::ops::Range<usize>) -> Classified {
+        let mut out = Classified::default();
         let (mut uv, mut normal) = (Groups::default(), Groups::default());
-        for e in 0..self.len() {
-            let faces = &face_sides[self.face_first[e] as usize..self.face_first[e + 1] as usize];
+        for e in range {
+            let faces = self.faces(e);
             let uv_key = |&(t, k): &(u32, u8)| self.canonical_pair(mesh, t, k, |c| mesh.uvs[c.uv as usize].extend(0.0));
             let n_key = |&(t, k): &(u32, u8)| self.canonical_pair(mesh, t, k, |c| mesh.normals[c.normal as usize]);
             uv.group(faces, uv_key);
             normal.group(faces, n_key);
-            for (&(t, k), (&u, &n)) in faces.iter().zip(uv.classes.iter().zip(&normal.classes)) {
-                self.uv_class[t as usize][k as usize] = u;
-                self.normal_class[t as usize][k as usize] = n;
-            }
-            self.kinds.push(match (faces.len(), normal.representatives.len()) {
+            out.kinds.push(match (faces.len(), normal.representatives.len()) {
                 (1, _) => EdgeKind::Boundary,
                 (2, 1) => EdgeKind::Smooth,
                 _ => EdgeKind::Crease,
             });
-            self.uv_classes.push(uv.representatives.len() as u32);
-            self.normal_classes.push(normal.representatives.len() as u32);
-            self.uv_class_sides.extend_from_slice(&uv.representatives);
-            self.normal_class_sides.extend_from_slice(&normal.representatives);
-            self.uv_class_first.push(self.uv_class_sides.len() as u32);
-            self.normal_class_first.push(self.normal_class_sides.len() as u32);
+            out.uv_classes.push(uv.representatives.len() as u32);
+            out.normal_classes.push(normal.representatives.len() as u32);
+            out.uv_sides.extend_from_slice(&uv.representatives);
+            out.normal_sides.extend_from_slice(&normal.representatives);
         }
-        self.face_sides = face_sides;
+        out
     }
 
     /// An attribute at the side's `lo` and `hi` ends, as bit patterns.
@@ -188,12 +253,27 @@ impl EdgeTable {
     }
 }
 
-/// One edge's faces grouped by a key: each face's class, in order of
-/// first appearance, and one representative face per class.
+/// Edges one task classifies: blocks of them keep the per-block results
+/// few and large (one per edge were a million small allocations).
+const CLASSIFY_BLOCK: usize = 1 << 12;
+
+/// The classes of a block of edges, in edge order: per edge its kind,
+/// class counts and one side per class.
+#[derive(Default)]
+struct Classified {
+    kinds: Vec<EdgeKind>,
+    uv_classes: Vec<u32>,
+    normal_classes: Vec<u32>,
+    uv_sides: Vec<(u32, u8)>,
+    normal_sides: Vec<(u32, u8)>,
+}
+
+/// One edge's classes of faces by a key: one representative face per
+/// class, in order of first appearance (a face's class is the one whose
+/// representative has its key: `EdgeTable::classify`).
 #[derive(Default)]
 struct Groups {
     keys: Vec<[u32; 6]>,
-    classes: Vec<u32>,
     representatives: Vec<(u32, u8)>,
 }
 
@@ -201,19 +281,13 @@ impl Groups {
     /// Groups `faces` by `key`, forgetting the last edge's.
     fn group(&mut self, faces: &[(u32, u8)], key: impl Fn(&(u32, u8)) -> [u32; 6]) {
         self.keys.clear();
-        self.classes.clear();
         self.representatives.clear();
         for f in faces {
             let k = key(f);
-            let class = match self.keys.iter().position(|x| *x == k) {
-                Some(c) => c as u32,
-                None => {
-                    self.keys.push(k);
-                    self.representatives.push(*f);
-                    self.keys.len() as u32 - 1
-                }
-            };
-            self.classes.push(class);
+            if !self.keys.contains(&k) {
+                self.keys.push(k);
+                self.representatives.push(*f);
+            }
         }
     }
 }
@@ -288,7 +362,30 @@ mod tests {
                 _ => EdgeKind::Crease,
             };
             assert_eq!(table.kinds[e], kind);
+            // Classes are numbered by first appearance, each represented
+            // by the side it first appears on.
+            for (first, sides, count, class_of) in [
+                (&table.uv_class_first, &table.uv_class_sides, table.uv_classes[e], 0),
+                (&table.normal_class_first, &table.normal_class_sides, table.normal_classes[e], 1),
+            ] {
+                let class = |&(t, k): &(u32, u8)| match class_of {
+                    0 => table.uv_class[t as usize][k as usize],
+                    _ => table.normal_class[t as usize][k as usize],
+                };
+                let mut seen = 0;
+                let mut firsts = Vec::new();
+                for f in faces {
+                    assert!(class(f) <= seen && class(f) < count);
+                    if class(f) == seen {
+                        firsts.push(*f);
+                        seen += 1;
+                    }
+                }
+                assert_eq!(&sides[first[e] as usize..first[e + 1] as usize], &firsts[..]);
+            }
         }
+        // Edges in several of the parallel blocks, appended in order.
+        assert!(table.len() > 2 * CLASSIFY_BLOCK);
         assert!(table.kinds.contains(&EdgeKind::Smooth) && table.kinds.contains(&EdgeKind::Crease));
         assert!(table.uv_classes.iter().any(|&c| c > 1) && table.normal_classes.iter().any(|&c| c > 1));
     }
