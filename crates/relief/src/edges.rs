@@ -206,8 +206,8 @@ impl EdgeTable {
             let mine = key(t as u32, k as u8);
             reps.iter().position(|&(u, j)| key(u, j) == mine).expect("a side's key is one of its edge's") as u32
         };
-        let uv_key = |t, k| self.canonical_pair(mesh, t, k, |c| mesh.uvs[c.uv as usize].extend(0.0));
-        let n_key = |t, k| self.canonical_pair(mesh, t, k, |c| mesh.normals[c.normal as usize]);
+        let uv_key = |t, k| self.uv_pair(mesh, t, k);
+        let n_key = |t, k| self.normal_pair(mesh, t, k);
         let (uv_class, normal_class) = (0..self.sides.len())
             .into_par_iter()
             .map(|t| {
@@ -226,10 +226,8 @@ impl EdgeTable {
         let (mut uv, mut normal) = (Groups::default(), Groups::default());
         for e in range {
             let faces = self.faces(e);
-            let uv_key = |&(t, k): &(u32, u8)| self.canonical_pair(mesh, t, k, |c| mesh.uvs[c.uv as usize].extend(0.0));
-            let n_key = |&(t, k): &(u32, u8)| self.canonical_pair(mesh, t, k, |c| mesh.normals[c.normal as usize]);
-            uv.group(faces, uv_key);
-            normal.group(faces, n_key);
+            uv.group(faces, |&(t, k)| self.uv_pair(mesh, t, k));
+            normal.group(faces, |&(t, k)| self.normal_pair(mesh, t, k));
             out.kinds.push(match (faces.len(), normal.representatives.len()) {
                 (1, _) => EdgeKind::Boundary,
                 (2, 1) => EdgeKind::Smooth,
@@ -241,6 +239,16 @@ impl EdgeTable {
             out.normal_sides.extend_from_slice(&normal.representatives);
         }
         out
+    }
+
+    /// The UVs at the side's `lo` and `hi` ends, as bit patterns.
+    fn uv_pair(&self, mesh: &Mesh, t: u32, k: u8) -> [u32; 6] {
+        self.canonical_pair(mesh, t, k, |c| mesh.uvs[c.uv as usize].extend(0.0))
+    }
+
+    /// The normals at the side's `lo` and `hi` ends, as bit patterns.
+    fn normal_pair(&self, mesh: &Mesh, t: u32, k: u8) -> [u32; 6] {
+        self.canonical_pair(mesh, t, k, |c| mesh.normals[c.normal as usize])
     }
 
     /// An attribute at the side's `lo` and `hi` ends, as bit patterns.

@@ -121,21 +121,14 @@ mod tests {
 
     #[test]
     fn populated_room_keeps_the_contents_and_makes_the_room() {
-        let mut v: Vec<u32> = (0..1000).collect();
-        reserve_populated(&mut v, 1 << 20);
-        assert!(v.capacity() >= 1000 + (1 << 20));
-        assert!(v.iter().copied().eq(0..1000));
-        v.extend(0..1 << 20);
-        assert_eq!(v[1000 + 12345], 12345);
-    }
-
-    #[test]
-    fn room_populated_in_parallel_keeps_the_contents_and_makes_the_room() {
-        let mut v: Vec<u64> = (0..777).collect();
-        reserve_populated_in_parallel(&mut v, 3 << 20);
-        assert!(v.capacity() >= 777 + (3 << 20));
-        assert!(v.iter().copied().eq(0..777));
-        v.extend(0..3 << 20);
-        assert_eq!(v[777 + 54321], 54321);
+        let reserves: [fn(&mut Vec<u64>, usize); 2] = [reserve_populated, reserve_populated_in_parallel];
+        for reserve in reserves {
+            let mut v: Vec<u64> = (0..777).collect();
+            reserve(&mut v, 3 << 20);
+            assert!(v.capacity() >= 777 + (3 << 20));
+            assert!(v.iter().copied().eq(0..777));
+            v.extend(0..3 << 20);
+            assert_eq!(v[777 + 54321], 54321);
+        }
     }
 }

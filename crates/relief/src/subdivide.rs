@@ -1282,8 +1282,8 @@ impl<'a> Drawn<'a> {
     }
 }
 
-/// Base triangles whose leaves one task draws from a shared plan, at
-/// most (a range is halved until it holds one triangle or fewer leaves).
+/// The leaves one task draws from a shared plan, at most: a range of base
+/// triangles is halved until it holds one triangle or no more leaves.
 const DRAW_LEAVES: usize = 1 << 12;
 
 /// Base triangles `range` drawn from `plan` into `out`, halving the range
