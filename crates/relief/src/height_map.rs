@@ -145,10 +145,19 @@ impl HeightMap {
     /// Bilinear height at `uv`, between texel centres.
     pub fn sample(&self, uv: Vec2) -> f32 {
         // f64: UVs far outside [0, 1] (tiling) keep their sub-texel position.
-        let x = uv.x as f64 * self.width as f64 - 0.5;
-        let y = uv.y as f64 * self.height as f64 - 0.5;
+        // Sizes through u32, as in `size`: a cast from usize is branchy.
+        let (w, h) = (self.width as u32 as f64, self.height as u32 as f64);
+        let (x, y) = (uv.x as f64 * w - 0.5, uv.y as f64 * h - 0.5);
         let (x0, y0) = (floor(x), floor(y));
         let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
+        // Most samples lie between texel centres of the map, where neither
+        // wrap nor clamp changes an index: the blend of `blend_inside`, no
+        // index mapped (every output vertex is displaced by a sample).
+        if x0 >= 0.0 && y0 >= 0.0 && x0 < w - 1.0 && y0 < h - 1.0 {
+            let k = y0 as u32 as usize * self.width + x0 as u32 as usize;
+            let (r0, r1) = (&self.texels[k..k + 2], &self.texels[k + self.width..k + self.width + 2]);
+            return bilinear(1.0, [r0[0], r0[1]], [r1[0], r1[1]], (fx, fy));
+        }
         let (i0, i1) = self.wrap.pair(x0 as i64, self.width);
         let (j0, j1) = self.wrap.pair(y0 as i64, self.height);
         self.blend((i0, i1), (j0, j1), (fx, fy))
