@@ -148,13 +148,18 @@ impl HeightMap {
         // Sizes through u32, as in `size`: a cast from usize is branchy.
         let (w, h) = (self.width as u32 as f64, self.height as u32 as f64);
         let (x, y) = (uv.x as f64 * w - 0.5, uv.y as f64 * h - 0.5);
-        let (x0, y0) = (floor(x), floor(y));
+        // The rounding instruction of the x86-64-v2 target these builds
+        // use, where the hand-made `floor` costs a saturating cast (the
+        // same value for every finite coordinate).
+        let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
         // Most samples lie between texel centres of the map, where neither
         // wrap nor clamp changes an index: the blend of `blend_inside`, no
-        // index mapped (every output vertex is displaced by a sample).
+        // index mapped (every output vertex is displaced by a sample), and
+        // the indices cast through i32, a few instructions where a cast to
+        // usize takes a dozen.
         if x0 >= 0.0 && y0 >= 0.0 && x0 < w - 1.0 && y0 < h - 1.0 {
-            let k = y0 as u32 as usize * self.width + x0 as u32 as usize;
+            let k = y0 as i32 as usize * self.width + x0 as i32 as usize;
             let (r0, r1) = (&self.texels[k..k + 2], &self.texels[k + self.width..k + self.width + 2]);
             return bilinear(1.0, [r0[0], r0[1]], [r1[0], r1[1]], (fx, fy));
         }
