@@ -502,6 +502,26 @@ mod tests {
     }
 
     #[test]
+    fn uv_sampling_between_texel_centres_equals_the_wrapped_blend() {
+        // `sample`'s fast path against the index mapping it skips: the same
+        // bits inside, at the last texel centres and past the borders.
+        let texels: Vec<f32> = (0..35).map(|k| ((k * 7919) % 13) as f32 / 13.0).collect();
+        for wrap in [Wrap::Repeat, Wrap::Clamp] {
+            let map = HeightMap::new(7, 5, texels.clone(), wrap).unwrap();
+            let mut rng = crate::synthetic::TestRandom(3);
+            let mut points: Vec<Vec2> = (0..4000).map(|_| Vec2::new(rng.unit(), rng.unit()) * 1.4 - 0.2).collect();
+            points.extend([Vec2::new(6.5 / 7.0, 4.5 / 5.0), Vec2::new(0.5 / 7.0, 0.5 / 5.0), Vec2::ONE, Vec2::ZERO]);
+            for uv in points {
+                let (x, y) = (uv.x as f64 * 7.0 - 0.5, uv.y as f64 * 5.0 - 0.5);
+                let (x0, y0) = (x.floor(), y.floor());
+                let f = ((x - x0) as f32, (y - y0) as f32);
+                let general = map.blend(wrap.pair(x0 as i64, 7), wrap.pair(y0 as i64, 5), f);
+                assert_eq!(map.sample(uv).to_bits(), general.to_bits(), "{uv} {wrap:?}");
+            }
+        }
+    }
+
+    #[test]
     fn sampling_inside_equals_the_general_sampler() {
         let texels = (0..35).map(|k| ((k * 7919) % 13) as f32 / 13.0).collect();
         let map = HeightMap::new(7, 5, texels, Wrap::Repeat).unwrap();
