@@ -154,14 +154,10 @@ impl HeightMap {
         let (x0, y0) = (x.floor(), y.floor());
         let (fx, fy) = ((x - x0) as f32, (y - y0) as f32);
         // Most samples lie between texel centres of the map, where neither
-        // wrap nor clamp changes an index: the blend of `blend_inside`, no
-        // index mapped (every output vertex is displaced by a sample), and
-        // the indices cast through i32, a few instructions where a cast to
-        // usize takes a dozen.
+        // wrap nor clamp changes an index: no index mapped (every output
+        // vertex is displaced by a sample), as in `blend_inside`.
         if x0 >= 0.0 && y0 >= 0.0 && x0 < w - 1.0 && y0 < h - 1.0 {
-            let k = y0 as i32 as usize * self.width + x0 as i32 as usize;
-            let (r0, r1) = (&self.texels[k..k + 2], &self.texels[k + self.width..k + self.width + 2]);
-            return bilinear(1.0, [r0[0], r0[1]], [r1[0], r1[1]], (fx, fy));
+            return self.blend_cell(x0 as i32, y0 as i32, (fx, fy));
         }
         let (i0, i1) = self.wrap.pair(x0 as i64, self.width);
         let (j0, j1) = self.wrap.pair(y0 as i64, self.height);
@@ -206,10 +202,17 @@ impl HeightMap {
         // Truncated through i32, exact here: Rust's saturating casts make
         // one to usize (and back to f32) a dozen instructions, to i32 a few.
         let (i, j) = (x as i32, y as i32);
+        self.blend_cell(i, j, (x - i as f32, y - j as f32))
+    }
+
+    /// The blend of texels `(i, j)` to `(i + 1, j + 1)` (all on the map)
+    /// at fractions `f`.
+    #[inline(always)]
+    fn blend_cell(&self, i: i32, j: i32, f: (f32, f32)) -> f32 {
         let k = j as usize * self.width + i as usize;
         // The two rows' pairs as slices: two bounds checks, not four.
         let (r0, r1) = (&self.texels[k..k + 2], &self.texels[k + self.width..k + self.width + 2]);
-        bilinear(1.0, [r0[0], r0[1]], [r1[0], r1[1]], (x - i as f32, y - j as f32))
+        bilinear(1.0, [r0[0], r0[1]], [r1[0], r1[1]], f)
     }
 
     /// [`HeightMap::sample_inside`] at four points (`x`, `y` their
