@@ -506,6 +506,10 @@ pub(crate) fn count_leaves(tree: &Tree, has: impl Fn(Key) -> bool) -> u64 {
     let mut chain = Vec::new();
     let mut total = 0u64;
     for leaf in &tree.leaves {
+        if bare(leaf, &has) {
+            total += 1;
+            continue;
+        }
         let mut v = 0;
         for k in 0..3 {
             chain.clear();
@@ -1042,6 +1046,10 @@ fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local, repair: Repair, out: &
     let corners: [Vec3; 3] = std::array::from_fn(|k| local.verts[k].frame.position);
     let has = |m: Key| local.index.contains(m);
     for leaf in leaves {
+        if bare(leaf, &has) {
+            out.push(leaf.map(|k| local.get(k).corner));
+            continue;
+        }
         keys.clear();
         repair_leaf(leaf, &has, &corners, repair, &mut chains, &mut keys);
         out.extend(keys.iter().map(|t| t.map(|k| local.get(k).corner)));
@@ -1098,6 +1106,20 @@ impl Chains {
 pub(crate) fn flat_position(corners: &[Vec3; 3], k: Key) -> Vec3 {
     let w = lattice::weights(k);
     corners[0] * w[0] + corners[1] * w[1] + corners[2] * w[2]
+}
+
+/// Whether no side of `leaf` holds a vertex but its ends (most leaves'
+/// sides): then its chains would be its sides' ends alone, and the repair
+/// draws the leaf itself. Found by one look-up a side, without making the
+/// chains: finding the chains of every leaf, in the repair check, the
+/// count and here, was 4% of the error mode's instructions and 11% of the
+/// budget mode's samples on the Blender peer job. With this, callgrind
+/// `--threads 1`: error mode 7.71 -> 7.40 G, budget 13.99 -> 13.28 G;
+/// subdivide 0.161 -> 0.150 s (error mode) and 0.178 -> 0.145 s
+/// (derivative mode), 2 threads, medians of 5-7 interleaved runs.
+#[inline]
+pub(crate) fn bare(leaf: &[Key; 3], has: &impl Fn(Key) -> bool) -> bool {
+    (0..3).all(|k| lattice::midpoint(leaf[k], leaf[(k + 1) % 3]).is_none_or(|m| !has(m)))
 }
 
 /// The vertices on the segment `a`-`b`, ends included, in order; `has`
@@ -1331,6 +1353,7 @@ fn draw_planned(
 mod tests {
     use glam::{Vec2, Vec3};
 
+    use super::{count_triangles, subdivide, EdgeTable, Settings};
     use crate::check;
     use crate::height_map::{HeightMap, Wrap};
     use crate::mesh::{Corner, Mesh};
@@ -1384,6 +1407,24 @@ mod tests {
             }
         }
         out
+    }
+
+    #[test]
+    fn the_count_is_the_triangles_subdivision_makes() {
+        // Face 0 refined over the bump, its neighbours not: leaves with
+        // vertices on their sides (drawn by the repair) beside bare ones.
+        let (mesh, map) = (tetrahedron(), bump_map());
+        let der = crate::derivative::DerivativeMap::new(&map, 1.0);
+        let test = crate::refine::SplitTest::new(&der, 0.5, 1.0 / 64.0, 6);
+        let trees = crate::refine::refine(&mesh, &crate::refine::Criterion::Derivative(test), u64::MAX).unwrap();
+        let edges = EdgeTable::new(&mesh);
+        let (count, leaves) = (count_triangles(&edges, &trees), trees.iter().map(|t| t.leaves.len()).sum::<usize>());
+        assert!(count > leaves as u64, "{count} triangles of {leaves} leaves: none repaired");
+        for repair in [Repair::Balanced, Repair::Seed] {
+            let settings = Settings { repair, max_triangles: u64::MAX, ..Settings::default() };
+            let out = subdivide(&mesh, &edges, trees.clone(), &settings).unwrap();
+            assert_eq!(out.triangles.len() as u64, count, "{repair:?}");
+        }
     }
 
     #[test]

@@ -120,6 +120,10 @@ fn verify_tree(
 ) -> bool {
     let (mut chains, mut pieces) = (Chains::default(), Vec::new());
     tree.split_leaves(keys, Pass::Check, |leaf, tested, keys| {
+        // Drawn whole, as it was tested: the common case, without chains.
+        if tested == 0 && subdivide::bare(leaf, &|m| keys.contains(m)) {
+            return Some(0);
+        }
         let level = level_of(leaf);
         chains.find(leaf, &|m| keys.contains(m));
         let drawn = midpoint_sides(&chains);
