@@ -120,12 +120,13 @@ fn verify_tree(
 ) -> bool {
     let (mut chains, mut pieces) = (Chains::default(), Vec::new());
     tree.split_leaves(keys, Pass::Check, |leaf, tested, keys| {
+        let has = |m: Key| keys.contains(m);
         // Drawn whole, as it was tested: the common case, without chains.
-        if tested == 0 && subdivide::bare(leaf, &|m| keys.contains(m)) {
+        if tested == 0 && subdivide::bare(leaf, &has) {
             return Some(0);
         }
         let level = level_of(leaf);
-        chains.find(leaf, &|m| keys.contains(m));
+        chains.find(leaf, &has);
         let drawn = midpoint_sides(&chains);
         if drawn == Some(tested) {
             return Some(tested);
