@@ -85,6 +85,18 @@ impl Lanes3 {
         self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
     }
 
+    /// Four points into lanes, coordinate by coordinate: where the points
+    /// are read from memory, rather than first copied together as
+    /// [`Lanes3::from_points`] takes them.
+    #[inline]
+    pub fn gather(p: [&Vec3; 4]) -> Lanes3 {
+        Lanes3 {
+            x: Vec4::new(p[0].x, p[1].x, p[2].x, p[3].x),
+            y: Vec4::new(p[0].y, p[1].y, p[2].y, p[3].y),
+            z: Vec4::new(p[0].z, p[1].z, p[2].z, p[3].z),
+        }
+    }
+
     /// Four points into lanes (a 4 x 4 transpose).
     pub fn from_points(p: [Vec3; 4]) -> Lanes3 {
         let m = Mat4::from_cols(p[0].extend(0.0), p[1].extend(0.0), p[2].extend(0.0), p[3].extend(0.0)).transpose();

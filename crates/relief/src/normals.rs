@@ -98,6 +98,28 @@ pub fn corner_terms4(p: &[[Vec3; 3]; 4]) -> [[Vec3; 3]; 4] {
             angles.map(|a| n * a)
         });
     }
+    lane_terms([p0, p1, p2])
+}
+
+/// [`corner_terms4`] of the four triangles `triangles` makes of
+/// `positions`, gathered coordinate by coordinate straight into lanes.
+/// Gathered first into a `[[Vec3; 3]; 4]`, the corners were stored 12
+/// bytes at a time and loaded back 16 at a time, across the stores, which
+/// the processor cannot forward: normals stage at level 6, medians of
+/// interleaved runs, 0.199 -> 0.124 s on 1 thread and 0.106 -> 0.080 s on
+/// 2 (the same bits).
+pub fn corner_terms4_of(positions: &[Vec3], triangles: &[[Corner; 3]; 4]) -> [[Vec3; 3]; 4] {
+    let corner = |k: usize| Lanes3::gather(triangles.map(|t| &positions[t[k].position as usize]));
+    let (p0, p1, p2) = (corner(0), corner(1), corner(2));
+    if !(p0.is_finite() && p1.is_finite() && p2.is_finite()) {
+        return corner_terms4(&triangles.map(|t| t.map(|c| positions[c.position as usize])));
+    }
+    lane_terms([p0, p1, p2])
+}
+
+/// The corner terms of four triangles with finite corners in lanes.
+#[inline]
+fn lane_terms([p0, p1, p2]: [Lanes3; 3]) -> [[Vec3; 3]; 4] {
     let (e1, e2) = (p1.sub(&p0), p2.sub(&p0));
     // Differences of finite coordinates may overflow but are never NaN,
     // and `abs` makes no -0: the vector `max` picks what the scalar one
@@ -267,7 +289,8 @@ pub fn angle_weighted_into(positions: &[Vec3], triangles: &[[Corner; 3]], mut bu
         let (groups, rest) = out.as_chunks_mut::<4>();
         let mut t = first;
         for group in groups {
-            let terms = corner_terms4(&[corners(t), corners(t + 1), corners(t + 2), corners(t + 3)]);
+            let four = triangles[t..t + 4].first_chunk::<4>().expect("a group of four triangles");
+            let terms = corner_terms4_of(positions, four);
             // Row by row: `copy_from_slice`, or assigning the array, called
             // `memcpy` for each 144 bytes (3% of the instructions at level 5).
             #[allow(clippy::manual_memcpy)]
@@ -420,9 +443,15 @@ mod tests {
     fn four_lane_terms_are_the_scalar_ones_bit_for_bit() {
         let bits = |t: [Vec3; 3]| t.map(|v| v.to_array().map(f32::to_bits));
         for group in crate::lanes::test_groups() {
-            for (t, lane) in group.iter().zip(corner_terms4(&group)) {
+            // The same triangles gathered from a position array too.
+            let positions: Vec<Vec3> = group.iter().flatten().copied().collect();
+            let corners: [[Corner; 3]; 4] =
+                std::array::from_fn(|t| std::array::from_fn(|k| Corner::new((t * 3 + k) as u32, 0, 0)));
+            let gathered = corner_terms4_of(&positions, &corners);
+            for ((t, lane), other) in group.iter().zip(corner_terms4(&group)).zip(gathered) {
                 let (n, angles) = face_normal_and_angles(*t);
                 assert_eq!(bits(lane), bits(angles.map(|a| n * a)), "{t:?}");
+                assert_eq!(bits(other), bits(lane), "{t:?}");
             }
         }
     }
