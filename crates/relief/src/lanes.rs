@@ -97,10 +97,9 @@ impl Lanes3 {
         }
     }
 
-    /// Four points into lanes (a 4 x 4 transpose).
+    /// Four points into lanes, coordinate by coordinate as [`Lanes3::gather`].
     pub fn from_points(p: [Vec3; 4]) -> Lanes3 {
-        let m = Mat4::from_cols(p[0].extend(0.0), p[1].extend(0.0), p[2].extend(0.0), p[3].extend(0.0)).transpose();
-        Lanes3 { x: m.x_axis, y: m.y_axis, z: m.z_axis }
+        Lanes3::gather(p.each_ref())
     }
 
     /// The lanes back into four points.
