@@ -58,14 +58,18 @@ pub fn split(rule: MidpointRule, smooth: bool, a: Frame, b: Frame) -> Frame {
 /// divisions and three square roots, and the mean normal another, which
 /// one vertex after the other barely overlapped (Hermite and `split` were
 /// 9% of the CPU samples of Suzanne at level 6). Edges with a coordinate
-/// that is not finite take the scalar code, as do the other rules.
-pub fn split4(rule: MidpointRule, a: [Frame; 4], b: [Frame; 4]) -> [Frame; 4] {
-    let lanes =
-        |f: &[Frame; 4], normal: bool| Lanes3::from_points(f.map(|f| if normal { f.normal } else { f.position }));
-    let (pa, pb, na, nb) = (lanes(&a, false), lanes(&b, false), lanes(&a, true), lanes(&b, true));
+/// that is not finite take the scalar code, as do the other rules. The
+/// ends are read where they lie, coordinate by coordinate into lanes:
+/// copied together first, they were loaded back across the copy's stores
+/// (level 6 subdivide, 1 thread, medians of 7 interleaved runs: 0.289
+/// -> 0.241 s).
+pub fn split4(rule: MidpointRule, a: [&Frame; 4], b: [&Frame; 4]) -> [Frame; 4] {
+    let positions = |f: &[&Frame; 4]| Lanes3::gather(f.map(|f| &f.position));
+    let normals = |f: &[&Frame; 4]| Lanes3::gather(f.map(|f| &f.normal));
+    let (pa, pb, na, nb) = (positions(&a), positions(&b), normals(&a), normals(&b));
     let finite = [&pa, &pb, &na, &nb].iter().all(|l| l.is_finite());
     if !finite || !matches!(rule, MidpointRule::Hermite | MidpointRule::Linear) {
-        return std::array::from_fn(|i| split(rule, true, a[i], b[i]));
+        return std::array::from_fn(|i| split(rule, true, *a[i], *b[i]));
     }
     let mid = pa.add(&pb).scale(Vec4::splat(0.5));
     let position = match rule {
@@ -216,9 +220,9 @@ mod tests {
         let bits = |f: Frame| [f.position, f.normal].map(|v| v.to_array().map(f32::to_bits));
         for rule in [MidpointRule::Hermite, MidpointRule::Linear, MidpointRule::Pn] {
             for g in frames.chunks_exact(8) {
-                let (a, b) = (std::array::from_fn(|i| g[2 * i]), std::array::from_fn(|i| g[2 * i + 1]));
+                let (a, b) = (std::array::from_fn(|i| &g[2 * i]), std::array::from_fn(|i| &g[2 * i + 1]));
                 for (i, lane) in split4(rule, a, b).into_iter().enumerate() {
-                    assert_eq!(bits(lane), bits(split(rule, true, a[i], b[i])), "{rule:?} {:?} {:?}", a[i], b[i]);
+                    assert_eq!(bits(lane), bits(split(rule, true, *a[i], *b[i])), "{rule:?} {:?} {:?}", a[i], b[i]);
                 }
             }
         }

@@ -781,7 +781,7 @@ impl TrianglePart {
         for (l, &[m, a, b]) in tree.interior.iter().enumerate() {
             let parents = [local.get(a), local.get(b)];
             let frame = interior_frame(inputs, t, m, parents, patch.as_ref(), &mut memo);
-            local.add(m, interior_vertex(inputs, t, l, parents, frame));
+            local.add(m, interior_vertex(inputs, t, l, parents.map(|p| p.uv), frame));
         }
         self.triangles.clear();
         triangulate_leaves(&tree.leaves, local, settings.repair, &mut self.triangles);
@@ -831,24 +831,22 @@ fn planned_vertices(inputs: &PartInputs, t: usize, plan: &Plan, verts: &mut Vec<
         // Four at a time, in the plan's schedule, each into its place.
         verts.resize(first_interior + plan.interior.len(), verts[0]);
         for group in &plan.schedule {
-            let parents = group.map(|l| plan.interior[l as usize].1.map(|p| verts[p as usize]));
-            let frames = midpoint::split4(
-                inputs.settings.midpoint,
-                parents.map(|[a, _]| a.frame),
-                parents.map(|[_, b]| b.frame),
-            );
+            let parents = group.map(|l| plan.interior[l as usize].1);
+            let end = |k: usize| parents.map(|p| &verts[p[k] as usize].frame);
+            let frames = midpoint::split4(inputs.settings.midpoint, end(0), end(1));
             // By index: zipping the arrays by value copied them through
             // `memcpy` calls (1.5% of the instructions at level 5).
             for i in 0..4 {
-                let l = group[i] as usize;
-                verts[first_interior + l] = interior_vertex(inputs, t, l, parents[i], frames[i]);
+                let (l, [a, b]) = (group[i] as usize, parents[i]);
+                let uvs = [verts[a as usize].uv, verts[b as usize].uv];
+                verts[first_interior + l] = interior_vertex(inputs, t, l, uvs, frames[i]);
             }
         }
     } else {
         for (l, &(m, [a, b])) in plan.interior.iter().enumerate() {
             let parents = [verts[a as usize], verts[b as usize]];
             let frame = interior_frame(inputs, t, m, parents, patch.as_ref(), &mut memo);
-            verts.push(interior_vertex(inputs, t, l, parents, frame));
+            verts.push(interior_vertex(inputs, t, l, parents.map(|p| p.uv), frame));
         }
     }
     first_interior
@@ -895,13 +893,13 @@ fn pn_patch(inputs: &PartInputs, t: usize, verts: &[Vertex]) -> Option<midpoint:
     })
 }
 
-/// Base triangle `t`'s `l`-th interior vertex, splitting the edge between
-/// `parents`, at `frame` ([`interior_frame`]).
-fn interior_vertex(inputs: &PartInputs, t: usize, l: usize, parents: [Vertex; 2], frame: Frame) -> Vertex {
+/// Base triangle `t`'s `l`-th interior vertex, at `frame`
+/// ([`interior_frame`]) and the mean of its parents' `uvs`.
+fn interior_vertex(inputs: &PartInputs, t: usize, l: usize, uvs: [Vec2; 2], frame: Frame) -> Vertex {
     let layout = inputs.layout;
     let l = l as u32;
     let corner = Corner::new(layout.tri_position[t] + l, layout.tri_uv[t] + l, layout.tri_normal[t] + l);
-    Vertex { corner, frame, uv: (parents[0].uv + parents[1].uv) * 0.5 }
+    Vertex { corner, frame, uv: (uvs[0] + uvs[1]) * 0.5 }
 }
 
 /// The position and normal of base triangle `t`'s interior vertex of key
@@ -1247,7 +1245,7 @@ impl Assembly {
         // (the zeros' pass over the ~200 MB of level 6 took ~10 ms of the
         // stage's ~0.19 s).
         let out = Drawn {
-            triangles: &mut self.triangles.spare_capacity_mut()[..triangles],
+            triangles: corners_of(&mut self.triangles.spare_capacity_mut()[..triangles]),
             positions: &mut self.positions.spare_capacity_mut()[..interior],
             uvs: &mut self.uvs.spare_capacity_mut()[..interior],
             normals: &mut self.normals.spare_capacity_mut()[..interior],
@@ -1279,11 +1277,20 @@ impl Assembly {
     }
 }
 
+/// Uninitialised triangles as their uninitialised corners.
+fn corners_of(triangles: &mut [std::mem::MaybeUninit<[Corner; 3]>]) -> &mut [[std::mem::MaybeUninit<Corner>; 3]] {
+    // SAFETY: `MaybeUninit<T>` has `T`'s size and alignment, so
+    // `MaybeUninit<[Corner; 3]>` and `[MaybeUninit<Corner>; 3]` have the
+    // same layout (the standard library's unstable `MaybeUninit::transpose`
+    // is this cast), and neither type asks anything of its bytes.
+    unsafe { std::slice::from_raw_parts_mut(triangles.as_mut_ptr().cast(), triangles.len()) }
+}
+
 /// The room a range of base triangles draws from a shared plan into:
 /// their triangles and their interior vertices' positions, UVs and
 /// normals, in base-triangle order, not yet written.
 struct Drawn<'a> {
-    triangles: &'a mut [std::mem::MaybeUninit<[Corner; 3]>],
+    triangles: &'a mut [[std::mem::MaybeUninit<Corner>; 3]],
     positions: &'a mut [std::mem::MaybeUninit<Vec3>],
     uvs: &'a mut [std::mem::MaybeUninit<Vec2>],
     normals: &'a mut [std::mem::MaybeUninit<Vec3>],
@@ -1342,8 +1349,14 @@ fn draw_planned(
             n.write(v.frame.normal);
         }
         let triangles = &mut out.triangles[i * per_triangle..(i + 1) * per_triangle];
+        // Corner by corner: a whole triangle's write was put together on
+        // the stack and copied 16 bytes at a time, loads the 12-byte
+        // stores could not forward to (a quarter of the function's CPU
+        // samples).
         for (o, tri) in triangles.iter_mut().zip(&plan.triangles) {
-            o.write(tri.map(|v| verts[v as usize].corner));
+            for (o, &v) in o.iter_mut().zip(tri) {
+                o.write(verts[v as usize].corner);
+            }
         }
         progress.advance(1);
     }
