@@ -159,6 +159,20 @@ impl HeightMap {
         if x0 >= 0.0 && y0 >= 0.0 && x0 < w - 1.0 && y0 < h - 1.0 {
             return self.blend_cell(x0 as i32, y0 as i32, (fx, fy));
         }
+        // Tiling UVs: the same cell of the map, found by a floating-point
+        // floor rather than the integer division of `Wrap::index` (13% of
+        // `sample`'s CPU samples on `bench speed --uniform`, whose UVs
+        // tile the map). Exact: the corner is an integer, and its quotient
+        // by the size, within 2^-53 of its value relatively, cannot round
+        // across an integer while the corner is below 2^53 (farther ones
+        // take the general path).
+        const EXACT: f64 = (1u64 << 53) as f64;
+        if self.wrap == Wrap::Repeat && x0.abs() < EXACT && y0.abs() < EXACT {
+            let (xi, yi) = (x0 - w * (x0 / w).floor(), y0 - h * (y0 / h).floor());
+            if xi >= 0.0 && yi >= 0.0 && xi < w - 1.0 && yi < h - 1.0 {
+                return self.blend_cell(xi as i32, yi as i32, (fx, fy));
+            }
+        }
         let (i0, i1) = self.wrap.pair(x0 as i64, self.width);
         let (j0, j1) = self.wrap.pair(y0 as i64, self.height);
         self.blend((i0, i1), (j0, j1), (fx, fy))
@@ -514,6 +528,10 @@ mod tests {
             let mut rng = crate::synthetic::TestRandom(3);
             let mut points: Vec<Vec2> = (0..4000).map(|_| Vec2::new(rng.unit(), rng.unit()) * 1.4 - 0.2).collect();
             points.extend([Vec2::new(6.5 / 7.0, 4.5 / 5.0), Vec2::new(0.5 / 7.0, 0.5 / 5.0), Vec2::ONE, Vec2::ZERO]);
+            // Tiled UVs, near and far, the map's last texels past each
+            // tile's border among them.
+            points.extend((0..4000).map(|_| (Vec2::new(rng.unit(), rng.unit()) - 0.5) * 400.0));
+            points.extend([Vec2::new(17.0 + 6.6 / 7.0, -3.0 + 4.7 / 5.0), Vec2::new(-1e6, 3e5), Vec2::splat(1e30)]);
             for uv in points {
                 let (x, y) = (uv.x as f64 * 7.0 - 0.5, uv.y as f64 * 5.0 - 0.5);
                 let (x0, y0) = (x.floor(), y.floor());
