@@ -10,5 +10,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 [ -x .venv-bpy/bin/python ] || { python3.11 -m venv .venv-bpy && .venv-bpy/bin/pip install -q bpy; }
 .venv-bpy/bin/python -c "import igl, open3d" 2>/dev/null || .venv-bpy/bin/pip install -q libigl open3d
-cargo build --release -q -p relief-cli
+cargo build --profile dist -q -p relief-cli
 .venv-bpy/bin/python scripts/peer_compare.py "${1:-5}"

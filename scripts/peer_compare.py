@@ -13,6 +13,9 @@ Prints medians and ratios: in-process (Blender's modifier evaluation
 against Relief's pipeline stages, from --report) and whole process (start
 to the written file).
 
+Then a larger job: Blender one level finer (~5.9M triangles) against
+Relief's uniform levels 6 and 7, which bracket its count, per triangle.
+
 Then subdivision alone, five times 1-to-4 (991 232 triangles): libigl's
 `upsample` and Open3D's `subdivide_midpoint` in process
 (scripts/peer_subdivide.py), against Relief's uniform mode at level 5, its
@@ -33,20 +36,20 @@ runs = int(sys.argv[1]) if len(sys.argv) > 1 else 5
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 mesh = os.path.join(root, "crates/relief-cli/tests/data/suzanne/suzanne_blender_tri.obj")
 height = os.path.join(root, "crates/relief/tests/data/dem_jacksboro_u16.png")
-relief = os.path.join(root, "target/release/relief")
+relief = os.path.join(root, "target/dist/relief")
 python = sys.executable
 out = tempfile.mkdtemp()
 strength, level = "0.05", "5"
 
 
-def blender(evaluations):
+def blender(evaluations, levels=level):
     """Blender's job with `evaluations` timed modifier evaluations before
     the export. The whole process is timed with none: the export evaluates
     the modifiers itself, as it does for a user (each evaluation timed
     before it adds ~0.5 s, which the whole-process figure must not count)."""
     t0 = time.perf_counter()
     line = subprocess.run(
-        [python, os.path.join(root, "scripts/peer_blender.py"), mesh, height, level, strength, f"{out}/blender.ply",
+        [python, os.path.join(root, "scripts/peer_blender.py"), mesh, height, levels, strength, f"{out}/blender.ply",
          str(evaluations)],
         check=True, capture_output=True, text=True,
     ).stdout.strip().splitlines()[-1]
@@ -154,6 +157,28 @@ for flags, n, pipe, proc in [(uniform, u_tris, u_pipe, u_proc), (uniform6, u6_tr
           f"{rate / b_rate:.2f}x Blender's modifiers per triangle), whole process {med(proc):.3f} s "
           f"({proc_rate / 1e6:.2f} M tris/s, {proc_rate / b_proc_rate:.2f}x Blender's whole process per triangle)")
 print(f"(medians of {runs} runs, interleaved)")
+
+# A larger job, for throughput at film-like sizes: Blender one level finer
+# (~5.9M triangles; two warm evaluations, once), against Relief's uniform
+# levels 6 and 7 (3 964 928 and 15 859 712 triangles), which bracket its
+# count: per triangle, medians of 3 runs interleaved with Blender's.
+large = str(int(level) + 1)
+uniform7 = ["--refine", "uniform", "--max-level", str(int(level) + 2)]
+big = blender(2, large)
+big_tris, big_eval = big["triangles"], min(big["evaluate_seconds"])
+large_runs = {tuple(uniform6): [], tuple(uniform7): []}
+large_tris = {}
+for _ in range(3):
+    for flags in large_runs:
+        r = relief_run(list(flags))
+        large_runs[flags].append(r["pipeline_seconds"])
+        large_tris[flags] = r["triangles"]
+print(f"Blender level {large}: {big_tris} triangles, modifiers {big_eval:.3f} s in process "
+      f"({big_tris / big_eval / 1e6:.2f} M tris/s; the faster of two warm evaluations)")
+for flags, seconds in large_runs.items():
+    n, rate = large_tris[flags], large_tris[flags] / med(seconds)
+    print(f"Relief {' '.join(flags)} -> {n} triangles: pipeline {med(seconds):.3f} s ({rate / 1e6:.2f} M tris/s, "
+          f"{rate / (big_tris / big_eval):.2f}x Blender's level-{large} modifiers per triangle)")
 print(f"subdivision alone, Suzanne {level} times 1-to-4, in process:")
 for name, (n, seconds) in peers.items():
     print(f"  {name}: {n} triangles in {med(seconds):.3f} s ({n / med(seconds) / 1e6:.2f} M tris/s)")
