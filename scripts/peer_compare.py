@@ -161,11 +161,9 @@ print(f"(medians of {runs} runs, interleaved)")
 # A larger job, for throughput at film-like sizes: Blender one level finer
 # (~5.9M triangles; two warm evaluations, once), against Relief's uniform
 # levels 6 and 7 (3 964 928 and 15 859 712 triangles), which bracket its
-# count: per triangle, medians of 3 runs interleaved with Blender's.
+# count: per triangle, medians of 3 runs.
 large = str(int(level) + 1)
 uniform7 = ["--refine", "uniform", "--max-level", str(int(level) + 2)]
-big = blender(2, large)
-big_tris, big_eval = big["triangles"], min(big["evaluate_seconds"])
 large_runs = {tuple(uniform6): [], tuple(uniform7): []}
 large_tris = {}
 for _ in range(3):
@@ -173,6 +171,12 @@ for _ in range(3):
         r = relief_run(list(flags))
         large_runs[flags].append(r["pipeline_seconds"])
         large_tris[flags] = r["triangles"]
+# Blender's after Relief's: for some seconds after a process frees
+# gigabytes, this virtual machine hands them back to its host, and the
+# next process's fresh pages cost more (Relief's level 6 ran 0.245 s
+# right after Blender's level-6 run, against 0.186 s in the main loop).
+big = blender(2, large)
+big_tris, big_eval = big["triangles"], min(big["evaluate_seconds"])
 print(f"Blender level {large}: {big_tris} triangles, modifiers {big_eval:.3f} s in process "
       f"({big_tris / big_eval / 1e6:.2f} M tris/s; the faster of two warm evaluations)")
 for flags, seconds in large_runs.items():
