@@ -171,10 +171,10 @@ for _ in range(3):
         r = relief_run(list(flags))
         large_runs[flags].append(r["pipeline_seconds"])
         large_tris[flags] = r["triangles"]
-# Blender's after Relief's: for some seconds after a process frees
-# gigabytes, this virtual machine hands them back to its host, and the
-# next process's fresh pages cost more (Relief's level 6 ran 0.245 s
-# right after Blender's level-6 run, against 0.186 s in the main loop).
+# Blender's after Relief's: right after Blender's level-6 run, Relief's
+# level 6 took 0.245 s against 0.186 s in the main loop, most likely
+# because this virtual machine hands freed memory back to its host and
+# the next process's fresh pages must be backed again.
 big = blender(2, large)
 big_tris, big_eval = big["triangles"], min(big["evaluate_seconds"])
 print(f"Blender level {large}: {big_tris} triangles, modifiers {big_eval:.3f} s in process "
