@@ -53,16 +53,15 @@ pub fn displace_in_place(refined: &mut Refined, map: &HeightMap, params: &Displa
 
 /// The displacement vector of position `p` (reads no position).
 fn offset(refined: &Refined, map: &HeightMap, params: &Displacement, p: usize) -> Vec3 {
-    let (u0, u1) = (refined.uv_first[p] as usize, refined.uv_first[p + 1] as usize);
-    let (n0, n1) = (refined.normal_first[p] as usize, refined.normal_first[p + 1] as usize);
+    let (uv, normal) = (refined.uv_slots(p), refined.normal_slots(p));
     // One UV and one normal: every interior vertex, most of the output.
     // The general arm below gives the same bits (a sum of one height, by
     // one) for more work.
-    if u1 == u0 + 1 && n1 == n0 + 1 {
-        let h = map.sample(refined.uvs[u0]);
-        return refined.normals[n0] * (params.strength * (h - params.midlevel));
+    if uv.len() == 1 && normal.len() == 1 {
+        let h = map.sample(refined.uvs[uv.start]);
+        return refined.normals[normal.start] * (params.strength * (h - params.midlevel));
     }
-    let (uvs, normals) = (&refined.uvs[u0..u1], &refined.normals[n0..n1]);
+    let (uvs, normals) = (&refined.uvs[uv], &refined.normals[normal]);
     if uvs.is_empty() || normals.is_empty() || (normals.len() > 1 && params.crease == Crease::None) {
         return Vec3::ZERO;
     }

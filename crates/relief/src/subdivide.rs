@@ -28,7 +28,8 @@
 //!
 //! Invariants of the output: positions are shared wherever the base mesh
 //! shares them (so a watertight base stays watertight); each position's UV
-//! and normal slots are contiguous (`uv_first`, `normal_first`); triangles
+//! and normal slots are contiguous ([`Refined::uv_slots`],
+//! [`Refined::normal_slots`]); triangles
 //! keep the base winding; nothing depends on the thread count.
 
 use glam::{Vec2, Vec3};
@@ -46,8 +47,13 @@ use crate::refine::Tree;
 use crate::repair::{self, Repair};
 
 /// A refined, undisplaced mesh whose attribute slots are grouped by
-/// position: position `p` owns UV slots `uv_first[p]..uv_first[p + 1]` and
-/// normal slots `normal_first[p]..normal_first[p + 1]`.
+/// position ([`Refined::uv_slots`], [`Refined::normal_slots`]). The base
+/// and edge positions come first: position `p` of those owns UV slots
+/// `uv_first[p]..uv_first[p + 1]` and normal slots
+/// `normal_first[p]..normal_first[p + 1]`. Every later position is an
+/// interior vertex with one UV and one normal slot, in order from the
+/// arrays' last entries: written out, those entries were 8 bytes a vertex
+/// of fresh pages (16 MB at level 6 on Suzanne) that said nothing.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Refined {
     pub positions: Vec<Vec3>,
@@ -66,6 +72,18 @@ pub struct Refined {
 }
 
 impl Refined {
+    /// Position `p`'s UV slots.
+    #[inline]
+    pub fn uv_slots(&self, p: usize) -> std::ops::Range<usize> {
+        slots(&self.uv_first, p)
+    }
+
+    /// Position `p`'s normal slots.
+    #[inline]
+    pub fn normal_slots(&self, p: usize) -> std::ops::Range<usize> {
+        slots(&self.normal_first, p)
+    }
+
     /// Per triangle, the value of the base triangle it came from.
     pub fn per_triangle<T: Copy>(&self, per_base: &[T]) -> Vec<T> {
         let counts = self.triangle_first.windows(2).map(|w| (w[1] - w[0]) as usize);
@@ -76,6 +94,20 @@ impl Refined {
     pub fn base_triangles(&self) -> Vec<u32> {
         let bases: Vec<u32> = (0..self.triangle_first.len().saturating_sub(1) as u32).collect();
         self.per_triangle(&bases)
+    }
+}
+
+/// Position `p`'s slots under a `first` array of the positions before the
+/// interior vertices (see [`Refined`]).
+#[inline]
+fn slots(first: &[u32], p: usize) -> std::ops::Range<usize> {
+    let listed = first.len() - 1;
+    match p < listed {
+        true => first[p] as usize..first[p + 1] as usize,
+        false => {
+            let slot = first[listed] as usize + (p - listed);
+            slot..slot + 1
+        }
     }
 }
 
@@ -1142,7 +1174,8 @@ struct Assembly {
     positions: Vec<Vec3>,
     uvs: Vec<Vec2>,
     normals: Vec<Vec3>,
-    /// [`Refined::uv_first`] and [`Refined::normal_first`] so far.
+    /// [`Refined::uv_first`] and [`Refined::normal_first`]: the base and
+    /// edge positions' (interior vertices need none).
     uv_first: Vec<u32>,
     normal_first: Vec<u32>,
     triangles: Vec<[Corner; 3]>,
@@ -1166,8 +1199,8 @@ impl Assembly {
             positions: Vec::with_capacity(mesh.positions.len() + edge + interior),
             uvs: Vec::with_capacity(base.uvs.len() + edge_verts.uvs.len() + interior),
             normals: Vec::with_capacity(base.normals.len() + edge_verts.normals.len() + interior),
-            uv_first: Vec::with_capacity(mesh.positions.len() + edge + interior + 1),
-            normal_first: Vec::with_capacity(mesh.positions.len() + edge + interior + 1),
+            uv_first: Vec::with_capacity(mesh.positions.len() + edge + 1),
+            normal_first: Vec::with_capacity(mesh.positions.len() + edge + 1),
             triangles: Vec::with_capacity(leaves),
             triangle_first: Vec::with_capacity(forest.len() + 1),
         };
@@ -1195,16 +1228,12 @@ impl Assembly {
         crate::memory::reserve_populated(&mut self.positions, interior);
         crate::memory::reserve_populated(&mut self.uvs, interior);
         crate::memory::reserve_populated(&mut self.normals, interior);
-        crate::memory::reserve_populated(&mut self.uv_first, interior);
-        crate::memory::reserve_populated(&mut self.normal_first, interior);
         for part in parts {
             for v in part.interior() {
                 self.positions.push(v.frame.position);
                 self.uvs.push(v.uv);
                 self.normals.push(v.frame.normal);
             }
-            extend_first(&mut self.uv_first, 1, part.interior().len());
-            extend_first(&mut self.normal_first, 1, part.interior().len());
             self.triangles.extend_from_slice(&part.triangles);
             self.triangle_first.push(self.triangles.len() as u32);
         }
@@ -1234,11 +1263,6 @@ impl Assembly {
         crate::memory::reserve_populated_in_parallel(&mut self.positions, interior);
         crate::memory::reserve_populated_in_parallel(&mut self.uvs, interior);
         crate::memory::reserve_populated_in_parallel(&mut self.normals, interior);
-        for first in [&mut self.uv_first, &mut self.normal_first] {
-            let last = *first.last().expect("a first array starts with 0");
-            crate::memory::reserve_populated_in_parallel(first, interior);
-            first.par_extend((1..=interior as u32).into_par_iter().map(|i| last + i));
-        }
         let first_triangle = *self.triangle_first.last().expect("triangle_first starts with 0");
         self.triangle_first.extend((1..=count).map(|t| first_triangle + (t * per_triangle) as u32));
         // Written in place, not first filled with zeros and then written
@@ -1437,6 +1461,34 @@ mod tests {
             let settings = Settings { repair, max_triangles: u64::MAX, ..Settings::default() };
             let out = subdivide(&mesh, &edges, trees.clone(), &settings).unwrap();
             assert_eq!(out.triangles.len() as u64, count, "{repair:?}");
+        }
+    }
+
+    #[test]
+    fn every_corner_uses_its_positions_slots_and_the_slots_tile_the_arrays() {
+        // Seams and creases on every edge of the tetrahedron; refined per
+        // triangle (face 0 over the bump) and from a shared tree.
+        let (mesh, map) = (tetrahedron(), bump_map());
+        let der = crate::derivative::DerivativeMap::new(&map, 1.0);
+        let test = crate::refine::SplitTest::new(&der, 0.5, 1.0 / 64.0, 6);
+        let trees = crate::refine::refine(&mesh, &crate::refine::Criterion::Derivative(test), u64::MAX).unwrap();
+        let edges = EdgeTable::new(&mesh);
+        let settings = Settings { max_triangles: u64::MAX, ..Settings::default() };
+        let tree = crate::refine::uniform_tree(3, mesh.triangles.len(), u64::MAX).unwrap();
+        let shared = super::subdivide_shared_with(&mesh, &edges, tree, &settings, &crate::progress::Silent).unwrap();
+        for out in [subdivide(&mesh, &edges, trees, &settings).unwrap(), shared] {
+            for c in out.triangles.iter().flatten() {
+                assert!(out.uv_slots(c.position as usize).contains(&(c.uv as usize)), "{c:?}");
+                assert!(out.normal_slots(c.position as usize).contains(&(c.normal as usize)), "{c:?}");
+            }
+            let (mut uv, mut normal) = (0, 0);
+            for p in 0..out.positions.len() {
+                let (u, n) = (out.uv_slots(p), out.normal_slots(p));
+                assert_eq!((u.start, n.start), (uv, normal), "position {p}");
+                (uv, normal) = (u.end, n.end);
+            }
+            assert_eq!((uv, normal), (out.uvs.len(), out.normals.len()));
+            assert!(out.uv_first.len() < out.positions.len(), "interior vertices listed");
         }
     }
 

@@ -134,7 +134,7 @@ pub fn displace(base: &Mesh, refined: &Refined, map: &VectorMap, params: &Displa
     (0..refined.positions.len())
         .into_par_iter()
         .map(|p| {
-            let crease = refined.normal_first[p + 1] - refined.normal_first[p] > 1;
+            let crease = refined.normal_slots(p).len() > 1;
             let still = counts[p] == 0 || (crease && params.crease == Crease::None);
             refined.positions[p] + if still { Vec3::ZERO } else { sums[p] / counts[p] as f32 }
         })
