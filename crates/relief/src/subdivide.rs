@@ -1446,15 +1446,22 @@ mod tests {
         out
     }
 
-    #[test]
-    fn the_count_is_the_triangles_subdivision_makes() {
-        // Face 0 refined over the bump, its neighbours not: leaves with
-        // vertices on their sides (drawn by the repair) beside bare ones.
+    /// The tetrahedron with face 0 refined over the bump (derivative
+    /// mode), its neighbours not: its edge table and trees.
+    fn one_face_refined() -> (Mesh, EdgeTable, Vec<crate::refine::Tree>) {
         let (mesh, map) = (tetrahedron(), bump_map());
         let der = crate::derivative::DerivativeMap::new(&map, 1.0);
         let test = crate::refine::SplitTest::new(&der, 0.5, 1.0 / 64.0, 6);
         let trees = crate::refine::refine(&mesh, &crate::refine::Criterion::Derivative(test), u64::MAX).unwrap();
         let edges = EdgeTable::new(&mesh);
+        (mesh, edges, trees)
+    }
+
+    #[test]
+    fn the_count_is_the_triangles_subdivision_makes() {
+        // Face 0 refined over the bump, its neighbours not: leaves with
+        // vertices on their sides (drawn by the repair) beside bare ones.
+        let (mesh, edges, trees) = one_face_refined();
         let (count, leaves) = (count_triangles(&edges, &trees), trees.iter().map(|t| t.leaves.len()).sum::<usize>());
         assert!(count > leaves as u64, "{count} triangles of {leaves} leaves: none repaired");
         for repair in [Repair::Balanced, Repair::Seed] {
@@ -1468,11 +1475,7 @@ mod tests {
     fn every_corner_uses_its_positions_slots_and_the_slots_tile_the_arrays() {
         // Seams and creases on every edge of the tetrahedron; refined per
         // triangle (face 0 over the bump) and from a shared tree.
-        let (mesh, map) = (tetrahedron(), bump_map());
-        let der = crate::derivative::DerivativeMap::new(&map, 1.0);
-        let test = crate::refine::SplitTest::new(&der, 0.5, 1.0 / 64.0, 6);
-        let trees = crate::refine::refine(&mesh, &crate::refine::Criterion::Derivative(test), u64::MAX).unwrap();
-        let edges = EdgeTable::new(&mesh);
+        let (mesh, edges, trees) = one_face_refined();
         let settings = Settings { max_triangles: u64::MAX, ..Settings::default() };
         let tree = crate::refine::uniform_tree(3, mesh.triangles.len(), u64::MAX).unwrap();
         let shared = super::subdivide_shared_with(&mesh, &edges, tree, &settings, &crate::progress::Silent).unwrap();
