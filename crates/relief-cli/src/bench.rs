@@ -138,7 +138,7 @@ fn surface_error(case: &Case, mesh: &Mesh) -> (f64, f64) {
         n += 1;
     };
     mesh.positions.iter().for_each(|&p| add(error(p)));
-    for tri in &mesh.triangles {
+    for tri in mesh.corner_triangles() {
         let [a, b, c] = tri.map(|k| mesh.positions[k.position as usize]);
         for p in [(a + b + c) / 3.0, (a + b) * 0.5, (b + c) * 0.5, (c + a) * 0.5] {
             add(error(p));
@@ -178,6 +178,7 @@ fn sphere_mesh(segments: u32, rings: u32) -> Mesh {
         mesh.uvs.push(Vec2::new(u, v));
         mesh.uvs.len() as u32 - 1
     };
+    let mut triangles = Vec::new();
     for j in 0..rings {
         for i in 0..segments {
             let (u0, u1) = (i as f32 / segments as f32, (i + 1) as f32 / segments as f32);
@@ -193,24 +194,25 @@ fn sphere_mesh(segments: u32, rings: u32) -> Mesh {
                     corner(&mut mesh, i + 1, 1, u1, v1),
                     corner(&mut mesh, i, 1, u0, v1),
                 ];
-                mesh.triangles.push(t);
+                triangles.push(t);
             } else if j == rings - 1 {
                 let t = [
                     corner(&mut mesh, i, j, u0, v0),
                     corner(&mut mesh, i + 1, j, u1, v0),
                     corner(&mut mesh, i, rings, um, 1.0),
                 ];
-                mesh.triangles.push(t);
+                triangles.push(t);
             } else {
                 let a = corner(&mut mesh, i, j, u0, v0);
                 let b = corner(&mut mesh, i + 1, j, u1, v0);
                 let c = corner(&mut mesh, i + 1, j + 1, u1, v1);
                 let d = corner(&mut mesh, i, j + 1, u0, v1);
-                mesh.triangles.push([a, b, c]);
-                mesh.triangles.push([a, c, d]);
+                triangles.push([a, b, c]);
+                triangles.push([a, c, d]);
             }
         }
     }
+    mesh.set_corners(&triangles);
     mesh
 }
 

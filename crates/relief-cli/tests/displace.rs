@@ -18,7 +18,7 @@ fn plane_refines_where_the_map_has_detail_and_displaces_exactly() {
     assert!(mesh.triangles.len() > 4 * 128, "refined: {}", mesh.triangles.len());
     // Every vertex sits at z = S (h(uv) - M) over its (x, y) = uv.
     let map = HeightMap::load(&data("cases/plane_bumps/map.png"), Wrap::Repeat).unwrap();
-    for tri in &mesh.triangles {
+    for tri in mesh.corner_triangles() {
         for c in tri {
             let p = mesh.positions[c.position as usize];
             let h = map.sample(Vec2::new(p.x, p.y));

@@ -17,7 +17,7 @@ fn plane_map() -> HeightMap {
 /// on every triangle.
 fn plane_error(mesh: &Mesh, map: &HeightMap) -> f32 {
     let mut worst = 0.0f32;
-    for tri in &mesh.triangles {
+    for tri in mesh.corner_triangles() {
         let [a, b, c] = tri.map(|k| mesh.positions[k.position as usize]);
         for i in 0..=8 {
             for j in 0..=8 - i {
@@ -78,8 +78,7 @@ fn the_budget_is_the_error_mode_at_the_tolerance_it_reaches() {
 /// under 10 degrees.
 fn sliver_share(mesh: &Mesh) -> f64 {
     let slivers = mesh
-        .triangles
-        .iter()
+        .corner_triangles()
         .filter(|t| {
             let p = t.map(|k| {
                 let q = mesh.positions[k.position as usize];
@@ -109,7 +108,7 @@ fn analytic_normals_follow_the_map_gradient() {
     let rms = |normals: &str| {
         let mesh = displace_case("plane_bumps", &dir.path().join("n.obj"), &["--normals", normals]);
         let (du, mut sum, mut n) = (0.5 / 128.0, 0.0f64, 0);
-        for tri in &mesh.triangles {
+        for tri in mesh.corner_triangles() {
             for c in tri {
                 let uv = mesh.uvs[c.uv as usize];
                 let hx = (map.sample(uv + Vec2::new(du, 0.0)) - map.sample(uv - Vec2::new(du, 0.0))) / (2.0 * du);
@@ -144,8 +143,7 @@ fn curved_midpoints_beat_the_straight_one_on_a_sphere() {
             );
             (p.length() - (1.0 + 0.2 * (map.sample(uv) - 0.5))).abs()
         };
-        mesh.triangles
-            .iter()
+        mesh.corner_triangles()
             .map(|t| {
                 let [a, b, c] = t.map(|k| mesh.positions[k.position as usize]);
                 radial((a + b + c) / 3.0)

@@ -21,8 +21,7 @@ fn convert(from: &Path, to: &Path, extra: &[&str]) {
 
 /// Each triangle corner's (position, UV, normal), in triangle order.
 fn corners(mesh: &relief::Mesh) -> Vec<([f32; 3], [f32; 2], [f32; 3])> {
-    mesh.triangles
-        .iter()
+    mesh.corner_triangles()
         .flatten()
         .map(|c| {
             let n = mesh.normals[c.normal as usize].normalize();
@@ -125,7 +124,7 @@ fn node_transforms_are_applied_and_mirroring_keeps_the_winding() {
         assert!((expected - *q).length() < 1e-4, "{expected} {q}");
     }
     // Faces still agree with their normals after the mirror.
-    for t in &moved.triangles {
+    for t in moved.corner_triangles() {
         let [a, b, c] = t.map(|c| moved.positions[c.position as usize]);
         let face = (b - a).cross(c - a);
         assert!(face.dot(moved.normals[t[0].normal as usize]) > 0.0);

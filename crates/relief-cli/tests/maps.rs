@@ -56,7 +56,7 @@ fn a_mask_scales_the_displacement_and_the_refinement() {
     relief_ok(displace_args(&mesh, &map, &masked, &with_mask));
     let (full, masked) = (relief::io::obj::read(&full).unwrap(), relief::io::obj::read(&masked).unwrap());
     let left = |m: &relief::Mesh| {
-        m.triangles.iter().filter(|t| t.iter().all(|c| m.positions[c.position as usize].x < 0.25)).count()
+        m.corner_triangles().filter(|t| t.iter().all(|c| m.positions[c.position as usize].x < 0.25)).count()
     };
     assert!(left(&masked) * 10 < left(&full), "masked off, so not refined: {} vs {}", left(&masked), left(&full));
     let mut moved_right = 0;
@@ -88,14 +88,14 @@ fn udim_tiles_are_sampled_by_uv_and_the_uvs_come_back_unchanged() {
     let max_u = result.uvs.iter().fold(0.0f32, |m, t| m.max(t.x));
     assert_eq!(max_u, 2.0, "the UVs are UDIM UVs again");
     let centre_u = |tri: &[relief::mesh::Corner; 3]| tri.iter().map(|c| result.uvs[c.uv as usize].x).sum::<f32>() / 3.0;
-    let left = result.triangles.iter().filter(|t| centre_u(t) < 1.0).count();
+    let left = result.corner_triangles().filter(|t| centre_u(t) < 1.0).count();
     // Balancing grades the refinement down near the tiles' shared edge;
     // the far half of the flat tile keeps its base triangles.
-    let far_right = result.triangles.iter().filter(|t| centre_u(t) > 1.5).count();
+    let far_right = result.corner_triangles().filter(|t| centre_u(t) > 1.5).count();
     assert_eq!(far_right, 2 * 8 * 4, "the flat tile's far half is not refined");
     assert!(left > 1000, "the bumpy tile refines: {left}");
     for (p, t) in
-        result.triangles.iter().flatten().map(|c| (result.positions[c.position as usize], result.uvs[c.uv as usize]))
+        result.corner_triangles().flatten().map(|c| (result.positions[c.position as usize], result.uvs[c.uv as usize]))
     {
         assert!((p.x - t.x).abs() < 1e-6, "positions and UVs agree: {p} {t}");
         if t.x > 1.05 {
@@ -154,7 +154,7 @@ fn tangent_space_channels_follow_the_tangent_normal_and_bitangent() {
         assert!(after.triangles.len() > 1000, "the waves refine: {}", after.triangles.len());
         assert_sound(&after, false);
         // Plane z = 0 with UV = XY: tangent +X, bitangent +Y, normal +Z.
-        for c in after.triangles.iter().flatten() {
+        for c in after.corner_triangles().flatten() {
             let (q, uv) = (after.positions[c.position as usize], after.uvs[c.uv as usize]);
             let [r, g, _] = [0, 1, 2].map(|k| channels[k].sample(uv));
             let expected = uv.extend(0.0) + glam::Vec3::X * r + along * g;

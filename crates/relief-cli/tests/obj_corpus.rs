@@ -42,7 +42,7 @@ fn mixed_corner_forms_load_with_their_uvs() {
     assert!(check(&m).watertight());
     assert_eq!(m.smoothing.as_ref().unwrap()[0], 1);
     // `f 1/1 2/2 3/3` and `f 1 2 3` both appear: UVs where given, none else.
-    assert!(m.triangles.iter().flatten().any(|c| c.uv != NONE));
+    assert!(m.corner_triangles().flatten().any(|c| c.uv != NONE));
 }
 
 #[test]
@@ -54,7 +54,10 @@ fn smoothing_groups_off_zero_and_numbered_are_kept() {
     assert!(groups.iter().any(|&g| g > 0));
     let squares = read("smoothing-group-two-squares.obj");
     assert_eq!(squares.triangles.len(), 3);
-    assert!(squares.triangles.iter().flatten().all(|c| c.normal == NONE), "dangling vn indices with no vn are ignored");
+    assert!(
+        squares.corner_triangles().flatten().all(|c| c.normal == NONE),
+        "dangling vn indices with no vn are ignored"
+    );
     let normal = read("smoothing-normal.obj");
     assert_eq!(normal.triangles.len(), 6);
     assert_eq!(normal.smoothing.unwrap(), vec![1, 1, 1, 1, 0, 0]);

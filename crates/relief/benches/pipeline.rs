@@ -119,7 +119,7 @@ fn stages(c: &mut Criterion, name: &str, mesh: &relief::Mesh, map: &HeightMap, o
     group.bench_function("displace", |b| b.iter(|| relief::displace::displace(&refined, map, &params)));
     let positions = relief::displace::displace(&refined, map, &params);
     group.bench_function("normals", |b| {
-        b.iter(|| normals::angle_weighted(&positions, &refined.triangles, refined.normals.len()))
+        b.iter(|| normals::angle_weighted(&positions, &refined.vertices, &refined.triangles, refined.normals.len()))
     });
     group.bench_function("write_obj", |b| {
         b.iter(|| {
@@ -128,7 +128,6 @@ fn stages(c: &mut Criterion, name: &str, mesh: &relief::Mesh, map: &HeightMap, o
             sink
         })
     });
-    group.bench_function("split_vertices", |b| b.iter(|| relief::io::split_vertices(&out.mesh)));
     group.bench_function("write_ply", |b| {
         b.iter(|| {
             let mut sink = Vec::with_capacity(64 << 20);

@@ -54,7 +54,7 @@ pub fn balance_from(
                 if !dirty[t] {
                     return false;
                 }
-                let corners = mesh.triangles[t].map(|c| mesh.positions[c.position as usize]);
+                let corners = mesh.corners(t).map(|c| mesh.positions[c.position as usize]);
                 balance_tree(tree, keys, &corners)
             })
             .collect();

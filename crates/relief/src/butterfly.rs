@@ -74,7 +74,7 @@ impl<'a> Butterfly<'a> {
     /// not apply.
     fn build_rings(&self) -> Vec<Option<Vec<(u32, u8)>>> {
         let mut wedges: Vec<Vec<(u32, u8)>> = vec![Vec::new(); self.mesh.positions.len()];
-        for (t, tri) in self.mesh.triangles.iter().enumerate() {
+        for (t, tri) in self.mesh.corner_triangles().enumerate() {
             for (j, c) in tri.iter().enumerate() {
                 wedges[c.position as usize].push((t as u32, j as u8));
             }
@@ -106,7 +106,7 @@ impl<'a> Butterfly<'a> {
     /// The canonical address of key `k` of triangle `t`.
     fn address(&self, t: usize, k: Key) -> u64 {
         if let Some(c) = lattice::CORNERS.iter().position(|&c| c == k) {
-            return self.mesh.triangles[t][c].position as u64;
+            return self.mesh.corners(t)[c].position as u64;
         }
         if let Some((side, s)) = lattice::side_of(k) {
             let e = self.edges.sides[t][side];
@@ -207,7 +207,7 @@ impl<'a> Butterfly<'a> {
     /// `3/4 v + sum s_j v_j` over the ring of base vertex `corner` of `t`
     /// at the step of the edge towards `other` (v_0 = other).
     fn extraordinary(&self, memo: &mut Memo, t: usize, corner: usize, other: Key) -> Option<Vec3> {
-        let v = self.mesh.triangles[t][corner].position as usize;
+        let v = self.mesh.corners(t)[corner].position as usize;
         let ring = self.rings[v].as_ref()?;
         let c = lattice::CORNERS[corner];
         let (ca, cb) = lattice::coords(c);

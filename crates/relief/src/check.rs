@@ -48,7 +48,7 @@ impl Report {
 
 /// Checks a mesh by its positions.
 pub fn check_mesh(mesh: &crate::Mesh) -> Report {
-    let triangles: Vec<[u32; 3]> = mesh.triangles.iter().map(|t| t.map(|c| c.position)).collect();
+    let triangles: Vec<[u32; 3]> = mesh.corner_triangles().map(|t| t.map(|c| c.position)).collect();
     check(&mesh.positions, &triangles)
 }
 

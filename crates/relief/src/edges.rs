@@ -92,7 +92,7 @@ impl EdgeTable {
         let mut next: Vec<u32> = Vec::new();
         crate::memory::reserve_populated_in_parallel(&mut next, mesh.triangles.len() * 3 / 2 + 3);
         crate::memory::reserve_populated_in_parallel(&mut table.ends, mesh.triangles.len() * 3 / 2 + 3);
-        for tri in &mesh.triangles {
+        for tri in mesh.corner_triangles() {
             table.sides.push(std::array::from_fn(|k| {
                 let (a, b) = (tri[k].position, tri[(k + 1) % 3].position);
                 let (lo, hi) = (a.min(b), a.max(b));
@@ -253,7 +253,7 @@ impl EdgeTable {
 
     /// An attribute at the side's `lo` and `hi` ends, as bit patterns.
     fn canonical_pair(&self, mesh: &Mesh, t: u32, k: u8, attribute: impl Fn(&crate::mesh::Corner) -> Vec3) -> [u32; 6] {
-        let tri = &mesh.triangles[t as usize];
+        let tri = &mesh.corners(t as usize);
         let (a, b) = (&tri[k as usize], &tri[(k as usize + 1) % 3]);
         let (lo, hi) = if self.sides[t as usize][k as usize].forward() { (a, b) } else { (b, a) };
         let (x, y) = (attribute(lo).to_array(), attribute(hi).to_array());
@@ -324,14 +324,14 @@ mod tests {
             positions: vec![Vec3::ZERO; 300],
             uvs: (0..600).map(|i| glam::Vec2::new((i / 2) as f32, (i % 2) as f32)).collect(),
             normals: vec![Vec3::X, Vec3::Y, Vec3::X],
-            triangles,
             ..Mesh::default()
-        };
+        }
+        .with_corners(&triangles);
         let table = EdgeTable::new(&mesh);
         // The reference: a map of every edge, ids in order of first use.
         let mut ids = std::collections::HashMap::new();
         let mut ends = Vec::new();
-        for (t, tri) in mesh.triangles.iter().enumerate() {
+        for (t, tri) in mesh.corner_triangles().enumerate() {
             for k in 0..3 {
                 let (a, b) = (tri[k].position, tri[(k + 1) % 3].position);
                 let id = *ids.entry((a.min(b), a.max(b))).or_insert_with(|| {
@@ -349,7 +349,7 @@ mod tests {
             for f in faces {
                 for g in faces {
                     let values = |&(t, k): &(u32, u8)| {
-                        let tri = mesh.triangles[t as usize];
+                        let tri = mesh.corners(t as usize);
                         let (a, b) = (tri[k as usize], tri[(k as usize + 1) % 3]);
                         let (lo, hi) = if table.sides[t as usize][k as usize].forward() { (a, b) } else { (b, a) };
                         let uv = [mesh.uvs[lo.uv as usize], mesh.uvs[hi.uv as usize]];

@@ -24,18 +24,20 @@
 //! use glam::{Vec2, Vec3};
 //!
 //! // One triangle, UVs over the unit square, and a 16x16 map with a bump.
-//! let mesh = Mesh {
-//!     positions: vec![Vec3::ZERO, Vec3::X, Vec3::Y],
-//!     uvs: vec![Vec2::ZERO, Vec2::X, Vec2::Y],
-//!     normals: vec![Vec3::Z],
-//!     triangles: vec![[Corner::new(0, 0, 0), Corner::new(1, 1, 0), Corner::new(2, 2, 0)]],
-//!     smoothing: None,
-//!     material: None,
-//! };
+//! // Each corner names a position, a UV and a normal.
+//! let mesh = Mesh::from_corners(
+//!     vec![Vec3::ZERO, Vec3::X, Vec3::Y],
+//!     vec![Vec2::ZERO, Vec2::X, Vec2::Y],
+//!     vec![Vec3::Z],
+//!     &[[Corner::new(0, 0, 0), Corner::new(1, 1, 0), Corner::new(2, 2, 0)]],
+//! );
 //! let texels = (0..256).map(|i| if i == 3 * 16 + 3 { 1.0 } else { 0.5 }).collect();
 //! let map = HeightMap::new(16, 16, texels, Wrap::Clamp).unwrap();
 //! let out = relief::displace(&mesh, &map, &Options { strength: 0.1, ..Options::default() })?;
 //! assert!(out.mesh.triangles.len() > 1);
+//! // Triangles are vertex ids; a vertex is a distinct corner.
+//! let [a, b, c] = out.mesh.corners(0);
+//! assert!(a.position != b.position && b.position != c.position);
 //! # Ok::<(), relief::Error>(())
 //! ```
 
@@ -372,15 +374,23 @@ pub fn displace_field(
     progress.stage("normals", 0);
     let normals = match options.normals {
         Normals::Angle => {
-            normals::angle_weighted_into(&positions, &refined.triangles, std::mem::take(&mut refined.normals))
+            let buffer = std::mem::take(&mut refined.normals);
+            normals::angle_weighted_into(&positions, &refined.vertices, &refined.triangles, buffer)
         }
         Normals::Analytic => normals::analytic(&base, &refined, map, options.strength),
     };
     clock.lap("normals");
     let levels = if options.levels { split_levels(&base, &refined) } else { Vec::new() };
     let material = base.material.as_ref().map(|m| refined.per_triangle(m));
-    let mesh_out =
-        Mesh { positions, uvs: refined.uvs, normals, triangles: refined.triangles, smoothing: None, material };
+    let mesh_out = Mesh {
+        positions,
+        uvs: refined.uvs,
+        normals,
+        vertices: refined.vertices,
+        triangles: refined.triangles,
+        smoothing: None,
+        material,
+    };
     Ok(Displaced {
         mesh: mesh_out,
         input_triangles: mesh.triangles.len(),
@@ -400,11 +410,10 @@ pub fn displace_field(
 fn split_levels(base: &Mesh, refined: &subdivide::Refined) -> Vec<u8> {
     let uv_area = |uvs: [Vec2; 3]| (uvs[1] - uvs[0]).perp_dot(uvs[2] - uvs[0]).abs() as f64;
     refined
-        .triangles
-        .par_iter()
+        .par_corner_triangles()
         .zip(&refined.base_triangles())
         .map(|(tri, &b)| {
-            let whole = uv_area(base.triangles[b as usize].map(|c| base.uvs[c.uv as usize]));
+            let whole = uv_area(base.corners(b as usize).map(|c| base.uvs[c.uv as usize]));
             let part = uv_area(tri.map(|c| refined.uvs[c.uv as usize]));
             match part > 0.0 {
                 true => ((whole / part).log(4.0) + 1e-3).floor().clamp(0.0, 15.0) as u8,
@@ -476,8 +485,7 @@ fn decide_splits(
 /// min/max pyramid and each base triangle's curvature term.
 pub fn error_test<'a>(base: &Mesh, map: &'a HeightMap, options: &Options, texel_size: f64) -> refine::ErrorTest<'a> {
     let curvature = base
-        .triangles
-        .iter()
+        .corner_triangles()
         .map(|tri| {
             let frames = tri.map(|c| midpoint::Frame {
                 position: base.positions[c.position as usize],
@@ -487,14 +495,14 @@ pub fn error_test<'a>(base: &Mesh, map: &'a HeightMap, options: &Options, texel_
         })
         .collect();
     let spread =
-        base.triangles.iter().map(|t| deviation::spread_term(t.map(|c| base.normals[c.normal as usize]))).collect();
+        base.corner_triangles().map(|t| deviation::spread_term(t.map(|c| base.normals[c.normal as usize]))).collect();
     refine::ErrorTest {
         deviation: deviation::Deviation::new(map, options.strength),
         extra: Vec::new(),
         tolerance: options.tolerance_for(texel_size),
         curvature,
         spread,
-        corners: base.triangles.iter().map(|t| t.map(|c| base.positions[c.position as usize])).collect(),
+        corners: base.corner_triangles().map(|t| t.map(|c| base.positions[c.position as usize])).collect(),
         midlevel: options.midlevel,
         max_level: options.max_level.min(lattice::MAX_LEVEL),
     }

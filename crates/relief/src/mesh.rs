@@ -1,14 +1,23 @@
 //! The mesh model shared by every stage.
 //!
 //! Positions are shared between triangles; UVs and normals are per corner
-//! (wedges), so UV seams and creases are data, not special cases. Triangles
-//! are `[Corner; 3]` in counter-clockwise order, indices are `u32`.
+//! (wedges), so UV seams and creases are data, not special cases. A
+//! [`Corner`] names a position, a UV and a normal; the mesh's vertices are
+//! its distinct corners, and a triangle is three vertex ids in
+//! counter-clockwise order, all indices `u32`. That is the layout PLY,
+//! glTF and renderers use: the pipeline writes it as it goes, where a
+//! triangle of three corners took 36 bytes instead of 12, and the writers
+//! had to find the distinct corners again, in a serial walk (143 MB of the
+//! ~250 MB of fresh pages at level 6 on Suzanne, and 8% of that job's CPU).
 //!
 //! Invariants of a mesh that passed [`Mesh::validate`]: every index is in
 //! range, every coordinate is finite, every corner has a UV, and no triangle
-//! repeats a position.
+//! repeats a position. Meshes made by [`Mesh::from_corners`] (every reader)
+//! and by the pipeline also have no two equal vertices and no vertex
+//! unused.
 
 use glam::{Vec2, Vec3};
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 
@@ -36,7 +45,10 @@ pub struct Mesh {
     pub positions: Vec<Vec3>,
     pub uvs: Vec<Vec2>,
     pub normals: Vec<Vec3>,
-    pub triangles: Vec<[Corner; 3]>,
+    /// The distinct corners: what PLY and glTF call vertices.
+    pub vertices: Vec<Corner>,
+    /// Per triangle, its three vertices.
+    pub triangles: Vec<[u32; 3]>,
     /// Smoothing group of each triangle (0 = off: flat), when the source
     /// said anything about smoothing (OBJ `s` lines); `None` otherwise.
     pub smoothing: Option<Vec<u32>>,
@@ -47,9 +59,48 @@ pub struct Mesh {
 }
 
 impl Mesh {
+    /// A mesh of `triangles` given corner by corner: its vertices are their
+    /// distinct corners, in order of first use ([`index_corners`]).
+    pub fn from_corners(positions: Vec<Vec3>, uvs: Vec<Vec2>, normals: Vec<Vec3>, triangles: &[[Corner; 3]]) -> Self {
+        let mut mesh = Mesh { positions, uvs, normals, ..Default::default() };
+        mesh.set_corners(triangles);
+        mesh
+    }
+
+    /// This mesh with `triangles` (given corner by corner) in place of its
+    /// own ([`Mesh::set_corners`]).
+    pub fn with_corners(mut self, triangles: &[[Corner; 3]]) -> Self {
+        self.set_corners(triangles);
+        self
+    }
+
+    /// Replaces the triangles (and vertices) by `triangles` given corner by
+    /// corner; the per-triangle lists are kept.
+    pub fn set_corners(&mut self, triangles: &[[Corner; 3]]) {
+        let (vertices, ids) = index_corners(self.positions.len(), triangles.as_flattened());
+        self.vertices = vertices;
+        self.triangles = ids.as_chunks::<3>().0.to_vec();
+    }
+
+    /// Triangle `t`'s three corners.
+    #[inline]
+    pub fn corners(&self, t: usize) -> [Corner; 3] {
+        corners_of(&self.vertices, &self.triangles[t])
+    }
+
+    /// Every triangle's corners, in order.
+    pub fn corner_triangles(&self) -> impl ExactSizeIterator<Item = [Corner; 3]> + '_ {
+        corner_triangles(&self.vertices, &self.triangles)
+    }
+
+    /// [`Mesh::corner_triangles`] in parallel.
+    pub fn par_corner_triangles(&self) -> impl IndexedParallelIterator<Item = [Corner; 3]> + '_ {
+        par_corner_triangles(&self.vertices, &self.triangles)
+    }
+
     /// True when every corner has a normal.
     pub fn has_normals(&self) -> bool {
-        self.triangles.iter().flatten().all(|c| c.normal != NONE && (c.normal as usize) < self.normals.len())
+        self.vertices.iter().all(|c| c.normal != NONE && (c.normal as usize) < self.normals.len())
     }
 
     /// Checks the invariants listed in the module doc; `what` names the
@@ -62,7 +113,10 @@ impl Mesh {
         check_finite(what, "texture coordinate", self.uvs.iter().map(|t| [t.x, t.y, 0.0]))?;
         check_finite(what, "normal", self.normals.iter().map(|n| n.to_array()))?;
         for (t, tri) in self.triangles.iter().enumerate() {
-            self.check_triangle(what, t, tri)?;
+            if tri.iter().any(|&v| v as usize >= self.vertices.len()) {
+                return Err(Error::mesh(what, format!("triangle {t}: vertex index out of range")));
+            }
+            self.check_triangle(what, t, &self.corners(t))?;
         }
         if self.smoothing.as_ref().is_some_and(|g| g.len() != self.triangles.len()) {
             return Err(Error::mesh(what, "smoothing groups do not match the triangles"));
@@ -95,14 +149,15 @@ impl Mesh {
     /// well-defined edges); returns how many were removed.
     pub fn remove_degenerate(&mut self) -> usize {
         let keep: Vec<bool> = self
-            .triangles
-            .iter()
+            .corner_triangles()
             .map(|[a, b, c]| a.position != b.position && b.position != c.position && c.position != a.position)
             .collect();
         let removed = keep.iter().filter(|k| !**k).count();
         if removed > 0 {
             let mut it = keep.iter();
-            self.triangles.retain(|_| *it.next().unwrap());
+            let kept: Vec<[Corner; 3]> = self.corner_triangles().filter(|_| *it.next().unwrap()).collect();
+            // Indexed anew: a vertex only the removed triangles used goes.
+            self.set_corners(&kept);
             for per_triangle in [&mut self.smoothing, &mut self.material].into_iter().flatten() {
                 let mut it = keep.iter();
                 per_triangle.retain(|_| *it.next().unwrap());
@@ -118,9 +173,14 @@ impl Mesh {
         let base = [self.positions.len(), self.uvs.len(), self.normals.len()].map(|n| n as u32);
         let shift = |i: u32, by: u32| if i == NONE { NONE } else { i + by };
         let (before, added) = (self.triangles.len(), other.triangles.len());
-        self.triangles.extend(other.triangles.iter().map(|t| {
-            t.map(|c| Corner::new(shift(c.position, base[0]), shift(c.uv, base[1]), shift(c.normal, base[2])))
-        }));
+        let first_vertex = self.vertices.len() as u32;
+        self.vertices.extend(
+            other
+                .vertices
+                .iter()
+                .map(|c| Corner::new(shift(c.position, base[0]), shift(c.uv, base[1]), shift(c.normal, base[2]))),
+        );
+        self.triangles.extend(other.triangles.iter().map(|t| t.map(|v| v + first_vertex)));
         self.positions.extend_from_slice(&other.positions);
         self.uvs.extend_from_slice(&other.uvs);
         self.normals.extend_from_slice(&other.normals);
@@ -137,7 +197,7 @@ impl Mesh {
 
     /// Position of corner `k` of triangle `t`.
     pub fn corner_position(&self, t: usize, k: usize) -> Vec3 {
-        self.positions[self.triangles[t][k].position as usize]
+        self.positions[self.corners(t)[k].position as usize]
     }
 
     /// Total 3D area and total (absolute) UV area of the triangles, in f64
@@ -145,7 +205,7 @@ impl Mesh {
     pub fn areas(&self) -> (f64, f64) {
         let mut area = 0.0f64;
         let mut uv_area = 0.0f64;
-        for tri in &self.triangles {
+        for tri in self.corner_triangles() {
             let [a, b, c] = tri.map(|k| self.positions[k.position as usize].as_dvec3());
             area += 0.5 * (b - a).cross(c - a).length();
             let [ta, tb, tc] = tri.map(|k| self.uvs[k.uv as usize].as_dvec2());
@@ -155,6 +215,62 @@ impl Mesh {
     }
 }
 
+/// Triangle `tri`'s corners among `vertices`.
+#[inline]
+pub fn corners_of(vertices: &[Corner], tri: &[u32; 3]) -> [Corner; 3] {
+    tri.map(|v| vertices[v as usize])
+}
+
+/// Every one of `triangles`' corners among `vertices`, in order.
+pub fn corner_triangles<'a>(
+    vertices: &'a [Corner],
+    triangles: &'a [[u32; 3]],
+) -> impl ExactSizeIterator<Item = [Corner; 3]> + 'a {
+    triangles.iter().map(|t| corners_of(vertices, t))
+}
+
+/// [`corner_triangles`] in parallel.
+pub fn par_corner_triangles<'a>(
+    vertices: &'a [Corner],
+    triangles: &'a [[u32; 3]],
+) -> impl IndexedParallelIterator<Item = [Corner; 3]> + 'a {
+    triangles.par_iter().map(|t| corners_of(vertices, t))
+}
+
+/// The distinct corners among `corners` (a mesh of `positions` positions),
+/// in order of first use, and each corner's index among them.
+///
+/// A position has few distinct corners (one per UV seam side and crease
+/// side), so each position keeps a chain of its vertices, searched
+/// linearly: two flat arrays instead of a hash map of every corner.
+pub fn index_corners(positions: usize, corners: &[Corner]) -> (Vec<Corner>, Vec<u32>) {
+    // Per position its first vertex, per vertex the next at its position.
+    let (mut first, mut next) = (vec![NONE; positions], Vec::with_capacity(positions));
+    let mut vertices: Vec<Corner> = Vec::with_capacity(positions);
+    let ids = corners
+        .iter()
+        .map(|&c| {
+            let mut v = first[c.position as usize];
+            let mut last = NONE;
+            while v != NONE {
+                if vertices[v as usize] == c {
+                    return v;
+                }
+                (last, v) = (v, next[v as usize]);
+            }
+            let id = vertices.len() as u32;
+            vertices.push(c);
+            next.push(NONE);
+            match last {
+                NONE => first[c.position as usize] = id,
+                _ => next[last as usize] = id,
+            }
+            id
+        })
+        .collect();
+    (vertices, ids)
+}
+
 fn check_finite(what: &str, kind: &str, values: impl Iterator<Item = [f32; 3]>) -> Result<()> {
     for (i, v) in values.enumerate() {
         if v.iter().any(|x| !x.is_finite()) {
@@ -162,4 +278,42 @@ fn check_finite(what: &str, kind: &str, values: impl Iterator<Item = [f32; 3]>) 
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn indexing_numbers_the_distinct_corners_in_first_use_order() {
+        // Positions used all over, with up to three UVs (seams) and two
+        // normals (creases): chains of several vertices.
+        let mut rng = crate::synthetic::TestRandom(12345);
+        let mut random = |n: u32| rng.below(n);
+        let corners: Vec<Corner> = (0..9000).map(|_| Corner::new(random(400), random(3), random(2))).collect();
+        let (vertices, ids) = index_corners(400, &corners);
+        // The reference: a search of every vertex so far.
+        let mut expected: Vec<Corner> = Vec::new();
+        for (c, &id) in corners.iter().zip(&ids) {
+            let v = expected.iter().position(|v| v == c).unwrap_or_else(|| {
+                expected.push(*c);
+                expected.len() - 1
+            });
+            assert_eq!(id as usize, v);
+        }
+        assert_eq!(vertices, expected);
+    }
+
+    #[test]
+    fn removing_degenerate_triangles_drops_the_vertices_only_they_used() {
+        let c = |p: u32| Corner::new(p, 0, NONE);
+        let triangles = [[c(0), c(1), c(2)], [c(0), c(3), c(3)], [c(2), c(1), c(4)]];
+        let mut mesh = Mesh::from_corners(vec![Vec3::ZERO; 5], vec![Vec2::ZERO], vec![], &triangles);
+        mesh.material = Some(vec![7, 8, 9]);
+        assert_eq!(mesh.vertices.len(), 5);
+        assert_eq!(mesh.remove_degenerate(), 1);
+        assert_eq!(mesh.corner_triangles().collect::<Vec<_>>(), vec![triangles[0], triangles[2]]);
+        assert_eq!(mesh.vertices.len(), 4, "position 3's vertex goes");
+        assert_eq!(mesh.material, Some(vec![7, 9]));
+    }
 }

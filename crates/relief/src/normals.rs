@@ -108,11 +108,12 @@ pub fn corner_terms4(p: &[[Vec3; 3]; 4]) -> [[Vec3; 3]; 4] {
 /// the processor cannot forward: normals stage at level 6, medians of
 /// interleaved runs, 0.199 -> 0.124 s on 1 thread and 0.106 -> 0.080 s on
 /// 2 (the same bits).
-pub fn corner_terms4_of(positions: &[Vec3], triangles: &[[Corner; 3]; 4]) -> [[Vec3; 3]; 4] {
-    let corner = |k: usize| Lanes3::gather(triangles.map(|t| &positions[t[k].position as usize]));
+pub fn corner_terms4_of(positions: &[Vec3], vertices: &[Corner], triangles: &[[u32; 3]; 4]) -> [[Vec3; 3]; 4] {
+    let position = |v: u32| &positions[vertices[v as usize].position as usize];
+    let corner = |k: usize| Lanes3::gather(triangles.map(|t| position(t[k])));
     let (p0, p1, p2) = (corner(0), corner(1), corner(2));
     if !(p0.is_finite() && p1.is_finite() && p2.is_finite()) {
-        return corner_terms4(&triangles.map(|t| t.map(|c| positions[c.position as usize])));
+        return corner_terms4(&triangles.map(|t| t.map(|v| *position(v))));
     }
     lane_terms([p0, p1, p2])
 }
@@ -224,8 +225,7 @@ pub fn complete(mesh: &mut Mesh, crease_angle: f32) {
         return;
     }
     let faces: Vec<(Vec3, [f32; 3])> = mesh
-        .triangles
-        .par_iter()
+        .par_corner_triangles()
         .map(|t| face_normal_and_angles(t.map(|c| mesh.positions[c.position as usize])))
         .collect();
     let around = corners_around_positions(mesh);
@@ -236,9 +236,9 @@ pub fn complete(mesh: &mut Mesh, crease_angle: f32) {
     };
     let mut index: FxHashMap<[u32; 3], u32> = FxHashMap::default();
     let mut normals = std::mem::take(&mut mesh.normals);
-    for t in 0..mesh.triangles.len() {
-        for k in 0..3 {
-            let corner = mesh.triangles[t][k];
+    let mut triangles: Vec<[Corner; 3]> = mesh.corner_triangles().collect();
+    for (t, tri) in triangles.iter_mut().enumerate() {
+        for corner in tri {
             if corner.normal != NONE && (corner.normal as usize) < normals.len() {
                 continue;
             }
@@ -253,16 +253,17 @@ pub fn complete(mesh: &mut Mesh, crease_angle: f32) {
                 normals.push(n);
                 normals.len() as u32 - 1
             });
-            mesh.triangles[t][k].normal = id;
+            corner.normal = id;
         }
     }
     mesh.normals = normals;
+    mesh.set_corners(&triangles);
 }
 
 /// For each position, the (triangle, corner) pairs that use it.
 fn corners_around_positions(mesh: &Mesh) -> Vec<Vec<(u32, u8)>> {
     let mut around = vec![Vec::new(); mesh.positions.len()];
-    for (t, tri) in mesh.triangles.iter().enumerate() {
+    for (t, tri) in mesh.corner_triangles().enumerate() {
         for (k, c) in tri.iter().enumerate() {
             around[c.position as usize].push((t as u32, k as u8));
         }
@@ -274,23 +275,29 @@ fn corners_around_positions(mesh: &Mesh) -> Vec<Vec<(u32, u8)>> {
 /// sum of the faces whose corners use each slot. Deterministic whatever the
 /// thread count: per-corner terms are computed in parallel, then summed in
 /// triangle order.
-pub fn angle_weighted(positions: &[Vec3], triangles: &[[Corner; 3]], slots: usize) -> Vec<Vec3> {
-    angle_weighted_into(positions, triangles, vec![Vec3::ZERO; slots])
+/// `vertices` and `triangles` are a mesh's ([`Mesh::vertices`]).
+pub fn angle_weighted(positions: &[Vec3], vertices: &[Corner], triangles: &[[u32; 3]], slots: usize) -> Vec<Vec3> {
+    angle_weighted_into(positions, vertices, triangles, vec![Vec3::ZERO; slots])
 }
 
 /// [`angle_weighted`] summed in `buffer`, which holds one value per normal
 /// slot and is overwritten: the pipeline passes the displacement
 /// directions, done with by then, whose pages are already the process's
 /// (a new array's are faulted in at ~2.5 us each here).
-pub fn angle_weighted_into(positions: &[Vec3], triangles: &[[Corner; 3]], mut buffer: Vec<Vec3>) -> Vec<Vec3> {
+pub fn angle_weighted_into(
+    positions: &[Vec3],
+    vertices: &[Corner],
+    triangles: &[[u32; 3]],
+    mut buffer: Vec<Vec3>,
+) -> Vec<Vec3> {
     buffer.par_iter_mut().for_each(|s| *s = Vec3::ZERO);
-    let corners = |t: usize| triangles[t].map(|c| positions[c.position as usize]);
-    accumulate(triangles, buffer, |first, out| {
+    let corners = |t: usize| triangles[t].map(|v| positions[vertices[v as usize].position as usize]);
+    accumulate(vertices, triangles, buffer, |first, out| {
         let (groups, rest) = out.as_chunks_mut::<4>();
         let mut t = first;
         for group in groups {
             let four = triangles[t..t + 4].first_chunk::<4>().expect("a group of four triangles");
-            let terms = corner_terms4_of(positions, four);
+            let terms = corner_terms4_of(positions, vertices, four);
             // Row by row: `copy_from_slice`, or assigning the array, called
             // `memcpy` for each 144 bytes (3% of the instructions at level 5).
             #[allow(clippy::manual_memcpy)]
@@ -326,7 +333,8 @@ const GROUP: usize = 256;
 /// (criterion normals 42.9 -> 36.1 ms; peer job 0.097 -> 0.088 s).
 /// `sums` comes zeroed, one per slot.
 fn accumulate(
-    triangles: &[[Corner; 3]],
+    vertices: &[Corner],
+    triangles: &[[u32; 3]],
     mut sums: Vec<Vec3>,
     fill: impl Fn(usize, &mut [[Vec3; 3]]) + Sync,
 ) -> Vec<Vec3> {
@@ -340,8 +348,8 @@ fn accumulate(
             || {
                 if let Some(first) = waiting {
                     for (tri, term) in triangles[first..].iter().zip(ready.iter()) {
-                        for (c, t) in tri.iter().zip(term) {
-                            sums[c.normal as usize] += *t;
+                        for (&v, t) in tri.iter().zip(term) {
+                            sums[vertices[v as usize].normal as usize] += *t;
                         }
                     }
                 }
@@ -372,12 +380,12 @@ fn accumulate(
 /// normalised mean of its corners' normals, so normals stay smooth within
 /// smoothing groups and split at creases.
 pub fn analytic(base: &Mesh, refined: &Refined, map: &HeightMap, strength: f32) -> Vec<Vec3> {
-    let frames: Vec<Option<[Vec3; 2]>> = base.triangles.par_iter().map(|t| uv_tangents(base, t)).collect();
+    let frames: Vec<Option<[Vec3; 2]>> = base.par_corner_triangles().map(|t| uv_tangents(base, &t)).collect();
     let (du, dv) = (0.5 / map.width as f32, 0.5 / map.height as f32);
     let base_triangles = refined.base_triangles();
     let term = |t: usize| {
         let base_triangle = base_triangles[t] as usize;
-        refined.triangles[t].map(|c| {
+        refined.corners(t).map(|c| {
             let n = refined.normals[c.normal as usize];
             let Some([pu, pv]) = frames[base_triangle] else {
                 return n;
@@ -397,7 +405,7 @@ pub fn analytic(base: &Mesh, refined: &Refined, map: &HeightMap, strength: f32) 
         })
     };
     let fill = |first: usize, out: &mut [[Vec3; 3]]| out.iter_mut().zip(first..).for_each(|(o, t)| *o = term(t));
-    accumulate(&refined.triangles, vec![Vec3::ZERO; refined.normals.len()], fill)
+    accumulate(&refined.vertices, &refined.triangles, vec![Vec3::ZERO; refined.normals.len()], fill)
 }
 
 /// `dP/du` and `dP/dv` of a base triangle, `None` when its UVs are degenerate.
@@ -445,9 +453,11 @@ mod tests {
         for group in crate::lanes::test_groups() {
             // The same triangles gathered from a position array too.
             let positions: Vec<Vec3> = group.iter().flatten().copied().collect();
-            let corners: [[Corner; 3]; 4] =
-                std::array::from_fn(|t| std::array::from_fn(|k| Corner::new((t * 3 + k) as u32, 0, 0)));
-            let gathered = corner_terms4_of(&positions, &corners);
+            // Vertex ids the reverse of the positions', so that the look-up
+            // through the vertices counts.
+            let vertices: Vec<Corner> = (0..12).rev().map(|p| Corner::new(p, 0, 0)).collect();
+            let triangles: [[u32; 3]; 4] = std::array::from_fn(|t| std::array::from_fn(|k| (11 - (t * 3 + k)) as u32));
+            let gathered = corner_terms4_of(&positions, &vertices, &triangles);
             for ((t, lane), other) in group.iter().zip(corner_terms4(&group)).zip(gathered) {
                 let (n, angles) = face_normal_and_angles(*t);
                 assert_eq!(bits(lane), bits(angles.map(|a| n * a)), "{t:?}");
@@ -495,11 +505,10 @@ mod tests {
                 Vec3::new(0.0, 0.0, 1.0),
             ],
             uvs: vec![Vec2::ZERO],
-            normals: vec![],
-            triangles: vec![[0, 1, 2].map(|p| Corner::new(p, 0, NONE)), [1, 0, 3].map(|p| Corner::new(p, 0, NONE))],
             smoothing,
-            material: None,
+            ..Mesh::default()
         }
+        .with_corners(&[[0, 1, 2].map(|p| Corner::new(p, 0, NONE)), [1, 0, 3].map(|p| Corner::new(p, 0, NONE))])
     }
 
     #[test]
@@ -510,13 +519,13 @@ mod tests {
         // normals are deduplicated by value, and a corner's angle weight
         // can leave the last bit apart).
         let faces = [Vec3::Z, Vec3::Y];
-        for (tri, face) in sharp.triangles.iter().zip(faces) {
+        for (tri, face) in sharp.corner_triangles().zip(faces) {
             assert!(tri.iter().all(|c| (sharp.normals[c.normal as usize] - face).length() < 1e-6), "{sharp:?}");
         }
         let mut smooth = fold(None);
         complete(&mut smooth, 100f32.to_radians());
         // The shared corners average the two faces; the others keep theirs.
-        let shared = smooth.normals[smooth.triangles[0][0].normal as usize];
+        let shared = smooth.normals[smooth.corners(0)[0].normal as usize];
         assert!((shared - Vec3::new(0.0, 1.0, 1.0).normalize()).length() < 1e-6);
     }
 
@@ -524,10 +533,10 @@ mod tests {
     fn smoothing_groups_decide_when_present() {
         let mut same = fold(Some(vec![1, 1]));
         complete(&mut same, 0.0);
-        assert_eq!(same.triangles[0][0].normal, same.triangles[1][1].normal);
+        assert_eq!(same.corners(0)[0].normal, same.corners(1)[1].normal);
         let mut off = fold(Some(vec![0, 0]));
         complete(&mut off, std::f32::consts::PI);
-        assert_ne!(off.triangles[0][0].normal, off.triangles[1][1].normal);
+        assert_ne!(off.corners(0)[0].normal, off.corners(1)[1].normal);
     }
 
     #[test]
@@ -541,8 +550,8 @@ mod tests {
             Vec3::new(0.0, 0.0, -100.0),
             Vec3::new(100.0, 0.0, 0.0),
         ];
-        let tris = vec![[0, 1, 2].map(|p| Corner::new(p, 0, 0)), [0, 4, 3].map(|p| Corner::new(p, 0, 0))];
-        let n = angle_weighted(&positions, &tris, 1)[0];
+        let vertices: Vec<Corner> = (0..5).map(|p| Corner::new(p, 0, 0)).collect();
+        let n = angle_weighted(&positions, &vertices, &[[0, 1, 2], [0, 4, 3]], 1)[0];
         assert!((n - Vec3::new(0.0, 1.0, 1.0).normalize()).length() < 1e-6);
     }
 }

@@ -735,8 +735,7 @@ pub fn refine_with(
         Criterion::Uniform { width, height, .. } => (*width, *height),
     };
     let scale = Vec2::new(w as f32, h as f32);
-    mesh.triangles
-        .par_iter()
+    mesh.par_corner_triangles()
         .enumerate()
         .map_init(Scratch::default, |scratch, (t, tri)| {
             let uv = tri.map(|k| mesh.uvs[k.uv as usize] * scale);
@@ -816,8 +815,7 @@ pub fn refine_replaying(
     let budget = Budget::new(max_triangles);
     let scale = Vec2::new(test.deviation.width() as f32, test.deviation.height_texels() as f32);
     let (trees, decisions): (Vec<Tree>, Vec<(Vec<Decided>, usize)>) = mesh
-        .triangles
-        .par_iter()
+        .par_corner_triangles()
         .enumerate()
         .map_init(Scratch::default, |scratch, (t, tri)| {
             let uv = tri.map(|k| mesh.uvs[k.uv as usize] * scale);
@@ -1231,9 +1229,9 @@ mod tests {
         let mesh = Mesh {
             positions: test.corners[0].to_vec(),
             uvs: uv.iter().map(|&p| p / w as f32).collect(),
-            triangles: vec![std::array::from_fn(|k| crate::mesh::Corner::new(k as u32, k as u32, crate::mesh::NONE))],
             ..Mesh::default()
-        };
+        }
+        .with_corners(&[std::array::from_fn(|k| crate::mesh::Corner::new(k as u32, k as u32, crate::mesh::NONE))]);
         let (mut record, mut sizes, mut replayed) = (None, Vec::new(), 0);
         // Steps of 0.2% to 40%: most decisions stand, or few.
         let mut tolerance = 0.1;

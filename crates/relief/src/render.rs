@@ -129,7 +129,7 @@ pub fn render(mesh: &Mesh, view: &View, camera: &Camera) -> RgbImage {
 fn bin(mesh: &Mesh, screen: &[Vec3], h: u32) -> Vec<Vec<u32>> {
     let count = h.div_ceil(BAND) as usize;
     let mut bands = vec![Vec::new(); count];
-    for (t, tri) in mesh.triangles.iter().enumerate() {
+    for (t, tri) in mesh.corner_triangles().enumerate() {
         let ys = tri.map(|c| screen[c.position as usize].y);
         let (lo, hi) = (ys[0].min(ys[1]).min(ys[2]), ys[0].max(ys[1]).max(ys[2]));
         if !(lo.is_finite() && hi.is_finite()) || hi < 0.0 || lo >= h as f32 {
@@ -161,7 +161,7 @@ fn draw_band(
     let mut depth = vec![f32::INFINITY; rows * w as usize];
     let mut colour = vec![BACKGROUND; rows * w as usize];
     for &t in tris {
-        let tri = &mesh.triangles[t as usize];
+        let tri = &mesh.corners(t as usize);
         let p = tri.map(|c| screen[c.position as usize]);
         let world = tri.map(|c| mesh.positions[c.position as usize]);
         let face = (world[1] - world[0]).cross(world[2] - world[0]).normalize_or_zero();
@@ -268,7 +268,7 @@ pub fn level_image(mesh: &Mesh, levels: &[u8], size: u32) -> RgbImage {
     let top = levels.iter().copied().max().unwrap_or(0).max(1) as f32;
     let to_px = |t: Vec2| Vec3::new((t.x - lo.x) / span * size as f32, (1.0 - (t.y - lo.y) / span) * size as f32, 0.0);
     let mut image = RgbImage::from_pixel(size, size, image::Rgb([24, 26, 30]));
-    for (t, tri) in mesh.triangles.iter().enumerate() {
+    for (t, tri) in mesh.corner_triangles().enumerate() {
         let p = tri.map(|c| to_px(mesh.uvs[c.uv as usize]));
         let colour = ramp(levels.get(t).copied().unwrap_or(0) as f32 / top);
         fill(&mut image, p, colour);
@@ -315,7 +315,7 @@ mod tests {
         ];
         let uvs = vec![Vec2::ZERO, Vec2::X, Vec2::ONE, Vec2::Y];
         let triangles = vec![[0, 1, 2].map(|k| Corner::new(k, k, NONE)), [0, 2, 3].map(|k| Corner::new(k, k, NONE))];
-        Mesh { positions, uvs, triangles, ..Mesh::default() }
+        Mesh { positions, uvs, ..Mesh::default() }.with_corners(&triangles)
     }
 
     #[test]

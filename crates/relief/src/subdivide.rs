@@ -63,7 +63,10 @@ pub struct Refined {
     /// of displacement.
     pub normals: Vec<Vec3>,
     pub normal_first: Vec<u32>,
-    pub triangles: Vec<[Corner; 3]>,
+    /// The distinct corners (see [`Mesh::vertices`]): the base vertices'
+    /// and edge vertices' first, then one per interior vertex, in order.
+    pub vertices: Vec<Corner>,
+    pub triangles: Vec<[u32; 3]>,
     /// Per base triangle, its first triangle (and the count at the end):
     /// triangles come in base-triangle order, base triangle `b` making
     /// `triangle_first[b]..triangle_first[b + 1]`. Not a base triangle per
@@ -72,6 +75,22 @@ pub struct Refined {
 }
 
 impl Refined {
+    /// Triangle `t`'s three corners.
+    #[inline]
+    pub fn corners(&self, t: usize) -> [Corner; 3] {
+        crate::mesh::corners_of(&self.vertices, &self.triangles[t])
+    }
+
+    /// Every triangle's corners, in order.
+    pub fn corner_triangles(&self) -> impl ExactSizeIterator<Item = [Corner; 3]> + '_ {
+        crate::mesh::corner_triangles(&self.vertices, &self.triangles)
+    }
+
+    /// [`Refined::corner_triangles`] in parallel.
+    pub fn par_corner_triangles(&self) -> impl IndexedParallelIterator<Item = [Corner; 3]> + '_ {
+        crate::mesh::par_corner_triangles(&self.vertices, &self.triangles)
+    }
+
     /// Position `p`'s UV slots.
     #[inline]
     pub fn uv_slots(&self, p: usize) -> std::ops::Range<usize> {
@@ -265,8 +284,8 @@ fn assemble(
     let butterfly = (rule == MidpointRule::Butterfly).then(|| Butterfly::new(mesh, edges));
     let butterfly = butterfly.as_ref();
     let edge_verts = EdgeVertices::new(mesh, edges, &points, rule, butterfly);
-    let layout = Layout::new(mesh, &base, &edge_verts, &forest);
-    let mut out = Assembly::new(mesh, edges, &base, &edge_verts, &forest);
+    let layout = Layout::new(mesh, edges, &base, &edge_verts, &forest);
+    let mut out = Assembly::new(mesh, edges, &base, &edge_verts, &layout, &forest);
     let inputs = PartInputs {
         mesh,
         edges,
@@ -349,15 +368,26 @@ struct BaseSlots {
     uvs: Vec<Vec2>,
     normal_first: Vec<u32>,
     normals: Vec<Vec3>,
-    corner_uv: Vec<[u32; 3]>,
-    corner_normal: Vec<[u32; 3]>,
+    /// The distinct corners of those slots (the output's first vertices),
+    /// and each base corner's.
+    vertices: Vec<Corner>,
+    corner_vertex: Vec<[u32; 3]>,
 }
 
 impl BaseSlots {
     fn new(mesh: &Mesh) -> Self {
         let (uv_first, uvs, corner_uv) = distinct_per_position(mesh, |c| mesh.uvs[c.uv as usize]);
         let (normal_first, normals, corner_normal) = distinct_per_position(mesh, |c| mesh.normals[c.normal as usize]);
-        BaseSlots { uv_first, uvs, normal_first, normals, corner_uv, corner_normal }
+        let slotted: Vec<Corner> = (0..mesh.triangles.len())
+            .flat_map(|t| {
+                let c = mesh.corners(t);
+                (0..3).map(move |k| (c[k].position, k, t))
+            })
+            .map(|(p, k, t)| Corner::new(p, corner_uv[t][k], corner_normal[t][k]))
+            .collect();
+        let (vertices, ids) = crate::mesh::index_corners(mesh.positions.len(), &slotted);
+        let corner_vertex = ids.as_chunks::<3>().0.to_vec();
+        BaseSlots { uv_first, uvs, normal_first, normals, vertices, corner_vertex }
     }
 }
 
@@ -382,8 +412,7 @@ fn distinct_per_position<T: Copy + PartialEq>(
     let (mut head, mut tail, mut count) = (vec![NONE; n], vec![NONE; n], vec![0u32; n]);
     let mut links: Vec<Link<T>> = Vec::with_capacity(n);
     let local: Vec<[u32; 3]> = mesh
-        .triangles
-        .iter()
+        .corner_triangles()
         .map(|tri| {
             tri.map(|c| {
                 let (p, v) = (c.position as usize, value(&c));
@@ -417,8 +446,7 @@ fn distinct_per_position<T: Copy + PartialEq>(
         }
     }
     let corner = mesh
-        .triangles
-        .iter()
+        .corner_triangles()
         .zip(&local)
         .map(|(tri, l)| std::array::from_fn(|k| first[tri[k].position as usize] + l[k]))
         .collect();
@@ -649,7 +677,7 @@ fn fill_edge(
     let uv_classes = edges.uv_classes[e] as usize;
     let normal_classes = edges.normal_classes[e] as usize;
     let ends = |(t, k): (u32, u8)| {
-        let tri = &mesh.triangles[t as usize];
+        let tri = mesh.corners(t as usize);
         let (a, b) = (tri[k as usize], tri[(k as usize + 1) % 3]);
         if edges.sides[t as usize][k as usize].forward() {
             (a, b)
@@ -727,35 +755,129 @@ struct Layout {
     edge_position: Vec<u32>,
     edge_uv: Vec<u32>,
     edge_normal: Vec<u32>,
-    /// Per base triangle, its first interior vertex's position, UV slot and
-    /// normal slot (interior vertices have one of each).
-    tri_position: Vec<u32>,
-    tri_uv: Vec<u32>,
-    tri_normal: Vec<u32>,
+    /// Per edge, its first vertex id: each of its points has one vertex
+    /// per pair of classes its sides use ([`EdgePairs`]), point by point.
+    edge_vertex: Vec<u32>,
+    pairs: EdgePairs,
+    /// Per base triangle, its first interior vertex's id.
+    tri_vertex: Vec<u32>,
+    /// The first interior vertex's position, UV slot and normal slot:
+    /// interior vertices have one of each, in order, and one vertex id.
+    interior_first: Corner,
 }
 
 impl Layout {
-    fn new(mesh: &Mesh, base: &BaseSlots, edges: &EdgeVertices, forest: &Forest) -> Self {
+    fn new(mesh: &Mesh, edges: &EdgeTable, base: &BaseSlots, edge_verts: &EdgeVertices, forest: &Forest) -> Self {
         let offset = |start: usize, v: &[u32]| v.iter().map(|x| x + start as u32).collect::<Vec<u32>>();
-        let edge_position = offset(mesh.positions.len(), &edges.position_first);
-        let edge_uv = offset(base.uvs.len(), &edges.uv_first);
-        let edge_normal = offset(base.normals.len(), &edges.normal_first);
+        let edge_position = offset(mesh.positions.len(), &edge_verts.position_first);
+        let edge_uv = offset(base.uvs.len(), &edge_verts.uv_first);
+        let edge_normal = offset(base.normals.len(), &edge_verts.normal_first);
+        let pairs = EdgePairs::new(edges);
+        let per_edge = (0..edges.len()).map(|e| edge_verts.count(e) as u32 * pairs.count(e));
+        let edge_vertex = offset(base.vertices.len(), &prefix_sums(per_edge));
         let interior = prefix_sums((0..forest.len()).map(|t| forest.interior(t) as u32));
+        let last = |v: &[u32]| *v.last().expect("a first array ends with the count");
         Layout {
-            tri_position: offset(*edge_position.last().unwrap() as usize, &interior),
-            tri_uv: offset(*edge_uv.last().unwrap() as usize, &interior),
-            tri_normal: offset(*edge_normal.last().unwrap() as usize, &interior),
+            tri_vertex: offset(last(&edge_vertex) as usize, &interior),
+            interior_first: Corner::new(last(&edge_position), last(&edge_uv), last(&edge_normal)),
             edge_position,
             edge_uv,
             edge_normal,
+            edge_vertex,
+            pairs,
         }
+    }
+
+    /// The base and edge vertices, in id order.
+    fn listed_vertices(&self, base: &BaseSlots, edges: &EdgeTable, edge_verts: &EdgeVertices) -> Vec<Corner> {
+        let mut out = base.vertices.clone();
+        let edge: Vec<Corner> = (0..edges.len())
+            .into_par_iter()
+            .flat_map_iter(|e| {
+                let (uv_classes, normal_classes) = (edges.uv_classes[e], edges.normal_classes[e]);
+                let classes = self.pairs.classes(e);
+                (0..edge_verts.count(e) as u32).flat_map(move |i| {
+                    classes.iter().map(move |&[uc, nc]| {
+                        Corner::new(
+                            self.edge_position[e] + i,
+                            self.edge_uv[e] + i * uv_classes + uc,
+                            self.edge_normal[e] + i * normal_classes + nc,
+                        )
+                    })
+                })
+            })
+            .collect();
+        out.extend_from_slice(&edge);
+        out
     }
 }
 
-/// A vertex as one base triangle sees it: its output ids and attributes.
+/// Per base edge, the distinct pairs of a UV class and a normal class its
+/// sides use, in order of first use: a point on the edge is one vertex per
+/// pair (a UV seam along a crease is two vertices, not four).
+struct EdgePairs {
+    /// Per edge, its first pair in `classes` (and the count at the end).
+    first: Vec<u32>,
+    /// Per pair, its UV class and normal class.
+    classes: Vec<[u32; 2]>,
+    /// Per base triangle side, its pair's index among its edge's.
+    side: Vec<[u32; 3]>,
+}
+
+impl EdgePairs {
+    fn new(edges: &EdgeTable) -> Self {
+        const NONE: u32 = u32::MAX;
+        let n = edges.len();
+        // Every pair an edge could have, numbered `uv class * normal
+        // classes + normal class`: one for almost every edge.
+        let codes = |e: usize| edges.uv_classes[e] * edges.normal_classes[e];
+        let code_first = prefix_sums((0..n).map(codes));
+        let mut pair_of = vec![NONE; code_first[n] as usize];
+        let mut count = vec![0u32; n];
+        let side: Vec<[u32; 3]> = (0..edges.sides.len())
+            .map(|t| {
+                std::array::from_fn(|k| {
+                    let e = edges.sides[t][k].id();
+                    let code = edges.uv_class[t][k] * edges.normal_classes[e] + edges.normal_class[t][k];
+                    let pair = &mut pair_of[(code_first[e] + code) as usize];
+                    if *pair == NONE {
+                        *pair = count[e];
+                        count[e] += 1;
+                    }
+                    *pair
+                })
+            })
+            .collect();
+        let first = prefix_sums(count.iter().copied());
+        let mut classes = vec![[0u32; 2]; first[n] as usize];
+        for e in 0..n {
+            let codes = code_first[e] as usize..code_first[e + 1] as usize;
+            for (code, &pair) in pair_of[codes].iter().enumerate() {
+                if pair != NONE {
+                    let code = code as u32;
+                    let normal_classes = edges.normal_classes[e];
+                    classes[(first[e] + pair) as usize] = [code / normal_classes, code % normal_classes];
+                }
+            }
+        }
+        EdgePairs { first, classes, side }
+    }
+
+    /// Edge `e`'s pair count.
+    fn count(&self, e: usize) -> u32 {
+        self.first[e + 1] - self.first[e]
+    }
+
+    /// Edge `e`'s pairs.
+    fn classes(&self, e: usize) -> &[[u32; 2]] {
+        &self.classes[self.first[e] as usize..self.first[e + 1] as usize]
+    }
+}
+
+/// A vertex as one base triangle sees it: its output id and attributes.
 #[derive(Clone, Copy)]
 struct Vertex {
-    corner: Corner,
+    id: u32,
     frame: Frame,
     uv: Vec2,
 }
@@ -770,7 +892,7 @@ struct TrianglePart {
     /// than copied (2 M vertices of 44 bytes at level 6).
     verts: Vec<Vertex>,
     first_interior: usize,
-    triangles: Vec<[Corner; 3]>,
+    triangles: Vec<[u32; 3]>,
 }
 
 /// Interior vertices from which a part takes its scratch list whole
@@ -887,10 +1009,9 @@ fn planned_vertices(inputs: &PartInputs, t: usize, plan: &Plan, verts: &mut Vec<
 /// Base triangle `t`'s corner `k` as a vertex.
 fn corner_vertex(inputs: &PartInputs, t: usize, k: usize) -> Vertex {
     let PartInputs { mesh, base, .. } = *inputs;
-    let c = mesh.triangles[t][k];
-    let corner = Corner::new(c.position, base.corner_uv[t][k], base.corner_normal[t][k]);
+    let c = mesh.corners(t)[k];
     let frame = Frame { position: mesh.positions[c.position as usize], normal: mesh.normals[c.normal as usize] };
-    Vertex { corner, frame, uv: mesh.uvs[c.uv as usize] }
+    Vertex { id: base.corner_vertex[t][k], frame, uv: mesh.uvs[c.uv as usize] }
 }
 
 /// The `i`-th vertex of the edge on base triangle `t`'s side `k` (in the
@@ -901,11 +1022,8 @@ fn side_vertex(inputs: &PartInputs, t: usize, k: usize, i: usize) -> Vertex {
     let (uv_classes, normal_classes) = (edges.uv_classes[e], edges.normal_classes[e]);
     let (uc, nc) = (edges.uv_class[t][k], edges.normal_class[t][k]);
     let i32 = i as u32;
-    let corner = Corner::new(
-        layout.edge_position[e] + i32,
-        layout.edge_uv[e] + i32 * uv_classes + uc,
-        layout.edge_normal[e] + i32 * normal_classes + nc,
-    );
+    let pairs = &layout.pairs;
+    let id = layout.edge_vertex[e] + i32 * pairs.count(e) + pairs.side[t][k];
     let ev = edge_verts;
     let (p, u, n) = (
         ev.position_first[e] + i32,
@@ -913,7 +1031,7 @@ fn side_vertex(inputs: &PartInputs, t: usize, k: usize, i: usize) -> Vertex {
         ev.normal_first[e] + i32 * normal_classes + nc,
     );
     let frame = Frame { position: ev.positions[p as usize], normal: ev.normals[n as usize] };
-    Vertex { corner, frame, uv: ev.uvs[u as usize] }
+    Vertex { id, frame, uv: ev.uvs[u as usize] }
 }
 
 /// PN triangles' patch of base triangle `t`, whose corners are the first
@@ -928,10 +1046,8 @@ fn pn_patch(inputs: &PartInputs, t: usize, verts: &[Vertex]) -> Option<midpoint:
 /// Base triangle `t`'s `l`-th interior vertex, at `frame`
 /// ([`interior_frame`]) and the mean of its parents' `uvs`.
 fn interior_vertex(inputs: &PartInputs, t: usize, l: usize, uvs: [Vec2; 2], frame: Frame) -> Vertex {
-    let layout = inputs.layout;
-    let l = l as u32;
-    let corner = Corner::new(layout.tri_position[t] + l, layout.tri_uv[t] + l, layout.tri_normal[t] + l);
-    Vertex { corner, frame, uv: (uvs[0] + uvs[1]) * 0.5 }
+    let id = inputs.layout.tri_vertex[t] + l as u32;
+    Vertex { id, frame, uv: (uvs[0] + uvs[1]) * 0.5 }
 }
 
 /// The position and normal of base triangle `t`'s interior vertex of key
@@ -1070,19 +1186,19 @@ impl Local {
 }
 
 /// Every leaf triangulated over the vertices on its sides.
-fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local, repair: Repair, out: &mut Vec<[Corner; 3]>) {
+fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local, repair: Repair, out: &mut Vec<[u32; 3]>) {
     let mut keys: Vec<[Key; 3]> = Vec::new();
     let mut chains = Chains::default();
     let corners: [Vec3; 3] = std::array::from_fn(|k| local.verts[k].frame.position);
     let has = |m: Key| local.index.contains(m);
     for leaf in leaves {
         if bare(leaf, &has) {
-            out.push(leaf.map(|k| local.get(k).corner));
+            out.push(leaf.map(|k| local.get(k).id));
             continue;
         }
         keys.clear();
         repair_leaf(leaf, &has, &corners, repair, &mut chains, &mut keys);
-        out.extend(keys.iter().map(|t| t.map(|k| local.get(k).corner)));
+        out.extend(keys.iter().map(|t| t.map(|k| local.get(k).id)));
     }
 }
 
@@ -1178,7 +1294,12 @@ struct Assembly {
     /// edge positions' (interior vertices need none).
     uv_first: Vec<u32>,
     normal_first: Vec<u32>,
-    triangles: Vec<[Corner; 3]>,
+    /// The base and edge vertices; the interior ones are added at the end
+    /// ([`Assembly::finish`]).
+    vertices: Vec<Corner>,
+    /// The first interior vertex's position and slots ([`Layout`]).
+    interior_first: Corner,
+    triangles: Vec<[u32; 3]>,
     triangle_first: Vec<u32>,
 }
 
@@ -1191,7 +1312,14 @@ fn extend_first(first: &mut Vec<u32>, slots: u32, n: usize) {
 impl Assembly {
     /// Base and edge vertices, with room for every interior vertex (their
     /// count is known) and for one triangle per leaf (a lower bound).
-    fn new(mesh: &Mesh, edges: &EdgeTable, base: &BaseSlots, edge_verts: &EdgeVertices, forest: &Forest) -> Self {
+    fn new(
+        mesh: &Mesh,
+        edges: &EdgeTable,
+        base: &BaseSlots,
+        edge_verts: &EdgeVertices,
+        layout: &Layout,
+        forest: &Forest,
+    ) -> Self {
         let interior: usize = (0..forest.len()).map(|t| forest.interior(t)).sum();
         let leaves = forest.all_leaves();
         let edge = edge_verts.positions.len();
@@ -1201,6 +1329,8 @@ impl Assembly {
             normals: Vec::with_capacity(base.normals.len() + edge_verts.normals.len() + interior),
             uv_first: Vec::with_capacity(mesh.positions.len() + edge + 1),
             normal_first: Vec::with_capacity(mesh.positions.len() + edge + 1),
+            vertices: layout.listed_vertices(base, edges, edge_verts),
+            interior_first: layout.interior_first,
             triangles: Vec::with_capacity(leaves),
             triangle_first: Vec::with_capacity(forest.len() + 1),
         };
@@ -1269,7 +1399,7 @@ impl Assembly {
         // (the zeros' pass over the ~200 MB of level 6 took ~10 ms of the
         // stage's ~0.19 s).
         let out = Drawn {
-            triangles: corners_of(&mut self.triangles.spare_capacity_mut()[..triangles]),
+            triangles: ids_of(&mut self.triangles.spare_capacity_mut()[..triangles]),
             positions: &mut self.positions.spare_capacity_mut()[..interior],
             uvs: &mut self.uvs.spare_capacity_mut()[..interior],
             normals: &mut self.normals.spare_capacity_mut()[..interior],
@@ -1288,8 +1418,19 @@ impl Assembly {
         Ok(())
     }
 
-    fn finish(self) -> Refined {
+    /// The refined mesh, with the interior vertices' entries: the `j`-th
+    /// interior vertex's position and slots are the first one's plus `j`.
+    fn finish(mut self) -> Refined {
+        let interior = self.positions.len() - self.interior_first.position as usize;
+        crate::memory::reserve_populated_in_parallel(&mut self.vertices, interior);
+        let first = self.interior_first;
+        self.vertices.par_extend(
+            (0..interior as u32)
+                .into_par_iter()
+                .map(|j| Corner::new(first.position + j, first.uv + j, first.normal + j)),
+        );
         Refined {
+            vertices: self.vertices,
             positions: self.positions,
             uvs: self.uvs,
             uv_first: self.uv_first,
@@ -1301,12 +1442,12 @@ impl Assembly {
     }
 }
 
-/// Uninitialised triangles as their uninitialised corners.
-fn corners_of(triangles: &mut [std::mem::MaybeUninit<[Corner; 3]>]) -> &mut [[std::mem::MaybeUninit<Corner>; 3]] {
+/// Uninitialised triangles as their uninitialised vertex ids.
+fn ids_of(triangles: &mut [std::mem::MaybeUninit<[u32; 3]>]) -> &mut [[std::mem::MaybeUninit<u32>; 3]] {
     // SAFETY: `MaybeUninit<T>` has `T`'s size and alignment, so
-    // `MaybeUninit<[Corner; 3]>` and `[MaybeUninit<Corner>; 3]` have the
-    // same layout (the standard library's unstable `MaybeUninit::transpose`
-    // is this cast), and neither type asks anything of its bytes.
+    // `MaybeUninit<[u32; 3]>` and `[MaybeUninit<u32>; 3]` have the same
+    // layout (the standard library's unstable `MaybeUninit::transpose` is
+    // this cast), and neither type asks anything of its bytes.
     unsafe { std::slice::from_raw_parts_mut(triangles.as_mut_ptr().cast(), triangles.len()) }
 }
 
@@ -1314,7 +1455,7 @@ fn corners_of(triangles: &mut [std::mem::MaybeUninit<[Corner; 3]>]) -> &mut [[st
 /// their triangles and their interior vertices' positions, UVs and
 /// normals, in base-triangle order, not yet written.
 struct Drawn<'a> {
-    triangles: &'a mut [[std::mem::MaybeUninit<Corner>; 3]],
+    triangles: &'a mut [[std::mem::MaybeUninit<u32>; 3]],
     positions: &'a mut [std::mem::MaybeUninit<Vec3>],
     uvs: &'a mut [std::mem::MaybeUninit<Vec2>],
     normals: &'a mut [std::mem::MaybeUninit<Vec3>],
@@ -1379,7 +1520,7 @@ fn draw_planned(
         // samples).
         for (o, tri) in triangles.iter_mut().zip(&plan.triangles) {
             for (o, &v) in o.iter_mut().zip(tri) {
-                o.write(verts[v as usize].corner);
+                o.write(verts[v as usize].id);
             }
         }
         progress.advance(1);
@@ -1390,7 +1531,7 @@ fn draw_planned(
 mod tests {
     use glam::{Vec2, Vec3};
 
-    use super::{count_triangles, subdivide, EdgeTable, Settings};
+    use super::{count_triangles, subdivide, EdgeTable, MidpointRule, Settings};
     use crate::check;
     use crate::height_map::{HeightMap, Wrap};
     use crate::mesh::{Corner, Mesh};
@@ -1421,18 +1562,19 @@ mod tests {
         let island = [Vec2::new(0.0, 0.0), Vec2::new(0.45, 0.0), Vec2::new(0.0, 0.45)];
         let offsets = [Vec2::ZERO, Vec2::new(0.5, 0.0), Vec2::new(0.0, 0.5), Vec2::new(0.5, 0.5)];
         let mut mesh = Mesh { positions, ..Mesh::default() };
+        let mut triangles = Vec::new();
         for (f, face) in faces.iter().enumerate() {
             let [a, b, c] = face.map(|p| mesh.positions[p as usize]);
             mesh.normals.push((b - a).cross(c - a).normalize());
             let uv0 = mesh.uvs.len() as u32;
             mesh.uvs.extend(island.iter().map(|&t| t + offsets[f]));
-            mesh.triangles.push(std::array::from_fn(|k| Corner::new(face[k], uv0 + k as u32, f as u32)));
+            triangles.push(std::array::from_fn(|k| Corner::new(face[k], uv0 + k as u32, f as u32)));
         }
-        mesh
+        mesh.with_corners(&triangles)
     }
 
     fn position_triangles(mesh: &Mesh) -> Vec<[u32; 3]> {
-        mesh.triangles.iter().map(|t| t.map(|c| c.position)).collect()
+        mesh.corner_triangles().map(|t| t.map(|c| c.position)).collect()
     }
 
     /// Every refinement mode with every repair.
@@ -1480,7 +1622,7 @@ mod tests {
         let tree = crate::refine::uniform_tree(3, mesh.triangles.len(), u64::MAX).unwrap();
         let shared = super::subdivide_shared_with(&mesh, &edges, tree, &settings, &crate::progress::Silent).unwrap();
         for out in [subdivide(&mesh, &edges, trees, &settings).unwrap(), shared] {
-            for c in out.triangles.iter().flatten() {
+            for c in out.corner_triangles().flatten() {
                 assert!(out.uv_slots(c.position as usize).contains(&(c.uv as usize)), "{c:?}");
                 assert!(out.normal_slots(c.position as usize).contains(&(c.normal as usize)), "{c:?}");
             }
@@ -1492,6 +1634,34 @@ mod tests {
             }
             assert_eq!((uv, normal), (out.uvs.len(), out.normals.len()));
             assert!(out.uv_first.len() < out.positions.len(), "interior vertices listed");
+        }
+    }
+
+    #[test]
+    fn the_vertices_are_the_distinct_corners_and_every_one_is_used() {
+        // Every edge of the tetrahedron is a UV seam and a crease at once:
+        // two classes of each, of which only two pairs are used (a point
+        // is two vertices, not four). Per triangle and from a shared tree,
+        // with each midpoint rule's way of making the vertices.
+        let (mesh, edges, trees) = one_face_refined();
+        for midpoint in [MidpointRule::Hermite, MidpointRule::Pn, MidpointRule::Butterfly] {
+            let settings = Settings { midpoint, max_triangles: u64::MAX, ..Settings::default() };
+            let tree = crate::refine::uniform_tree(3, mesh.triangles.len(), u64::MAX).unwrap();
+            let shared = super::subdivide_shared_with(&mesh, &edges, tree, &settings, &crate::progress::Silent);
+            for out in [subdivide(&mesh, &edges, trees.clone(), &settings).unwrap(), shared.unwrap()] {
+                let mut used = vec![false; out.vertices.len()];
+                out.triangles.iter().flatten().for_each(|&v| used[v as usize] = true);
+                assert!(used.iter().all(|u| *u), "{midpoint:?}: a vertex no triangle uses");
+                let distinct: std::collections::HashSet<_> = out.vertices.iter().collect();
+                assert_eq!(distinct.len(), out.vertices.len(), "{midpoint:?}: two equal vertices");
+                // The shared edges' points: two vertices each at seams.
+                let on_edges = out.vertices.iter().filter(|c| {
+                    let p = c.position as usize;
+                    p >= mesh.positions.len() && p < out.uv_first.len() - 1
+                });
+                let edge_positions = out.uv_first.len() - 1 - mesh.positions.len();
+                assert_eq!(on_edges.count(), 2 * edge_positions, "{midpoint:?}");
+            }
         }
     }
 
@@ -1518,10 +1688,9 @@ mod tests {
             positions: vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y],
             uvs: vec![Vec2::ZERO, Vec2::X, Vec2::ONE, Vec2::Y],
             normals: vec![Vec3::Z],
-            triangles: vec![[0, 1, 3].map(|p| Corner::new(p, p, 0)), [1, 2, 3].map(|p| Corner::new(p, p, 0))],
-            smoothing: None,
-            material: None,
-        };
+            ..Mesh::default()
+        }
+        .with_corners(&[[0, 1, 3].map(|p| Corner::new(p, p, 0)), [1, 2, 3].map(|p| Corner::new(p, p, 0))]);
         for options in variants() {
             let out = displace(&mesh, &bump_map(), &options).unwrap();
             assert!(out.mesh.triangles.len() > 20, "{}", out.mesh.triangles.len());
@@ -1543,11 +1712,11 @@ mod tests {
         let triangles: Vec<[Corner; 3]> =
             (0..2000).map(|_| std::array::from_fn(|_| Corner::new(rng.below(200), rng.below(600), 0))).collect();
         let uvs = (0..600).map(|i| Vec2::new((i % 3) as f32, 0.0)).collect();
-        let mesh = Mesh { positions: vec![Vec3::ZERO; 201], uvs, triangles, ..Mesh::default() };
+        let mesh = Mesh { positions: vec![Vec3::ZERO; 201], uvs, ..Mesh::default() }.with_corners(&triangles);
         let (first, values, corner) = super::distinct_per_position(&mesh, |c| mesh.uvs[c.uv as usize]);
         // The reference: a list per position, searched.
         let mut lists: Vec<Vec<Vec2>> = vec![Vec::new(); 201];
-        for (tri, slots) in mesh.triangles.iter().zip(&corner) {
+        for (tri, slots) in mesh.corner_triangles().zip(&corner) {
             for (c, &slot) in tri.iter().zip(slots) {
                 let (list, v) = (&mut lists[c.position as usize], mesh.uvs[c.uv as usize]);
                 let i = list.iter().position(|x| *x == v).unwrap_or_else(|| {

@@ -25,14 +25,16 @@ pub fn plane_mesh(n: u32) -> Mesh {
         }
     }
     let id = |i: u32, j: u32| j * (n + 1) + i;
+    let mut triangles = Vec::with_capacity(2 * (n * n) as usize);
     for j in 0..n {
         for i in 0..n {
             let c = |v: u32| Corner::new(v, v, 0);
             let (a, b, cc, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
-            mesh.triangles.push([c(a), c(b), c(cc)]);
-            mesh.triangles.push([c(a), c(cc), c(d)]);
+            triangles.push([c(a), c(b), c(cc)]);
+            triangles.push([c(a), c(cc), c(d)]);
         }
     }
+    mesh.set_corners(&triangles);
     mesh
 }
 

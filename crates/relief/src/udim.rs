@@ -152,7 +152,7 @@ impl Tiles {
     /// `mesh` with UVs in atlas space, after checking that every triangle
     /// lies in tiles that exist.
     pub fn to_atlas(&self, mesh: &Mesh) -> Result<Mesh> {
-        for (t, tri) in mesh.triangles.iter().enumerate() {
+        for (t, tri) in mesh.corner_triangles().enumerate() {
             let uvs = tri.map(|c| mesh.uvs[c.uv as usize]);
             self.check_triangle(t, &uvs).map_err(|m| Error::mesh("mesh", m))?;
         }
@@ -208,7 +208,7 @@ mod tests {
         let uvs = vec![Vec2::new(u0, 0.0), Vec2::new(u0 + 1.0, 0.0), Vec2::new(u0, 1.0)];
         let positions = vec![glam::Vec3::ZERO, glam::Vec3::X, glam::Vec3::Y];
         let triangles = vec![[0, 1, 2].map(|k| Corner::new(k, k, crate::mesh::NONE))];
-        Mesh { positions, uvs, triangles, ..Mesh::default() }
+        Mesh { positions, uvs, ..Mesh::default() }.with_corners(&triangles)
     }
 
     #[test]

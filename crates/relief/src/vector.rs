@@ -72,13 +72,13 @@ pub fn tangents(base: &Mesh) -> Vec<[Vec4; 3]> {
             3
         }
         fn position(&self, face: usize, vert: usize) -> [f32; 3] {
-            self.mesh.positions[self.mesh.triangles[face][vert].position as usize].to_array()
+            self.mesh.positions[self.mesh.corners(face)[vert].position as usize].to_array()
         }
         fn normal(&self, face: usize, vert: usize) -> [f32; 3] {
-            self.mesh.normals[self.mesh.triangles[face][vert].normal as usize].to_array()
+            self.mesh.normals[self.mesh.corners(face)[vert].normal as usize].to_array()
         }
         fn tex_coord(&self, face: usize, vert: usize) -> [f32; 2] {
-            self.mesh.uvs[self.mesh.triangles[face][vert].uv as usize].to_array()
+            self.mesh.uvs[self.mesh.corners(face)[vert].uv as usize].to_array()
         }
         fn set_tangent(&mut self, space: Option<TangentSpace>, face: usize, vert: usize) {
             // No tangent (a degenerate face with no neighbour): any
@@ -99,8 +99,7 @@ pub fn displace(base: &Mesh, refined: &Refined, map: &VectorMap, params: &Displa
         Space::Object => Vec::new(),
     };
     let corner_offsets: Vec<[Vec3; 3]> = refined
-        .triangles
-        .par_iter()
+        .par_corner_triangles()
         .zip(&refined.base_triangles())
         .map(|(tri, &b)| {
             tri.map(|c| {
@@ -125,7 +124,7 @@ pub fn displace(base: &Mesh, refined: &Refined, map: &VectorMap, params: &Displa
     // corner order so the result does not depend on the thread count.
     let mut sums = vec![Vec3::ZERO; refined.positions.len()];
     let mut counts = vec![0u32; refined.positions.len()];
-    for (tri, offsets) in refined.triangles.iter().zip(&corner_offsets) {
+    for (tri, offsets) in refined.corner_triangles().zip(&corner_offsets) {
         for (c, o) in tri.iter().zip(offsets) {
             sums[c.position as usize] += *o;
             counts[c.position as usize] += 1;
@@ -143,7 +142,7 @@ pub fn displace(base: &Mesh, refined: &Refined, map: &VectorMap, params: &Displa
 
 /// The orthonormal tangent and bitangent at `uv` inside base triangle `b`.
 fn frame(base: &Mesh, b: usize, corners: &[Vec4; 3], uv: Vec2, normal: Vec3) -> (Vec3, Vec3) {
-    let w = barycentric(base.triangles[b].map(|c| base.uvs[c.uv as usize]), uv);
+    let w = barycentric(base.corners(b).map(|c| base.uvs[c.uv as usize]), uv);
     let mixed = corners[0] * w[0] + corners[1] * w[1] + corners[2] * w[2];
     let along = mixed.truncate() - normal * normal.dot(mixed.truncate());
     let tangent = along.try_normalize().unwrap_or_else(|| normal.any_orthonormal_vector());
@@ -173,7 +172,7 @@ mod tests {
         let positions = vec![Vec3::ZERO, Vec3::X, Vec3::new(1.0, 1.0, 0.0), Vec3::Y];
         let uvs = positions.iter().map(|p| p.truncate()).collect();
         let triangles = vec![[0, 1, 2].map(|k| Corner::new(k, k, 0)), [0, 2, 3].map(|k| Corner::new(k, k, 0))];
-        Mesh { positions, uvs, normals: vec![Vec3::Z], triangles, ..Mesh::default() }
+        Mesh { positions, uvs, normals: vec![Vec3::Z], ..Mesh::default() }.with_corners(&triangles)
     }
 
     #[test]

@@ -83,7 +83,7 @@ pub fn verify_with(
                 if !dirty[t] {
                     return false;
                 }
-                let tri = &mesh.triangles[t];
+                let tri = &mesh.corners(t);
                 let corners: [Vec3; 3] = tri.map(|c| mesh.positions[c.position as usize]);
                 let uv: [Vec2; 3] = tri.map(|c| mesh.uvs[c.uv as usize] * scale);
                 let too_far = |n: &Node| test.estimate(t, n, true) > test.tolerance;

@@ -20,13 +20,14 @@ fn octahedron(scale: f32, jitter: &[f32], uv_offset: Vec2, uv_scale: f32) -> Mes
     }
     let faces = [[0u32, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
     let mut mesh = Mesh { positions, ..Mesh::default() };
+    let mut triangles = Vec::new();
     for (f, face) in faces.iter().enumerate() {
         let base = mesh.uvs.len() as u32;
         let o = uv_offset + Vec2::new((f % 4) as f32, (f / 4) as f32) * uv_scale;
         mesh.uvs.extend([o, o + Vec2::X * uv_scale, o + Vec2::Y * uv_scale]);
-        mesh.triangles.push(std::array::from_fn(|k| Corner::new(face[k], base + k as u32, relief::mesh::NONE)));
+        triangles.push(std::array::from_fn(|k| Corner::new(face[k], base + k as u32, relief::mesh::NONE)));
     }
-    mesh
+    mesh.with_corners(&triangles)
 }
 
 fn map(seed: u64, size: usize, wrap: Wrap) -> HeightMap {
@@ -57,7 +58,7 @@ fn options(mode: u8, midpoint: u8, seed_repair: bool, tolerance: f32) -> Options
 }
 
 fn position_triangles(mesh: &Mesh) -> Vec<[u32; 3]> {
-    mesh.triangles.iter().map(|t| t.map(|c| c.position)).collect()
+    mesh.corner_triangles().map(|t| t.map(|c| c.position)).collect()
 }
 
 proptest! {
@@ -103,11 +104,11 @@ proptest! {
         positions.push(positions[0]);
         let uv: Vec<Vec2> = uvs.iter().map(|&(u, v)| Vec2::new(u, v)).collect();
         let n = positions.len() as u32;
-        let triangles = faces
+        let triangles: Vec<[Corner; 3]> = faces
             .iter()
             .map(|&(a, b, c)| [a % n, b % n, c % n].map(|p| Corner::new(p, p % uv.len() as u32, relief::mesh::NONE)))
             .collect();
-        let mesh = Mesh { positions, uvs: uv, normals: vec![], triangles, smoothing: None, material: None };
+        let mesh = Mesh::from_corners(positions, uv, vec![], &triangles);
         let m = map(seed, 8, Wrap::Repeat);
         let clean = relief::check::check_mesh(&mesh).clean();
         match relief::displace(&mesh, &m, &options(mode, midpoint, seed_repair, tolerance)) {

@@ -28,7 +28,7 @@ use glam::{Mat3, Mat4, Vec2, Vec3};
 use gltf_json as json;
 use json::validation::{Checked::Valid, USize64};
 
-use super::{weld, write_records, Document, Split};
+use super::{put_u32s, weld, write_records, Document};
 use crate::error::{Error, Result};
 use crate::mesh::{Corner, Mesh, NONE};
 
@@ -302,6 +302,7 @@ fn merge(parts: &[&Part], default_material: u32) -> Mesh {
     let raw: Vec<Vec3> = parts.iter().flat_map(|p| p.positions.iter().copied()).collect();
     let (positions, remap) = weld(&raw);
     let mut mesh = Mesh { positions, material: Some(Vec::new()), ..Mesh::default() };
+    let mut triangles = Vec::new();
     let mut first = 0u32;
     for part in parts {
         let (uv0, n0) = (mesh.uvs.len() as u32, mesh.normals.len() as u32);
@@ -313,12 +314,13 @@ fn merge(parts: &[&Part], default_material: u32) -> Mesh {
                 let uv = if part.uvs.is_empty() { NONE } else { uv0 + i };
                 Corner::new(remap[(first + i) as usize], uv, if has_normals { n0 + i } else { NONE })
             };
-            mesh.triangles.push(t.map(corner));
+            triangles.push(t.map(corner));
         }
         let material = if part.material == NONE { default_material } else { part.material };
-        mesh.material.as_mut().unwrap().resize(mesh.triangles.len(), material);
+        mesh.material.as_mut().unwrap().resize(triangles.len(), material);
         first += part.positions.len() as u32;
     }
+    mesh.set_corners(&triangles);
     mesh
 }
 
@@ -423,11 +425,10 @@ fn pad4(n: usize) -> usize {
 
 /// Builds the output's JSON and lays out its one buffer.
 fn build<'a>(mesh: &'a Mesh, document: &'a Document, bin_uri: Option<String>) -> (json::Root, Buffer<'a>) {
-    let split = Split::new(mesh);
     let mut out = Builder::default();
-    let count = split.vertices.len();
+    let count = mesh.vertices.len();
     let (vec2, vec3) = (json::accessor::Type::Vec2, json::accessor::Type::Vec3);
-    let bounds = position_bounds(mesh, &split.vertices);
+    let bounds = position_bounds(mesh, &mesh.vertices);
     let positions = out.floats(View::Positions, count, vec3, Some(bounds));
     let normals = out.floats(View::Normals, count, vec3, None);
     let uvs = out.floats(View::Uvs, count, vec2, None);
@@ -457,7 +458,7 @@ fn build<'a>(mesh: &'a Mesh, document: &'a Document, bin_uri: Option<String>) ->
     out.copy_materials(&gltf_materials);
     let images = document.gltf.as_ref().map(|m| m.images.iter().map(|i| &i.bytes[..]).collect()).unwrap_or_default();
     let (root, views) = out.finish(primitives, bin_uri);
-    (root, Buffer { mesh, split, groups, images, views: views.0, length: views.1 })
+    (root, Buffer { mesh, groups, images, views: views.0, length: views.1 })
 }
 
 /// The bounds glTF requires on positions.
@@ -531,7 +532,6 @@ enum View {
 /// written straight from the mesh, in order, each padded to 4 bytes.
 struct Buffer<'a> {
     mesh: &'a Mesh,
-    split: Split,
     groups: Vec<(u32, Option<Vec<u32>>)>,
     images: Vec<&'a [u8]>,
     views: Vec<(View, usize)>,
@@ -542,7 +542,7 @@ impl Buffer<'_> {
     /// The views in order, each padded to 4 bytes; vertex attributes and
     /// indices as records formatted in parallel ([`write_records`]).
     fn write(&self, w: &mut (impl std::io::Write + Send)) -> std::io::Result<()> {
-        let (mesh, split, vertices) = (self.mesh, &self.split, &self.split.vertices);
+        let (mesh, vertices) = (self.mesh, &self.mesh.vertices);
         for &(view, length) in &self.views {
             match view {
                 View::Positions => write_records(w, vertices, 12, |c, out| {
@@ -551,10 +551,8 @@ impl Buffer<'_> {
                 View::Normals => write_records(w, vertices, 12, |c, out| floats(out, &normal(mesh, c).to_array()))?,
                 View::Uvs => write_records(w, vertices, 8, |c, out| floats(out, &uv(mesh, c).to_array()))?,
                 View::Indices(g) => match &self.groups[g].1 {
-                    None => write_records(w, &mesh.triangles, 12, |t, out| split.put_vertices(t, out))?,
-                    Some(group) => {
-                        write_records(w, group, 12, |&t, out| split.put_vertices(&mesh.triangles[t as usize], out))?
-                    }
+                    None => write_records(w, &mesh.triangles, 12, |t, out| put_u32s(t, out))?,
+                    Some(group) => write_records(w, group, 12, |&t, out| put_u32s(&mesh.triangles[t as usize], out))?,
                 },
                 View::Image(i) => w.write_all(self.images[i])?,
             }

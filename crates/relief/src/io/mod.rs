@@ -17,9 +17,6 @@
 pub mod gltf;
 pub mod obj;
 pub mod ply;
-mod split;
-
-pub use split::{split_vertices, Split};
 
 use std::fs::File;
 use std::io::{BufWriter, Write};
@@ -147,6 +144,15 @@ pub fn weld(positions: &[Vec3]) -> (Vec<Vec3>, Vec<u32>) {
         })
         .collect();
     (unique, remap)
+}
+
+/// `values` as little-endian `u32`s into `out` (4 bytes each), as the
+/// binary writers store indices.
+#[inline]
+pub(crate) fn put_u32s(values: &[u32], out: &mut [u8]) {
+    for (o, v) in out.chunks_exact_mut(4).zip(values) {
+        o.copy_from_slice(&v.to_le_bytes());
+    }
 }
 
 /// Items written as records of `size` bytes, `put(item, record)` filling

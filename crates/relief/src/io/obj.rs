@@ -117,11 +117,12 @@ fn parse_in_chunks(bytes: &[u8], chunk_bytes: usize) -> Result<Document, ParseEr
             joined
         }
     };
-    if parser.mesh.triangles.is_empty() {
+    if parser.corners.is_empty() {
         let lines: usize = chunks.iter().map(|c| c.lines().count()).sum();
         return Err((lines.max(1), "the file has no faces".to_string()));
     }
     let mut mesh = parser.mesh;
+    mesh.set_corners(&parser.corners);
     if parser.saw_smoothing {
         mesh.smoothing = Some(parser.groups);
     }
@@ -188,6 +189,8 @@ struct Parser {
     material_names: Vec<String>,
     libraries: Vec<String>,
     polygon: Vec<Corner>,
+    /// The triangles, corner by corner, indexed into the mesh at the end.
+    corners: Vec<[Corner; 3]>,
 }
 
 impl Default for Parser {
@@ -205,6 +208,7 @@ impl Default for Parser {
             material_names: Vec::new(),
             libraries: Vec::new(),
             polygon: Vec::new(),
+            corners: Vec::new(),
         }
     }
 }
@@ -214,7 +218,7 @@ impl Parser {
     /// and `usemtl` take this state's group and material, and its
     /// material names are numbered among this state's.
     fn join(&mut self, chunk: Parser) {
-        let Parser { mesh, groups, group_set, materials, material_set, material_names, .. } = chunk;
+        let Parser { mesh, groups, group_set, materials, material_set, material_names, corners, .. } = chunk;
         let ids: Vec<u32> = material_names.iter().map(|name| self.material_id(name)).collect();
         let inherit = |set: Option<usize>| set.unwrap_or(groups.len());
         self.groups
@@ -237,7 +241,7 @@ impl Parser {
         self.mesh.positions.extend_from_slice(&mesh.positions);
         self.mesh.uvs.extend_from_slice(&mesh.uvs);
         self.mesh.normals.extend_from_slice(&mesh.normals);
-        self.mesh.triangles.extend_from_slice(&mesh.triangles);
+        self.corners.extend_from_slice(&corners);
     }
 
     /// The number of material `name`, added if new.
@@ -271,14 +275,14 @@ impl Parser {
             Some("f") => self.face(tokens)?,
             Some("s") => {
                 self.saw_smoothing = true;
-                self.group_set.get_or_insert(self.mesh.triangles.len());
+                self.group_set.get_or_insert(self.corners.len());
                 self.group = match tokens.next() {
                     None | Some("off") => 0,
                     Some(g) => g.parse().map_err(|_| format!("bad smoothing group '{g}'"))?,
                 };
             }
             Some("usemtl") => {
-                self.material_set.get_or_insert(self.mesh.triangles.len());
+                self.material_set.get_or_insert(self.corners.len());
                 self.material = self.material_id(rest_of_line(line, "usemtl"));
             }
             Some("mtllib") => self.libraries.push(rest_of_line(line, "mtllib").to_string()),
@@ -297,7 +301,7 @@ impl Parser {
             return Err(format!("a face needs at least 3 corners, this one has {}", self.polygon.len()));
         }
         for k in 1..self.polygon.len() - 1 {
-            self.mesh.triangles.push([self.polygon[0], self.polygon[k], self.polygon[k + 1]]);
+            self.corners.push([self.polygon[0], self.polygon[k], self.polygon[k + 1]]);
             self.groups.push(self.group);
             self.materials.push(self.material);
         }
@@ -439,7 +443,7 @@ fn write_parts(w: &mut impl Write, mesh: &Mesh, names: &[String], libraries: &[S
     write_parallel(w, &mesh.uvs, |out, f, _, t| put_numbers(out, f, "vt", &t.to_array()))?;
     write_parallel(w, &mesh.normals, |out, f, _, n| put_numbers(out, f, "vn", &n.to_array()))?;
     match &mesh.material {
-        None => write_parallel(w, &mesh.triangles, |out, _, i, tri| face(out, i, tri)),
+        None => write_parallel(w, &mesh.triangles, |out, _, i, tri| face(out, i, mesh, tri)),
         Some(materials) => {
             // One run of faces per stretch of equal material.
             let mut start = 0;
@@ -448,7 +452,7 @@ fn write_parts(w: &mut impl Write, mesh: &Mesh, names: &[String], libraries: &[S
                 let end = materials[start..].iter().position(|&x| x != m).map_or(materials.len(), |n| start + n);
                 let name = names.get(m as usize).map_or("default", String::as_str);
                 writeln!(w, "usemtl {name}")?;
-                write_parallel(w, &mesh.triangles[start..end], |out, _, i, tri| face(out, i, tri))?;
+                write_parallel(w, &mesh.triangles[start..end], |out, _, i, tri| face(out, i, mesh, tri))?;
                 start = end;
             }
             Ok(())
@@ -490,9 +494,10 @@ fn put_numbers(out: &mut Vec<u8>, f: &mut ryu::Buffer, tag: &str, xs: &[f32]) {
     out.push(b'\n');
 }
 
-fn face(out: &mut Vec<u8>, i: &mut itoa::Buffer, tri: &[Corner; 3]) {
+/// Triangle `tri` of `mesh` as an `f` line.
+fn face(out: &mut Vec<u8>, i: &mut itoa::Buffer, mesh: &Mesh, tri: &[u32; 3]) {
     out.push(b'f');
-    for c in tri {
+    for c in tri.map(|v| mesh.vertices[v as usize]) {
         out.push(b' ');
         out.extend_from_slice(i.format(c.position + 1).as_bytes());
         out.push(b'/');
@@ -517,10 +522,10 @@ mod tests {
                     f 1/1/1 2/2/1 3/3/1\nf -4/-3 -2/-1 -1/-1\nf 1//1 3//1 4//1\nf 1 2 3\n";
         let mesh = parse(text).unwrap();
         assert_eq!(mesh.triangles.len(), 4);
-        assert_eq!(mesh.triangles[1][0], Corner::new(0, 0, NONE));
-        assert_eq!(mesh.triangles[1][2], Corner::new(3, 2, NONE));
-        assert_eq!(mesh.triangles[2][1], Corner::new(2, NONE, 0));
-        assert_eq!(mesh.triangles[3][2], Corner::new(2, NONE, NONE));
+        assert_eq!(mesh.corners(1)[0], Corner::new(0, 0, NONE));
+        assert_eq!(mesh.corners(1)[2], Corner::new(3, 2, NONE));
+        assert_eq!(mesh.corners(2)[1], Corner::new(2, NONE, 0));
+        assert_eq!(mesh.corners(3)[2], Corner::new(2, NONE, NONE));
         assert!(mesh.smoothing.is_none());
     }
 
@@ -529,7 +534,7 @@ mod tests {
         let text = "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nv -1 1 0\nvt 0 0\n\
                     s 2\nf 1/1 2/1 3/1 4/1 5/1\ns off\nf 1/1 2/1 3/1\ns 0\nf 1/1 3/1 4/1\ns 7\nf 1/1 4/1 5/1\n";
         let mesh = parse(text).unwrap();
-        let fan: Vec<[u32; 3]> = mesh.triangles[..3].iter().map(|t| t.map(|c| c.position)).collect();
+        let fan: Vec<[u32; 3]> = mesh.corner_triangles().take(3).map(|t| t.map(|c| c.position)).collect();
         assert_eq!(fan, vec![[0, 1, 2], [0, 2, 3], [0, 3, 4]]);
         assert_eq!(mesh.smoothing, Some(vec![2, 2, 2, 0, 0, 7]));
     }
@@ -580,7 +585,7 @@ mod tests {
         let text = stateful_text();
         let whole = parse_in_chunks(text.as_bytes(), usize::MAX).unwrap();
         assert!(whole.materials.len() == 4 && whole.mesh.smoothing.is_some() && whole.material_libraries.len() > 2);
-        let normals = whole.mesh.triangles.iter().filter(|t| t[0].normal != NONE).count();
+        let normals = whole.mesh.corner_triangles().filter(|t| t[0].normal != NONE).count();
         assert!(normals > 0 && normals < whole.mesh.triangles.len());
         for size in [1, 7, 64, 500, 4096] {
             let chunked = parse_in_chunks(text.as_bytes(), size).unwrap();

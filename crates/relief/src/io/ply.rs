@@ -19,7 +19,7 @@ use std::path::Path;
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize, Serializer};
 
-use super::{split_vertices, weld, write_records, Document, Split};
+use super::{put_u32s, weld, write_records, Document};
 use crate::error::{Error, Result};
 use crate::mesh::{Corner, Mesh, NONE};
 
@@ -118,7 +118,7 @@ fn build(vertices: &[InVertex], faces: &[InFace]) -> Result<Mesh, String> {
         }
         triangles.extend((1..n - 1).map(|k| [corners[0], corners[k], corners[k + 1]]));
     }
-    Ok(Mesh { positions, uvs, normals, triangles, smoothing: None, material: None })
+    Ok(Mesh::from_corners(positions, uvs, normals, &triangles))
 }
 
 /// One output vertex.
@@ -158,7 +158,7 @@ impl<'a, T, F: Fn(&'a T) -> R, R: Serialize> Serialize for Lazy<'a, T, F, R> {
     }
 }
 
-/// Writes `mesh` as PLY (atomically): one vertex per distinct corner.
+/// Writes `mesh` as PLY (atomically): its vertices and triangles.
 pub fn write(path: &Path, mesh: &Mesh, ascii: bool) -> Result<()> {
     super::write_atomically(path, |w| write_to(w, mesh, ascii))
 }
@@ -167,11 +167,8 @@ pub fn write(path: &Path, mesh: &Mesh, ascii: bool) -> Result<()> {
 pub fn write_to(w: &mut (impl std::io::Write + Send), mesh: &Mesh, ascii: bool) -> std::io::Result<()> {
     let vertex = |c: &Corner| out_vertex(mesh, c);
     match ascii {
-        true => {
-            let (vertices, triangles) = split_vertices(mesh);
-            serialise(w, &vertices, &triangles, vertex, true)
-        }
-        false => write_binary(w, mesh, &Split::new(mesh), vertex),
+        true => serialise(w, &mesh.vertices, &mesh.triangles, vertex, true),
+        false => write_binary(w, mesh, vertex),
     }
 }
 
@@ -217,12 +214,10 @@ fn serde_options(ascii: bool) -> serde_ply::SerializeOptions {
 /// elements (a test compares them): its per-field serialisation ran at
 /// ~215 MB/s, below the disk, while the layout is fixed — eight floats per
 /// vertex, a count byte and three `u32` per face — so plain little-endian
-/// records, formatted in parallel, do it several times faster. The faces'
-/// vertex ids are looked up as they are formatted (see [`Split`]).
+/// records, formatted in parallel, do it several times faster.
 fn write_binary(
     w: &mut (impl std::io::Write + Send),
     mesh: &Mesh,
-    split: &Split,
     vertex: impl Fn(&Corner) -> OutVertex + Sync,
 ) -> std::io::Result<()> {
     let properties: String =
@@ -232,10 +227,10 @@ fn write_binary(
         "ply\nformat binary_little_endian 1.0\ncomment written by relief {}\nelement vertex {}\n{properties}\
          element face {}\nproperty list uint8 uint32 vertex_indices\nend_header\n",
         env!("CARGO_PKG_VERSION"),
-        split.vertices.len(),
+        mesh.vertices.len(),
         mesh.triangles.len()
     )?;
-    write_records(w, &split.vertices, 32, |c, out| {
+    write_records(w, &mesh.vertices, 32, |c, out| {
         let v = vertex(c);
         for (o, f) in out.chunks_exact_mut(4).zip([v.x, v.y, v.z, v.nx, v.ny, v.nz, v.s, v.t]) {
             o.copy_from_slice(&f.to_le_bytes());
@@ -243,7 +238,7 @@ fn write_binary(
     })?;
     write_records(w, &mesh.triangles, 13, |t, out| {
         out[0] = 3;
-        split.put_vertices(t, &mut out[1..]);
+        put_u32s(t, &mut out[1..]);
     })
 }
 
@@ -267,12 +262,11 @@ mod tests {
         let doc = parse(&format!("{HEADER}0 0 0 0 0\n1 0 0 1 0\n1 1 0 1 1\n0 1 0 0.5 1\n4 0 1 2 3\n")).unwrap();
         let mut mesh = doc.mesh;
         mesh.normals = vec![Vec3::new(0.0, 0.6, 0.8)];
-        mesh.triangles.iter_mut().flatten().for_each(|c| c.normal = 0);
+        mesh.vertices.iter_mut().for_each(|c| c.normal = 0);
         let mut ours = Vec::new();
         write_to(&mut ours, &mesh, false).unwrap();
-        let (vertices, triangles) = split_vertices(&mesh);
         let mut theirs = Vec::new();
-        serialise(&mut theirs, &vertices, &triangles, |c| out_vertex(&mesh, c), false).unwrap();
+        serialise(&mut theirs, &mesh.vertices, &mesh.triangles, |c| out_vertex(&mesh, c), false).unwrap();
         assert_eq!(ours, theirs);
         assert_eq!(from_bytes(&ours, "t.ply").unwrap().mesh.triangles.len(), 2);
     }
@@ -290,7 +284,7 @@ mod tests {
     fn welds_seam_vertices_into_one_position_with_two_uvs() {
         let doc = parse(&format!("{HEADER}0 0 0 0 0\n1 0 0 1 0\n0 1 0 0 1\n1 0 0 0.5 0.5\n4 0 1 2 3\n")).unwrap();
         assert_eq!(doc.mesh.positions.len(), 3);
-        let [a, _, c] = doc.mesh.triangles[1];
+        let [a, _, c] = doc.mesh.corners(1);
         assert_eq!((a.position, c.position), (0, 1));
         assert_ne!(a.uv, c.uv);
     }
