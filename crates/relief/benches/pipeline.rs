@@ -119,7 +119,9 @@ fn stages(c: &mut Criterion, name: &str, mesh: &relief::Mesh, map: &HeightMap, o
     group.bench_function("displace", |b| b.iter(|| relief::displace::displace(&refined, map, &params)));
     let positions = relief::displace::displace(&refined, map, &params);
     group.bench_function("normals", |b| {
-        b.iter(|| normals::angle_weighted(&positions, &refined.vertices, &refined.triangles, refined.normals.len()))
+        b.iter(|| {
+            normals::angle_weighted(&positions, refined.vertex_table(), &refined.triangles, refined.normals.len())
+        })
     });
     group.bench_function("write_obj", |b| {
         b.iter(|| {

@@ -375,18 +375,19 @@ pub fn displace_field(
     let normals = match options.normals {
         Normals::Angle => {
             let buffer = std::mem::take(&mut refined.normals);
-            normals::angle_weighted_into(&positions, &refined.vertices, &refined.triangles, buffer)
+            normals::angle_weighted_into(&positions, refined.vertex_table(), &refined.triangles, buffer)
         }
         Normals::Analytic => normals::analytic(&base, &refined, map, options.strength),
     };
     clock.lap("normals");
     let levels = if options.levels { split_levels(&base, &refined) } else { Vec::new() };
     let material = base.material.as_ref().map(|m| refined.per_triangle(m));
+    let vertices = refined.take_all_vertices();
     let mesh_out = Mesh {
         positions,
         uvs: refined.uvs,
         normals,
-        vertices: refined.vertices,
+        vertices,
         triangles: refined.triangles,
         smoothing: None,
         material,

@@ -25,7 +25,7 @@ use crate::error::{Error, Result};
 pub const NONE: u32 = u32::MAX;
 
 /// One triangle corner: indices into the mesh's attribute arrays.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
 pub struct Corner {
     pub position: u32,
     pub uv: u32,
@@ -85,17 +85,22 @@ impl Mesh {
     /// Triangle `t`'s three corners.
     #[inline]
     pub fn corners(&self, t: usize) -> [Corner; 3] {
-        corners_of(&self.vertices, &self.triangles[t])
+        self.vertex_table().corners(&self.triangles[t])
     }
 
     /// Every triangle's corners, in order.
     pub fn corner_triangles(&self) -> impl ExactSizeIterator<Item = [Corner; 3]> + '_ {
-        corner_triangles(&self.vertices, &self.triangles)
+        corner_triangles(self.vertex_table(), &self.triangles)
     }
 
     /// [`Mesh::corner_triangles`] in parallel.
     pub fn par_corner_triangles(&self) -> impl IndexedParallelIterator<Item = [Corner; 3]> + '_ {
-        par_corner_triangles(&self.vertices, &self.triangles)
+        par_corner_triangles(self.vertex_table(), &self.triangles)
+    }
+
+    /// The vertices, as the stages that take either kind read them.
+    pub fn vertex_table(&self) -> Vertices<'_> {
+        Vertices::listed(&self.vertices)
     }
 
     /// True when every corner has a normal.
@@ -215,26 +220,57 @@ impl Mesh {
     }
 }
 
-/// Triangle `tri`'s corners among `vertices`.
-#[inline]
-pub fn corners_of(vertices: &[Corner], tri: &[u32; 3]) -> [Corner; 3] {
-    tri.map(|v| vertices[v as usize])
+/// Vertex ids to corners: a list, then vertices made by rule, vertex
+/// `listed.len() + j` being `next` with `j` added to each of its indices.
+/// Subdivision's interior vertices are so (one position, UV slot and
+/// normal slot each, in order): read from a list instead, they cost the
+/// normals a dependent load per corner, in their gather and their sums
+/// (level 6 on Suzanne, 1 thread: normals 0.096 -> 0.127 s).
+#[derive(Clone, Copy, Debug)]
+pub struct Vertices<'a> {
+    pub listed: &'a [Corner],
+    pub next: Corner,
 }
 
-/// Every one of `triangles`' corners among `vertices`, in order.
+impl<'a> Vertices<'a> {
+    /// The vertices `listed`, and no others.
+    pub fn listed(listed: &'a [Corner]) -> Self {
+        Vertices { listed, next: Corner::new(NONE, NONE, NONE) }
+    }
+
+    /// Vertex `v`.
+    #[inline]
+    pub fn get(&self, v: u32) -> Corner {
+        match self.listed.get(v as usize) {
+            Some(&c) => c,
+            None => {
+                let j = v - self.listed.len() as u32;
+                Corner::new(self.next.position + j, self.next.uv + j, self.next.normal + j)
+            }
+        }
+    }
+
+    /// Triangle `tri`'s corners.
+    #[inline]
+    pub fn corners(&self, tri: &[u32; 3]) -> [Corner; 3] {
+        [self.get(tri[0]), self.get(tri[1]), self.get(tri[2])]
+    }
+}
+
+/// Every one of `triangles`' corners, in order.
 pub fn corner_triangles<'a>(
-    vertices: &'a [Corner],
+    vertices: Vertices<'a>,
     triangles: &'a [[u32; 3]],
 ) -> impl ExactSizeIterator<Item = [Corner; 3]> + 'a {
-    triangles.iter().map(|t| corners_of(vertices, t))
+    triangles.iter().map(move |t| vertices.corners(t))
 }
 
 /// [`corner_triangles`] in parallel.
 pub fn par_corner_triangles<'a>(
-    vertices: &'a [Corner],
+    vertices: Vertices<'a>,
     triangles: &'a [[u32; 3]],
 ) -> impl IndexedParallelIterator<Item = [Corner; 3]> + 'a {
-    triangles.par_iter().map(|t| corners_of(vertices, t))
+    triangles.par_iter().map(move |t| vertices.corners(t))
 }
 
 /// The distinct corners among `corners` (a mesh of `positions` positions),

@@ -18,7 +18,7 @@ use glam::{Mat2, Vec2, Vec4};
 
 use crate::height_map::HeightMap;
 use crate::lanes::Lanes3;
-use crate::mesh::{Corner, Mesh, NONE};
+use crate::mesh::{Corner, Mesh, Vertices, NONE};
 use crate::subdivide::Refined;
 
 /// Unit face normal and the three corner angles of a triangle.
@@ -108,9 +108,14 @@ pub fn corner_terms4(p: &[[Vec3; 3]; 4]) -> [[Vec3; 3]; 4] {
 /// the processor cannot forward: normals stage at level 6, medians of
 /// interleaved runs, 0.199 -> 0.124 s on 1 thread and 0.106 -> 0.080 s on
 /// 2 (the same bits).
-pub fn corner_terms4_of(positions: &[Vec3], vertices: &[Corner], triangles: &[[u32; 3]; 4]) -> [[Vec3; 3]; 4] {
-    let position = |v: u32| &positions[vertices[v as usize].position as usize];
-    let corner = |k: usize| Lanes3::gather(triangles.map(|t| position(t[k])));
+#[inline]
+pub fn corner_terms4_of(positions: &[Vec3], vertices: &Vertices, triangles: &[[u32; 3]; 4]) -> [[Vec3; 3]; 4] {
+    let position = |v: u32| &positions[vertices.get(v).position as usize];
+    // Element by element: `triangles.map(..)` was an outlined call here.
+    let corner = |k: usize| {
+        let [a, b, c, d] = triangles;
+        Lanes3::gather([position(a[k]), position(b[k]), position(c[k]), position(d[k])])
+    };
     let (p0, p1, p2) = (corner(0), corner(1), corner(2));
     if !(p0.is_finite() && p1.is_finite() && p2.is_finite()) {
         return corner_terms4(&triangles.map(|t| t.map(|v| *position(v))));
@@ -275,8 +280,8 @@ fn corners_around_positions(mesh: &Mesh) -> Vec<Vec<(u32, u8)>> {
 /// sum of the faces whose corners use each slot. Deterministic whatever the
 /// thread count: per-corner terms are computed in parallel, then summed in
 /// triangle order.
-/// `vertices` and `triangles` are a mesh's ([`Mesh::vertices`]).
-pub fn angle_weighted(positions: &[Vec3], vertices: &[Corner], triangles: &[[u32; 3]], slots: usize) -> Vec<Vec3> {
+/// `vertices` and `triangles` are a mesh's ([`Mesh::vertex_table`]).
+pub fn angle_weighted(positions: &[Vec3], vertices: Vertices, triangles: &[[u32; 3]], slots: usize) -> Vec<Vec3> {
     angle_weighted_into(positions, vertices, triangles, vec![Vec3::ZERO; slots])
 }
 
@@ -286,18 +291,18 @@ pub fn angle_weighted(positions: &[Vec3], vertices: &[Corner], triangles: &[[u32
 /// (a new array's are faulted in at ~2.5 us each here).
 pub fn angle_weighted_into(
     positions: &[Vec3],
-    vertices: &[Corner],
+    vertices: Vertices,
     triangles: &[[u32; 3]],
     mut buffer: Vec<Vec3>,
 ) -> Vec<Vec3> {
     buffer.par_iter_mut().for_each(|s| *s = Vec3::ZERO);
-    let corners = |t: usize| triangles[t].map(|v| positions[vertices[v as usize].position as usize]);
+    let corners = |t: usize| triangles[t].map(|v| positions[vertices.get(v).position as usize]);
     accumulate(vertices, triangles, buffer, |first, out| {
         let (groups, rest) = out.as_chunks_mut::<4>();
         let mut t = first;
         for group in groups {
             let four = triangles[t..t + 4].first_chunk::<4>().expect("a group of four triangles");
-            let terms = corner_terms4_of(positions, vertices, four);
+            let terms = corner_terms4_of(positions, &vertices, four);
             // Row by row: `copy_from_slice`, or assigning the array, called
             // `memcpy` for each 144 bytes (3% of the instructions at level 5).
             #[allow(clippy::manual_memcpy)]
@@ -333,41 +338,59 @@ const GROUP: usize = 256;
 /// (criterion normals 42.9 -> 36.1 ms; peer job 0.097 -> 0.088 s).
 /// `sums` comes zeroed, one per slot.
 fn accumulate(
-    vertices: &[Corner],
+    vertices: Vertices,
     triangles: &[[u32; 3]],
     mut sums: Vec<Vec3>,
     fill: impl Fn(usize, &mut [[Vec3; 3]]) + Sync,
 ) -> Vec<Vec3> {
     let mut terms: [Vec<[Vec3; 3]>; 2] = Default::default();
+    // Each corner's normal slot, found beside its term: looked up through
+    // the vertices in the serial sums, it was a third of their time
+    // (level 6 on Suzanne, 1 thread: normals 0.100 -> 0.117-0.132 s).
+    let mut slots: [Vec<[u32; 3]>; 2] = Default::default();
     // The chunk whose terms are in `terms[1]`, not summed yet.
     let mut waiting: Option<usize> = None;
     let starts = (0..triangles.len()).step_by(CHUNK).map(Some).chain([None]);
     for start in starts {
-        let [next, ready] = &mut terms;
+        let ([next, ready], [next_slots, ready_slots]) = (&mut terms, &mut slots);
         rayon::join(
             || {
-                if let Some(first) = waiting {
-                    for (tri, term) in triangles[first..].iter().zip(ready.iter()) {
-                        for (&v, t) in tri.iter().zip(term) {
-                            sums[vertices[v as usize].normal as usize] += *t;
+                if waiting.is_some() {
+                    for (slot, term) in ready_slots.iter().zip(ready.iter()) {
+                        for (&s, t) in slot.iter().zip(term) {
+                            sums[s as usize] += *t;
                         }
                     }
                 }
             },
             || {
-                // Every term is written: the buffer's last contents are
-                // kept rather than cleared (a memset of 2 MiB a chunk).
+                // Every term and slot is written: the buffers' last
+                // contents are kept rather than cleared (a memset of 2 MiB
+                // a chunk).
                 match start {
                     Some(start) => {
-                        next.resize((start + CHUNK).min(triangles.len()) - start, [Vec3::ZERO; 3]);
-                        next.par_chunks_mut(GROUP).enumerate().for_each(|(g, out)| fill(start + g * GROUP, out));
+                        let n = (start + CHUNK).min(triangles.len()) - start;
+                        next.resize(n, [Vec3::ZERO; 3]);
+                        next_slots.resize(n, [0; 3]);
+                        let tasks = next.par_chunks_mut(GROUP).zip(next_slots.par_chunks_mut(GROUP));
+                        tasks.enumerate().for_each(|(g, (out, slots))| {
+                            let first = start + g * GROUP;
+                            fill(first, out);
+                            for (slot, tri) in slots.iter_mut().zip(&triangles[first..]) {
+                                *slot = vertices.corners(tri).map(|c| c.normal);
+                            }
+                        });
                     }
-                    None => next.clear(),
+                    None => {
+                        next.clear();
+                        next_slots.clear();
+                    }
                 }
             },
         );
         waiting = start;
         terms.swap(0, 1);
+        slots.swap(0, 1);
     }
     sums.par_iter_mut().for_each(|n| *n = n.normalize_or(Vec3::Z));
     sums
@@ -405,7 +428,7 @@ pub fn analytic(base: &Mesh, refined: &Refined, map: &HeightMap, strength: f32) 
         })
     };
     let fill = |first: usize, out: &mut [[Vec3; 3]]| out.iter_mut().zip(first..).for_each(|(o, t)| *o = term(t));
-    accumulate(&refined.vertices, &refined.triangles, vec![Vec3::ZERO; refined.normals.len()], fill)
+    accumulate(refined.vertex_table(), &refined.triangles, vec![Vec3::ZERO; refined.normals.len()], fill)
 }
 
 /// `dP/du` and `dP/dv` of a base triangle, `None` when its UVs are degenerate.
@@ -453,10 +476,12 @@ mod tests {
         for group in crate::lanes::test_groups() {
             // The same triangles gathered from a position array too.
             let positions: Vec<Vec3> = group.iter().flatten().copied().collect();
-            // Vertex ids the reverse of the positions', so that the look-up
-            // through the vertices counts.
-            let vertices: Vec<Corner> = (0..12).rev().map(|p| Corner::new(p, 0, 0)).collect();
-            let triangles: [[u32; 3]; 4] = std::array::from_fn(|t| std::array::from_fn(|k| (11 - (t * 3 + k)) as u32));
+            // Positions 6..12 listed as vertices 5..=0, positions 0..6 by
+            // rule as vertices 6..12: both kinds of look-up count.
+            let listed: Vec<Corner> = (6..12).rev().map(|p| Corner::new(p, 0, 0)).collect();
+            let vertices = Vertices { listed: &listed, next: Corner::new(0, 0, 0) };
+            let id = |q: u32| if q >= 6 { 11 - q } else { 6 + q };
+            let triangles: [[u32; 3]; 4] = std::array::from_fn(|t| std::array::from_fn(|k| id((t * 3 + k) as u32)));
             let gathered = corner_terms4_of(&positions, &vertices, &triangles);
             for ((t, lane), other) in group.iter().zip(corner_terms4(&group)).zip(gathered) {
                 let (n, angles) = face_normal_and_angles(*t);
@@ -551,7 +576,7 @@ mod tests {
             Vec3::new(100.0, 0.0, 0.0),
         ];
         let vertices: Vec<Corner> = (0..5).map(|p| Corner::new(p, 0, 0)).collect();
-        let n = angle_weighted(&positions, &vertices, &[[0, 1, 2], [0, 4, 3]], 1)[0];
+        let n = angle_weighted(&positions, Vertices::listed(&vertices), &[[0, 1, 2], [0, 4, 3]], 1)[0];
         assert!((n - Vec3::new(0.0, 1.0, 1.0).normalize()).length() < 1e-6);
     }
 }

@@ -41,7 +41,7 @@ use crate::error::{Error, Result};
 use crate::key_map::{KeyMap, KeySet};
 use crate::keys::VertexKeys;
 use crate::lattice::{self, Key};
-use crate::mesh::{Corner, Mesh};
+use crate::mesh::{Corner, Mesh, Vertices};
 use crate::midpoint::{self, Frame, MidpointRule};
 use crate::refine::Tree;
 use crate::repair::{self, Repair};
@@ -63,9 +63,13 @@ pub struct Refined {
     /// of displacement.
     pub normals: Vec<Vec3>,
     pub normal_first: Vec<u32>,
-    /// The distinct corners (see [`Mesh::vertices`]): the base vertices'
-    /// and edge vertices' first, then one per interior vertex, in order.
+    /// The distinct corners (see [`Mesh::vertices`]) of the base and edge
+    /// positions; the interior vertices' follow by rule
+    /// ([`Refined::vertices`]).
     pub vertices: Vec<Corner>,
+    /// The first interior vertex's position, UV slot and normal slot:
+    /// interior vertices have one of each, in order, and one vertex id.
+    pub interior_first: Corner,
     pub triangles: Vec<[u32; 3]>,
     /// Per base triangle, its first triangle (and the count at the end):
     /// triangles come in base-triangle order, base triangle `b` making
@@ -78,17 +82,38 @@ impl Refined {
     /// Triangle `t`'s three corners.
     #[inline]
     pub fn corners(&self, t: usize) -> [Corner; 3] {
-        crate::mesh::corners_of(&self.vertices, &self.triangles[t])
+        self.vertex_table().corners(&self.triangles[t])
     }
 
     /// Every triangle's corners, in order.
     pub fn corner_triangles(&self) -> impl ExactSizeIterator<Item = [Corner; 3]> + '_ {
-        crate::mesh::corner_triangles(&self.vertices, &self.triangles)
+        crate::mesh::corner_triangles(self.vertex_table(), &self.triangles)
     }
 
     /// [`Refined::corner_triangles`] in parallel.
     pub fn par_corner_triangles(&self) -> impl IndexedParallelIterator<Item = [Corner; 3]> + '_ {
-        crate::mesh::par_corner_triangles(&self.vertices, &self.triangles)
+        crate::mesh::par_corner_triangles(self.vertex_table(), &self.triangles)
+    }
+
+    /// Every vertex: the listed ones, then the interior ones.
+    pub fn vertex_table(&self) -> Vertices<'_> {
+        Vertices { listed: &self.vertices, next: self.interior_first }
+    }
+
+    /// Every vertex in a list, as a [`Mesh`] holds them; `vertices` is
+    /// taken (and grown). Counted by the UVs (the interior vertices' are
+    /// the last, one each), which the pipeline still has here.
+    pub fn take_all_vertices(&mut self) -> Vec<Corner> {
+        let mut vertices = std::mem::take(&mut self.vertices);
+        let interior = self.uvs.len() - self.interior_first.uv as usize;
+        crate::memory::reserve_populated_in_parallel(&mut vertices, interior);
+        let first = self.interior_first;
+        vertices.par_extend(
+            (0..interior as u32)
+                .into_par_iter()
+                .map(|j| Corner::new(first.position + j, first.uv + j, first.normal + j)),
+        );
+        vertices
     }
 
     /// Position `p`'s UV slots.
@@ -1418,19 +1443,10 @@ impl Assembly {
         Ok(())
     }
 
-    /// The refined mesh, with the interior vertices' entries: the `j`-th
-    /// interior vertex's position and slots are the first one's plus `j`.
-    fn finish(mut self) -> Refined {
-        let interior = self.positions.len() - self.interior_first.position as usize;
-        crate::memory::reserve_populated_in_parallel(&mut self.vertices, interior);
-        let first = self.interior_first;
-        self.vertices.par_extend(
-            (0..interior as u32)
-                .into_par_iter()
-                .map(|j| Corner::new(first.position + j, first.uv + j, first.normal + j)),
-        );
+    fn finish(self) -> Refined {
         Refined {
             vertices: self.vertices,
+            interior_first: self.interior_first,
             positions: self.positions,
             uvs: self.uvs,
             uv_first: self.uv_first,
@@ -1648,7 +1664,11 @@ mod tests {
             let settings = Settings { midpoint, max_triangles: u64::MAX, ..Settings::default() };
             let tree = crate::refine::uniform_tree(3, mesh.triangles.len(), u64::MAX).unwrap();
             let shared = super::subdivide_shared_with(&mesh, &edges, tree, &settings, &crate::progress::Silent);
-            for out in [subdivide(&mesh, &edges, trees.clone(), &settings).unwrap(), shared.unwrap()] {
+            for mut out in [subdivide(&mesh, &edges, trees.clone(), &settings).unwrap(), shared.unwrap()] {
+                let listed = out.vertices.len();
+                let table: Vec<Corner> = (0..listed + 10).map(|v| out.vertex_table().get(v as u32)).collect();
+                out.vertices = out.take_all_vertices();
+                assert_eq!(&out.vertices[..listed + 10], &table[..], "the rule is the list");
                 let mut used = vec![false; out.vertices.len()];
                 out.triangles.iter().flatten().for_each(|&v| used[v as usize] = true);
                 assert!(used.iter().all(|u| *u), "{midpoint:?}: a vertex no triangle uses");
