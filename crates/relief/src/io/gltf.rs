@@ -28,7 +28,7 @@ use glam::{Mat3, Mat4, Vec2, Vec3};
 use gltf_json as json;
 use json::validation::{Checked::Valid, USize64};
 
-use super::{put_u32s, weld, write_records, Document};
+use super::{put_words, weld, write_records, Document};
 use crate::error::{Error, Result};
 use crate::mesh::{Corner, Mesh, NONE};
 
@@ -546,13 +546,13 @@ impl Buffer<'_> {
         for &(view, length) in &self.views {
             match view {
                 View::Positions => write_records(w, vertices, 12, |c, out| {
-                    floats(out, &mesh.positions[c.position as usize].to_array())
+                    floats(out, mesh.positions[c.position as usize].to_array())
                 })?,
-                View::Normals => write_records(w, vertices, 12, |c, out| floats(out, &normal(mesh, c).to_array()))?,
-                View::Uvs => write_records(w, vertices, 8, |c, out| floats(out, &uv(mesh, c).to_array()))?,
+                View::Normals => write_records(w, vertices, 12, |c, out| floats(out, normal(mesh, c).to_array()))?,
+                View::Uvs => write_records(w, vertices, 8, |c, out| floats(out, uv(mesh, c).to_array()))?,
                 View::Indices(g) => match &self.groups[g].1 {
-                    None => write_records(w, &mesh.triangles, 12, |t, out| put_u32s(t, out))?,
-                    Some(group) => write_records(w, group, 12, |&t, out| put_u32s(&mesh.triangles[t as usize], out))?,
+                    None => write_records(w, &mesh.triangles, 12, |t, out| put_words(out, *t))?,
+                    Some(group) => write_records(w, group, 12, |&t, out| put_words(out, mesh.triangles[t as usize]))?,
                 },
                 View::Image(i) => w.write_all(self.images[i])?,
             }
@@ -563,10 +563,8 @@ impl Buffer<'_> {
 }
 
 /// Little-endian floats into `out`.
-fn floats(out: &mut [u8], values: &[f32]) {
-    for (o, x) in out.chunks_exact_mut(4).zip(values) {
-        o.copy_from_slice(&x.to_le_bytes());
-    }
+fn floats<const N: usize>(out: &mut [u8], values: [f32; N]) {
+    put_words(out, values.map(f32::to_bits));
 }
 
 #[derive(Default)]

@@ -146,12 +146,15 @@ pub fn weld(positions: &[Vec3]) -> (Vec<Vec3>, Vec<u32>) {
     (unique, remap)
 }
 
-/// `values` as little-endian `u32`s into `out` (4 bytes each), as the
-/// binary writers store indices.
+/// `words` as little-endian `u32`s at the start of `out`, 4 bytes each: how
+/// the binary writers store indices, and floats by their bits. Of a size
+/// known when compiled, the copies are plain stores, where a loop over a
+/// slice called `memcpy` for every 4 bytes (3% of the CPU samples of a
+/// uniform level-6 job writing PLY).
 #[inline]
-pub(crate) fn put_u32s(values: &[u32], out: &mut [u8]) {
-    for (o, v) in out.chunks_exact_mut(4).zip(values) {
-        o.copy_from_slice(&v.to_le_bytes());
+pub(crate) fn put_words<const N: usize>(out: &mut [u8], words: [u32; N]) {
+    for (i, w) in words.iter().enumerate() {
+        out[4 * i..4 * i + 4].copy_from_slice(&w.to_le_bytes());
     }
 }
 

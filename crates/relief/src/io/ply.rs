@@ -19,7 +19,7 @@ use std::path::Path;
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize, Serializer};
 
-use super::{put_u32s, weld, write_records, Document};
+use super::{put_words, weld, write_records, Document};
 use crate::error::{Error, Result};
 use crate::mesh::{Corner, Mesh, NONE};
 
@@ -232,13 +232,11 @@ fn write_binary(
     )?;
     write_records(w, &mesh.vertices, 32, |c, out| {
         let v = vertex(c);
-        for (o, f) in out.chunks_exact_mut(4).zip([v.x, v.y, v.z, v.nx, v.ny, v.nz, v.s, v.t]) {
-            o.copy_from_slice(&f.to_le_bytes());
-        }
+        put_words(out, [v.x, v.y, v.z, v.nx, v.ny, v.nz, v.s, v.t].map(f32::to_bits));
     })?;
     write_records(w, &mesh.triangles, 13, |t, out| {
         out[0] = 3;
-        put_u32s(t, &mut out[1..]);
+        put_words(&mut out[1..], *t);
     })
 }
 
