@@ -77,9 +77,7 @@ impl Mesh {
     /// Replaces the triangles (and vertices) by `triangles` given corner by
     /// corner; the per-triangle lists are kept.
     pub fn set_corners(&mut self, triangles: &[[Corner; 3]]) {
-        let (vertices, ids) = index_corners(self.positions.len(), triangles.as_flattened());
-        self.vertices = vertices;
-        self.triangles = ids.as_chunks::<3>().0.to_vec();
+        (self.vertices, self.triangles) = index_corners(self.positions.len(), triangles);
     }
 
     /// Triangle `t`'s three corners.
@@ -273,37 +271,35 @@ pub fn par_corner_triangles<'a>(
     triangles.par_iter().map(move |t| vertices.corners(t))
 }
 
-/// The distinct corners among `corners` (a mesh of `positions` positions),
-/// in order of first use, and each corner's index among them.
+/// The distinct corners of `triangles` (a mesh of `positions` positions),
+/// in order of first use, and each triangle's as their indices.
 ///
 /// A position has few distinct corners (one per UV seam side and crease
 /// side), so each position keeps a chain of its vertices, searched
 /// linearly: two flat arrays instead of a hash map of every corner.
-pub fn index_corners(positions: usize, corners: &[Corner]) -> (Vec<Corner>, Vec<u32>) {
+pub fn index_corners(positions: usize, triangles: &[[Corner; 3]]) -> (Vec<Corner>, Vec<[u32; 3]>) {
     // Per position its first vertex, per vertex the next at its position.
     let (mut first, mut next) = (vec![NONE; positions], Vec::with_capacity(positions));
     let mut vertices: Vec<Corner> = Vec::with_capacity(positions);
-    let ids = corners
-        .iter()
-        .map(|&c| {
-            let mut v = first[c.position as usize];
-            let mut last = NONE;
-            while v != NONE {
-                if vertices[v as usize] == c {
-                    return v;
-                }
-                (last, v) = (v, next[v as usize]);
+    let mut id = |c: Corner| {
+        let mut v = first[c.position as usize];
+        let mut last = NONE;
+        while v != NONE {
+            if vertices[v as usize] == c {
+                return v;
             }
-            let id = vertices.len() as u32;
-            vertices.push(c);
-            next.push(NONE);
-            match last {
-                NONE => first[c.position as usize] = id,
-                _ => next[last as usize] = id,
-            }
-            id
-        })
-        .collect();
+            (last, v) = (v, next[v as usize]);
+        }
+        let id = vertices.len() as u32;
+        vertices.push(c);
+        next.push(NONE);
+        match last {
+            NONE => first[c.position as usize] = id,
+            _ => next[last as usize] = id,
+        }
+        id
+    };
+    let ids = triangles.iter().map(|t| [id(t[0]), id(t[1]), id(t[2])]).collect();
     (vertices, ids)
 }
 
@@ -326,11 +322,13 @@ mod tests {
         // normals (creases): chains of several vertices.
         let mut rng = crate::synthetic::TestRandom(12345);
         let mut random = |n: u32| rng.below(n);
-        let corners: Vec<Corner> = (0..9000).map(|_| Corner::new(random(400), random(3), random(2))).collect();
-        let (vertices, ids) = index_corners(400, &corners);
+        let triangles: Vec<[Corner; 3]> =
+            (0..3000).map(|_| std::array::from_fn(|_| Corner::new(random(400), random(3), random(2)))).collect();
+        let (vertices, ids) = index_corners(400, &triangles);
+        let (corners, ids) = (triangles.as_flattened(), ids.as_flattened());
         // The reference: a search of every vertex so far.
         let mut expected: Vec<Corner> = Vec::new();
-        for (c, &id) in corners.iter().zip(&ids) {
+        for (c, &id) in corners.iter().zip(ids) {
             let v = expected.iter().position(|v| v == c).unwrap_or_else(|| {
                 expected.push(*c);
                 expected.len() - 1

@@ -403,15 +403,13 @@ impl BaseSlots {
     fn new(mesh: &Mesh) -> Self {
         let (uv_first, uvs, corner_uv) = distinct_per_position(mesh, |c| mesh.uvs[c.uv as usize]);
         let (normal_first, normals, corner_normal) = distinct_per_position(mesh, |c| mesh.normals[c.normal as usize]);
-        let slotted: Vec<Corner> = (0..mesh.triangles.len())
-            .flat_map(|t| {
+        let slotted: Vec<[Corner; 3]> = (0..mesh.triangles.len())
+            .map(|t| {
                 let c = mesh.corners(t);
-                (0..3).map(move |k| (c[k].position, k, t))
+                std::array::from_fn(|k| Corner::new(c[k].position, corner_uv[t][k], corner_normal[t][k]))
             })
-            .map(|(p, k, t)| Corner::new(p, corner_uv[t][k], corner_normal[t][k]))
             .collect();
-        let (vertices, ids) = crate::mesh::index_corners(mesh.positions.len(), &slotted);
-        let corner_vertex = ids.as_chunks::<3>().0.to_vec();
+        let (vertices, corner_vertex) = crate::mesh::index_corners(mesh.positions.len(), &slotted);
         BaseSlots { uv_first, uvs, normal_first, normals, vertices, corner_vertex }
     }
 }
