@@ -109,8 +109,8 @@ pub fn corner_terms4(p: &[[Vec3; 3]; 4]) -> [[Vec3; 3]; 4] {
 /// interleaved runs, 0.199 -> 0.124 s on 1 thread and 0.106 -> 0.080 s on
 /// 2 (the same bits).
 #[inline]
-pub fn corner_terms4_of(positions: &[Vec3], vertices: &Vertices, triangles: &[[u32; 3]; 4]) -> [[Vec3; 3]; 4] {
-    let position = |v: u32| &positions[vertices.get(v).position as usize];
+pub fn corner_terms4_of(positions: &[Vec3], triangles: &[[Corner; 3]; 4]) -> [[Vec3; 3]; 4] {
+    let position = |c: Corner| &positions[c.position as usize];
     // Element by element: `triangles.map(..)` was an outlined call here.
     let corner = |k: usize| {
         let [a, b, c, d] = triangles;
@@ -118,7 +118,7 @@ pub fn corner_terms4_of(positions: &[Vec3], vertices: &Vertices, triangles: &[[u
     };
     let (p0, p1, p2) = (corner(0), corner(1), corner(2));
     if !(p0.is_finite() && p1.is_finite() && p2.is_finite()) {
-        return corner_terms4(&triangles.map(|t| t.map(|v| *position(v))));
+        return corner_terms4(&triangles.map(|t| t.map(|c| *position(c))));
     }
     lane_terms([p0, p1, p2])
 }
@@ -296,24 +296,27 @@ pub fn angle_weighted_into(
     mut buffer: Vec<Vec3>,
 ) -> Vec<Vec3> {
     buffer.par_iter_mut().for_each(|s| *s = Vec3::ZERO);
-    let corners = |t: usize| triangles[t].map(|v| positions[vertices.get(v).position as usize]);
-    accumulate(vertices, triangles, buffer, |first, out| {
+    accumulate(triangles.len(), buffer, |first, out, slots| {
         let (groups, rest) = out.as_chunks_mut::<4>();
         let mut t = first;
-        for group in groups {
-            let four = triangles[t..t + 4].first_chunk::<4>().expect("a group of four triangles");
-            let terms = corner_terms4_of(positions, &vertices, four);
+        // Each corner read once, for its term's position and its slot.
+        for (group, slot) in groups.iter_mut().zip(slots.chunks_exact_mut(4)) {
+            let four: [[Corner; 3]; 4] = std::array::from_fn(|i| vertices.corners(&triangles[t + i]));
+            let terms = corner_terms4_of(positions, &four);
             // Row by row: `copy_from_slice`, or assigning the array, called
             // `memcpy` for each 144 bytes (3% of the instructions at level 5).
             #[allow(clippy::manual_memcpy)]
             for i in 0..4 {
                 group[i] = terms[i];
+                slot[i] = four[i].map(|c| c.normal);
             }
             t += 4;
         }
-        for term in rest {
-            let (n, angles) = face_normal_and_angles(corners(t));
+        for (term, slot) in rest.iter_mut().zip(&mut slots[groups.len() * 4..]) {
+            let corners = vertices.corners(&triangles[t]);
+            let (n, angles) = face_normal_and_angles(corners.map(|c| positions[c.position as usize]));
             *term = angles.map(|a| n * a);
+            *slot = corners.map(|c| c.normal);
             t += 1;
         }
     })
@@ -330,18 +333,18 @@ const CHUNK: usize = 1 << 16;
 const GROUP: usize = 256;
 
 /// Per normal slot, the normalised sum of the corner terms over the
-/// corners using it: `fill(first, out)` writes the terms of triangles
-/// `first..first + out.len()`. Terms are computed in parallel chunk by
+/// corners using it: `fill(first, terms, slots)` writes the terms of
+/// triangles `first..first + terms.len()` and their corners' normal slots
+/// (`triangles` in all). Terms are computed in parallel chunk by
 /// chunk and summed in triangle order, so the result does not depend on the
 /// thread count. A chunk is summed (serially) while the next one's terms
 /// are computed: one after the other, the sums left a core idle
 /// (criterion normals 42.9 -> 36.1 ms; peer job 0.097 -> 0.088 s).
 /// `sums` comes zeroed, one per slot.
 fn accumulate(
-    vertices: Vertices,
-    triangles: &[[u32; 3]],
+    triangles: usize,
     mut sums: Vec<Vec3>,
-    fill: impl Fn(usize, &mut [[Vec3; 3]]) + Sync,
+    fill: impl Fn(usize, &mut [[Vec3; 3]], &mut [[u32; 3]]) + Sync,
 ) -> Vec<Vec3> {
     let mut terms: [Vec<[Vec3; 3]>; 2] = Default::default();
     // Each corner's normal slot, found beside its term: looked up through
@@ -350,7 +353,7 @@ fn accumulate(
     let mut slots: [Vec<[u32; 3]>; 2] = Default::default();
     // The chunk whose terms are in `terms[1]`, not summed yet.
     let mut waiting: Option<usize> = None;
-    let starts = (0..triangles.len()).step_by(CHUNK).map(Some).chain([None]);
+    let starts = (0..triangles).step_by(CHUNK).map(Some).chain([None]);
     for start in starts {
         let ([next, ready], [next_slots, ready_slots]) = (&mut terms, &mut slots);
         rayon::join(
@@ -369,17 +372,11 @@ fn accumulate(
                 // a chunk).
                 match start {
                     Some(start) => {
-                        let n = (start + CHUNK).min(triangles.len()) - start;
+                        let n = (start + CHUNK).min(triangles) - start;
                         next.resize(n, [Vec3::ZERO; 3]);
                         next_slots.resize(n, [0; 3]);
                         let tasks = next.par_chunks_mut(GROUP).zip(next_slots.par_chunks_mut(GROUP));
-                        tasks.enumerate().for_each(|(g, (out, slots))| {
-                            let first = start + g * GROUP;
-                            fill(first, out);
-                            for (slot, tri) in slots.iter_mut().zip(&triangles[first..]) {
-                                *slot = vertices.corners(tri).map(|c| c.normal);
-                            }
-                        });
+                        tasks.enumerate().for_each(|(g, (out, slots))| fill(start + g * GROUP, out, slots));
                     }
                     None => {
                         next.clear();
@@ -427,8 +424,13 @@ pub fn analytic(base: &Mesh, refined: &Refined, map: &HeightMap, strength: f32) 
             }
         })
     };
-    let fill = |first: usize, out: &mut [[Vec3; 3]]| out.iter_mut().zip(first..).for_each(|(o, t)| *o = term(t));
-    accumulate(refined.vertex_table(), &refined.triangles, vec![Vec3::ZERO; refined.normals.len()], fill)
+    let fill = |first: usize, out: &mut [[Vec3; 3]], slots: &mut [[u32; 3]]| {
+        for ((o, s), t) in out.iter_mut().zip(slots).zip(first..) {
+            *o = term(t);
+            *s = refined.corners(t).map(|c| c.normal);
+        }
+    };
+    accumulate(refined.triangles.len(), vec![Vec3::ZERO; refined.normals.len()], fill)
 }
 
 /// `dP/du` and `dP/dv` of a base triangle, `None` when its UVs are degenerate.
@@ -476,13 +478,9 @@ mod tests {
         for group in crate::lanes::test_groups() {
             // The same triangles gathered from a position array too.
             let positions: Vec<Vec3> = group.iter().flatten().copied().collect();
-            // Positions 6..12 listed as vertices 5..=0, positions 0..6 by
-            // rule as vertices 6..12: both kinds of look-up count.
-            let listed: Vec<Corner> = (6..12).rev().map(|p| Corner::new(p, 0, 0)).collect();
-            let vertices = Vertices { listed: &listed, next: Corner::new(0, 0, 0) };
-            let id = |q: u32| if q >= 6 { 11 - q } else { 6 + q };
-            let triangles: [[u32; 3]; 4] = std::array::from_fn(|t| std::array::from_fn(|k| id((t * 3 + k) as u32)));
-            let gathered = corner_terms4_of(&positions, &vertices, &triangles);
+            let corners: [[Corner; 3]; 4] =
+                std::array::from_fn(|t| std::array::from_fn(|k| Corner::new((t * 3 + k) as u32, 0, 0)));
+            let gathered = corner_terms4_of(&positions, &corners);
             for ((t, lane), other) in group.iter().zip(corner_terms4(&group)).zip(gathered) {
                 let (n, angles) = face_normal_and_angles(*t);
                 assert_eq!(bits(lane), bits(angles.map(|a| n * a)), "{t:?}");
