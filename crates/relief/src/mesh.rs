@@ -282,7 +282,14 @@ pub fn index_corners(positions: usize, triangles: &[[Corner; 3]]) -> (Vec<Corner
     let (mut first, mut next) = (vec![NONE; positions], Vec::with_capacity(positions));
     let mut vertices: Vec<Corner> = Vec::with_capacity(positions);
     let mut id = |c: Corner| {
-        let mut v = first[c.position as usize];
+        // A position out of range (a mesh [`Mesh::validate`] will refuse)
+        // gets a vertex of its own rather than a panic here.
+        let Some(&head) = first.get(c.position as usize) else {
+            vertices.push(c);
+            next.push(NONE);
+            return vertices.len() as u32 - 1;
+        };
+        let mut v = head;
         let mut last = NONE;
         while v != NONE {
             if vertices[v as usize] == c {
@@ -336,6 +343,14 @@ mod tests {
             assert_eq!(id as usize, v);
         }
         assert_eq!(vertices, expected);
+    }
+
+    #[test]
+    fn a_position_out_of_range_is_refused_by_validation_not_by_a_panic() {
+        let c = |p: u32| Corner::new(p, 0, NONE);
+        let mesh = Mesh::from_corners(vec![Vec3::ZERO; 3], vec![Vec2::ZERO], vec![], &[[c(0), c(1), c(7)]]);
+        let message = mesh.validate("m.obj").unwrap_err().to_string();
+        assert!(message.contains("m.obj") && message.contains("position index out of range"), "{message}");
     }
 
     #[test]

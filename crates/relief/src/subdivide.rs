@@ -26,11 +26,19 @@
 //! every triangle then makes the same counts, step 5 goes: each triangle
 //! writes straight into its place in the output, in parallel.
 //!
+//! Vertices (distinct corners) are numbered as they are made: the base
+//! corners' first, then each edge's points, one vertex per pair of UV and
+//! normal classes the edge's sides use ([`EdgePairs`]), then the interior
+//! vertices in order, which are one position, UV slot and normal slot
+//! each and so follow by rule ([`Refined::vertex_table`]). Triangles are
+//! three vertex ids.
+//!
 //! Invariants of the output: positions are shared wherever the base mesh
 //! shares them (so a watertight base stays watertight); each position's UV
 //! and normal slots are contiguous ([`Refined::uv_slots`],
-//! [`Refined::normal_slots`]); triangles
-//! keep the base winding; nothing depends on the thread count.
+//! [`Refined::normal_slots`]); no two vertices are equal and every one is
+//! used; triangles keep the base winding; nothing depends on the thread
+//! count.
 
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
@@ -65,7 +73,7 @@ pub struct Refined {
     pub normal_first: Vec<u32>,
     /// The distinct corners (see [`Mesh::vertices`]) of the base and edge
     /// positions; the interior vertices' follow by rule
-    /// ([`Refined::vertices`]).
+    /// ([`Refined::vertex_table`]).
     pub vertices: Vec<Corner>,
     /// The first interior vertex's position, UV slot and normal slot:
     /// interior vertices have one of each, in order, and one vertex id.
@@ -1317,8 +1325,8 @@ struct Assembly {
     /// edge positions' (interior vertices need none).
     uv_first: Vec<u32>,
     normal_first: Vec<u32>,
-    /// The base and edge vertices; the interior ones are added at the end
-    /// ([`Assembly::finish`]).
+    /// The base and edge vertices; the interior ones follow by rule
+    /// ([`Refined::vertex_table`]).
     vertices: Vec<Corner>,
     /// The first interior vertex's position and slots ([`Layout`]).
     interior_first: Corner,

@@ -8,8 +8,9 @@
 //! Formats that store attributes per vertex (PLY, glTF) split vertices at
 //! UV seams and creases; the readers weld vertices at bit-identical
 //! positions back into one position with per-corner UVs and normals, or
-//! every seam would open into a crack when displaced. The writers split
-//! them again, one vertex per distinct (position, UV, normal).
+//! every seam would open into a crack when displaced. The mesh's vertices
+//! are its distinct (position, UV, normal) corners ([`crate::Mesh`]), which
+//! the writers write as they are.
 //!
 //! Every output goes to a temporary file beside the target and is renamed
 //! over it only once complete, so a failed run never leaves a partial file.
