@@ -29,7 +29,7 @@ fuzz_target!(|input: Input| {
     let positions: Vec<Vec3> = input.points.iter().take(32).map(|&(x, y, z)| Vec3::new(x as f32, y as f32, z as f32) / 16.0).collect();
     let uvs: Vec<Vec2> = input.uvs.iter().take(32).map(|&(u, v)| Vec2::new(u as f32, v as f32) / 32.0).collect();
     let (np, nu) = (positions.len(), uvs.len());
-    let triangles = input
+    let triangles: Vec<[Corner; 3]> = input
         .faces
         .iter()
         .take(24)
@@ -38,7 +38,7 @@ fuzz_target!(|input: Input| {
     let side = (input.texels.len() as f64).sqrt() as usize;
     let texels = input.texels[..side * side].iter().map(|&t| t as f32 / 255.0).collect();
     let map = relief::HeightMap::new(side, side, texels, relief::Wrap::Repeat).unwrap();
-    let mesh = relief::Mesh { positions, uvs, normals: vec![], triangles, smoothing: None, material: None };
+    let mesh = relief::Mesh::from_corners(positions, uvs, vec![], &triangles);
     let options = Options {
         strength: 0.1,
         refine: [Refine::Error, Refine::Derivative, Refine::Uniform][input.mode as usize % 3],
@@ -52,7 +52,7 @@ fuzz_target!(|input: Input| {
     };
     let clean = relief::check::check_mesh(&mesh).clean();
     if let Ok(out) = relief::displace(&mesh, &map, &options) {
-        let tris: Vec<[u32; 3]> = out.mesh.triangles.iter().map(|t| t.map(|c| c.position)).collect();
+        let tris: Vec<[u32; 3]> = out.mesh.corner_triangles().map(|t| t.map(|c| c.position)).collect();
         let report = relief::check::check(&out.mesh.positions, &tris);
         assert_eq!(report.non_finite_positions, 0);
         if clean {
