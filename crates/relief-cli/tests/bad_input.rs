@@ -69,6 +69,16 @@ fn a_mesh_without_uvs_is_refused() {
 }
 
 #[test]
+fn a_glb_whose_header_is_shorter_than_itself_is_refused() {
+    // The header's length field says 0 bytes (found by fuzzing: the glTF
+    // crate's subtraction overflowed).
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = dir.path().join("short.glb");
+    std::fs::write(&mesh, b"glTF\x02\0\0\0\0\0\0\0").unwrap();
+    fails(&mesh, &plane().1, &[], &["short.glb", "length of 0 bytes"]);
+}
+
+#[test]
 fn a_file_that_is_not_an_image_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let fake = write(dir.path(), "fake.png", "this is not an image\n");

@@ -114,6 +114,15 @@ fn read_from(bytes: &[u8], base: Option<&Path>, name: &str, uv_set: u32) -> Resu
 
 /// Parses and validates glTF (or GLB) bytes.
 fn parse(bytes: &[u8]) -> std::result::Result<gltf::Gltf, String> {
+    // gltf 1.4.1 subtracts the 12-byte header from a GLB's stated length
+    // unchecked: a length under 12 overflows (a panic where overflow is
+    // checked, found by fuzzing).
+    if let Some(length) = bytes.strip_prefix(b"glTF").and_then(|rest| rest.get(4..8)) {
+        let length = u32::from_le_bytes(length.try_into().expect("four bytes"));
+        if length < 12 {
+            return Err(format!("its GLB header gives a length of {length} bytes, less than the header's 12"));
+        }
+    }
     let raw = gltf::Gltf::from_slice_without_validation(bytes).map_err(|e| e.to_string())?;
     let root = raw.document.into_json();
     // gltf-json 1.4.1's validation indexes a primitive's POSITION accessor
