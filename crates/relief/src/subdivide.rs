@@ -883,10 +883,10 @@ impl EdgePairs {
         let mut classes = vec![[0u32; 2]; first[n] as usize];
         for e in 0..n {
             let codes = code_first[e] as usize..code_first[e + 1] as usize;
+            let normal_classes = edges.normal_classes[e];
             for (code, &pair) in pair_of[codes].iter().enumerate() {
                 if pair != NONE {
                     let code = code as u32;
-                    let normal_classes = edges.normal_classes[e];
                     classes[(first[e] + pair) as usize] = [code / normal_classes, code % normal_classes];
                 }
             }

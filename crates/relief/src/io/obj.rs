@@ -497,7 +497,7 @@ fn put_numbers(out: &mut Vec<u8>, f: &mut ryu::Buffer, tag: &str, xs: &[f32]) {
 /// Triangle `tri` of `mesh` as an `f` line.
 fn face(out: &mut Vec<u8>, i: &mut itoa::Buffer, mesh: &Mesh, tri: &[u32; 3]) {
     out.push(b'f');
-    for c in tri.map(|v| mesh.vertices[v as usize]) {
+    for c in mesh.vertex_table().corners(tri) {
         out.push(b' ');
         out.extend_from_slice(i.format(c.position + 1).as_bytes());
         out.push(b'/');
