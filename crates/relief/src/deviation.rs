@@ -224,9 +224,17 @@ impl<'a> Deviation<'a> {
         let mut edges = 0.0f32;
         for k in 0..3 {
             let (a, b) = ((p[k], h[k]), (p[(k + 1) % 3], h[(k + 1) % 3]));
+            // A side under half a texel has no point to sample (39% of the
+            // sides on the Blender peer job): its scan finds 0 and is
+            // complete, and its peak, at a corner, bounds no cut, so it is
+            // neither made nor remembered.
+            let steps = side_steps(a.0, b.0);
+            if steps <= 1 {
+                continue;
+            }
             edges = edges.max(match memo.as_deref_mut() {
-                Some(memo) => memo.side_or(a.0, b.0, stop, || self.side_error(a, b, stop)),
-                None => self.side_error(a, b, stop).worst,
+                Some(memo) => memo.side_or(a.0, b.0, stop, || self.side_error(a, b, steps, stop)),
+                None => self.side_error(a, b, steps, stop).worst,
             });
             if edges > stop {
                 return edges;
@@ -267,9 +275,9 @@ impl<'a> Deviation<'a> {
     /// over `stop`), and where it was found. Scanned from the lesser end,
     /// so that a side shared by two triangles gives the same bits either
     /// way.
-    fn side_error(&self, a: (Vec2, f32), b: (Vec2, f32), stop: f32) -> SideScan {
+    /// `steps` is [`side_steps`] of the two (the same either way round).
+    fn side_error(&self, a: (Vec2, f32), b: (Vec2, f32), steps: u32, stop: f32) -> SideScan {
         let ((a, ha), (b, hb)) = lesser_first(a, b);
-        let steps = side_steps(a, b);
         let inside = self.map.holds_inside(a, b);
         let mut scan = SideScan { worst: 0.0, complete: false, t: 0.0, delta: 0.0 };
         let mut first = 1;
@@ -732,7 +740,7 @@ mod tests {
             let b = a + Vec2::new(f(k + 2000) - 0.5, f(k + 3000) - 0.5).normalize_or_zero() * len;
             let (ha, hb) = (f(k + 4000), f(k + 5000));
             let stop = [f32::INFINITY, 0.3, 0.05][k as usize % 3];
-            let got = d.side_error((a, ha), (b, hb), stop);
+            let got = d.side_error((a, ha), (b, hb), side_steps(a, b), stop);
             assert_eq!((got.worst, got.complete), plain((a, ha), (b, hb), stop), "{a} {b} {stop}");
             checked[m.holds_inside(a, b) as usize] += 1;
         }
