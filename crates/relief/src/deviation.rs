@@ -484,6 +484,14 @@ impl ScanMemo {
         self.interior = None;
     }
 
+    /// Becomes what `other` holds, which is emptied.
+    pub fn take_from(&mut self, other: &mut ScanMemo) {
+        let n = other.side_count;
+        self.sides[..n].copy_from_slice(&other.sides[..n]);
+        (self.side_count, self.interior) = (n, other.interior);
+        other.clear();
+    }
+
     /// Forgets everything.
     pub fn clear(&mut self) {
         (self.side_count, self.interior) = (0, None);

@@ -575,10 +575,9 @@ impl Siblings {
     /// Starts `node`'s decision's memo: its carry, or empty.
     fn start(&mut self, node: &Node) {
         match (node.child, self.levels.get_mut(node.level as usize)) {
-            (3, Some(carry)) => {
-                std::mem::swap(&mut self.work.scans, carry);
-                carry.clear();
-            }
+            // The carry's few sides copied, not the memos swapped: a
+            // swap moved both whole arrays, most of a kilobyte each.
+            (3, Some(carry)) => self.work.scans.take_from(carry),
             _ => self.work.scans.clear(),
         }
     }
