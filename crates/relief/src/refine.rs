@@ -325,7 +325,7 @@ impl ErrorTest<'_> {
         tiled: [Vec2; 3],
         work: &mut Work,
     ) -> Option<([bool; 3], f32, f32)> {
-        let Work { scans, heights, pieces } = work;
+        let Work { scans, heights, pieces, memo } = work;
         let fixes = self.midpoint_fixes(node, tiled, heights);
         let strength = self.deviation.strength();
         // Every candidate below cuts at some of the sides, and all the
@@ -354,7 +354,7 @@ impl ErrorTest<'_> {
         // Candidates share pieces (12 distinct among their 15): each is
         // estimated once, and a candidate holding a piece already known to
         // fail is passed over without a scan.
-        let mut memo = Memo::default();
+        memo.len = 0;
         let points = node.cut_points(|k| crate::subdivide::flat_position(&self.corners[t], k));
         // Where the node's scans found their largest differences (each
         // side's and the interior's), before the pieces' scans follow: the
@@ -559,8 +559,10 @@ struct Memos<'a> {
 struct Work {
     scans: ScanMemo,
     heights: HeightCache,
-    /// The cut trials' pieces (scratch kept from decision to decision).
+    /// The cut trials' pieces and their estimates (scratch kept from
+    /// decision to decision: a fresh memo zeroed 256 bytes a decision).
     pieces: Vec<Node>,
+    memo: Memo,
 }
 
 impl Siblings {
