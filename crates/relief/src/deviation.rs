@@ -91,6 +91,16 @@ impl MinMaxPyramid {
         // The first level whose cells cover the span in two is at the
         // span's binary logarithm or one above.
         let span = (x1 - x0).max(y1 - y0);
+        // Within 2 x 2 texels (most triangles of jobs finer than their
+        // map): level 0, whose minima and maxima are the texels, so one
+        // array's four values.
+        if span <= 1 {
+            let texels = &self.levels[0].min;
+            let (r0, r1) = (y0 * self.levels[0].width, y1 * self.levels[0].width);
+            let v = [texels[r0 + x0], texels[r0 + x1], texels[r1 + x0], texels[r1 + x1]];
+            let min = v.iter().fold(f32::INFINITY, |m, &x| m.min(x));
+            return (min, v.iter().fold(f32::NEG_INFINITY, |m, &x| m.max(x)));
+        }
         let top = self.levels.len() - 1;
         let mut k = if span > 1 { (span.ilog2() as usize).min(top) } else { 0 };
         if k < top && ((x1 >> k) - (x0 >> k) > 1 || (y1 >> k) - (y0 >> k) > 1) {
@@ -313,6 +323,21 @@ impl<'a> Deviation<'a> {
                 first += 4;
                 s += Vec4::splat(4.0);
             }
+        }
+        // One sample, at the side's middle (most sides of jobs finer than
+        // their map): `t` is exactly 1/2, without the division.
+        if steps == 2 {
+            let t = 0.5;
+            let lerp = ha + (hb - ha) * t;
+            let q = a + (b - a) * t;
+            let height = if inside { self.map.sample_inside(q) } else { self.height(q) };
+            let e = (height - lerp).abs() * self.strength;
+            // As the loop below leaves it: a difference only if above 0
+            // (not NaN), the scan cut short only if that is over `stop`.
+            return match e > 0.0 {
+                true => SideScan { worst: e, complete: !(e > stop), t, delta: height - lerp },
+                false => SideScan { worst: 0.0, complete: true, t: 0.0, delta: 0.0 },
+            };
         }
         for s in first..steps {
             let t = s as f32 / steps as f32;
@@ -744,7 +769,7 @@ mod tests {
         for k in 0..400u32 {
             let f = |n: u32| (n.wrapping_mul(2_654_435_761) >> 8) as f32 / (1u32 << 24) as f32;
             let a = Vec2::new(0.6 + 46.0 * f(k), 0.6 + 38.0 * f(k + 1000));
-            let len = [0.3, 1.2, 2.1, 3.4, 7.7, 20.0][k as usize % 6];
+            let len = [0.3, 0.8, 1.2, 2.1, 3.4, 7.7, 20.0][k as usize % 7];
             let b = a + Vec2::new(f(k + 2000) - 0.5, f(k + 3000) - 0.5).normalize_or_zero() * len;
             let (ha, hb) = (f(k + 4000), f(k + 5000));
             let stop = [f32::INFINITY, 0.3, 0.05][k as usize % 3];
