@@ -335,7 +335,7 @@ impl<'a> Deviation<'a> {
             // As the loop below leaves it: a difference only if above 0
             // (not NaN), the scan cut short only if that is over `stop`.
             return match e > 0.0 {
-                true => SideScan { worst: e, complete: !(e > stop), t, delta: height - lerp },
+                true => SideScan { worst: e, complete: e <= stop || stop.is_nan(), t, delta: height - lerp },
                 false => SideScan { worst: 0.0, complete: true, t: 0.0, delta: 0.0 },
             };
         }
