@@ -781,6 +781,53 @@ mod tests {
     }
 
     #[test]
+    fn interior_scans_give_the_wrapped_texels_answers() {
+        // Against a plain loop (each centre's texel looked up and wrapped on
+        // its own), to the bit: the largest difference and its peak,
+        // complete scans and stopped ones, on triangles of many sizes, on
+        // the map, across its edges and off it, repeating and clamped.
+        let f = |n: u32| (n.wrapping_mul(2_654_435_761) >> 8) as f32 / (1u32 << 24) as f32;
+        let mut large = 0;
+        for wrap in [Wrap::Repeat, Wrap::Clamp] {
+            let m = HeightMap::new(29, 23, (0..29 * 23).map(|k| f(k as u32 + 77)).collect(), wrap).unwrap();
+            let d = Deviation::new(&m, 0.7);
+            let plain = |p: [Vec2; 3], h: [f32; 3], stop: f32| {
+                let bary = Barycentric::new(p).unwrap();
+                let (mut worst, mut peak) = (0.0f32, None);
+                let (lo, hi) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
+                for j in texel_rows(lo.y, hi.y) {
+                    let y = j as f32 + 0.5;
+                    let Some((x0, x1)) = row_span(p, y) else { continue };
+                    for i in (x0 - 0.5).ceil() as i64..=(x1 - 0.5).floor() as i64 {
+                        let w = bary.weights(Vec2::new(i as f32 + 0.5, y));
+                        let delta = m.texel(i, j) - (w[0] * h[0] + w[1] * h[1] + w[2] * h[2]);
+                        if delta.abs() * 0.7 > worst {
+                            (worst, peak) = (delta.abs() * 0.7, Some(Peak { weights: w, delta, side: None }));
+                            if worst > stop {
+                                return (worst, peak);
+                            }
+                        }
+                    }
+                }
+                (worst, peak)
+            };
+            for k in 0..600u32 {
+                let size = [0.7, 2.5, 6.0, 14.0, 40.0][k as usize % 5];
+                let c = Vec2::new(60.0 * f(k) - 15.0, 50.0 * f(k + 1) - 12.0);
+                let p = [0, 1, 2].map(|v| c + Vec2::new(f(k * 3 + v + 10) - 0.5, f(k * 3 + v + 20) - 0.5) * size);
+                if Barycentric::new(p).is_none() {
+                    continue;
+                }
+                let h = [f(k + 30), f(k + 40), f(k + 50)];
+                let stop = [f32::INFINITY, 0.4, 0.1][k as usize % 3];
+                assert_eq!(d.interior_error(p, h, stop), plain(p, h, stop), "{wrap:?} {p:?} {stop}");
+                large += (size >= 6.0) as usize;
+            }
+        }
+        assert!(large > 300, "{large}");
+    }
+
+    #[test]
     fn triangles_that_sample_nothing_scan_to_zero() {
         // Tiny triangles everywhere on a noisy map, some right at texel
         // centres: whenever the shortcut says there is nothing to sample,
