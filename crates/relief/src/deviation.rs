@@ -325,7 +325,9 @@ impl<'a> Deviation<'a> {
             }
         }
         // One sample, at the side's middle (most sides of jobs finer than
-        // their map): `t` is exactly 1/2, without the division.
+        // their map): `t` is exactly 1/2, without the division. Written out
+        // as the loop is: one closure for both made the peer job's scans
+        // slower (callgrind 6.61 -> 6.70 G, refine 0.478 -> 0.495 s).
         if steps == 2 {
             let t = 0.5;
             let lerp = ha + (hb - ha) * t;

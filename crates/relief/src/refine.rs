@@ -354,7 +354,7 @@ impl ErrorTest<'_> {
         // Candidates share pieces (12 distinct among their 15): each is
         // estimated once, and a candidate holding a piece already known to
         // fail is passed over without a scan.
-        memo.len = 0;
+        memo.clear();
         let points = node.cut_points(|k| crate::subdivide::flat_position(&self.corners[t], k));
         // Where the node's scans found their largest differences (each
         // side's and the interior's), before the pieces' scans follow: the
@@ -611,6 +611,10 @@ struct Memo {
 }
 
 impl Memo {
+    fn clear(&mut self) {
+        self.len = 0;
+    }
+
     fn key(node: &Node) -> [Key; 3] {
         let mut k = node.keys;
         k.sort_unstable();
