@@ -13,7 +13,6 @@
 //! A pass looks only at the leaves next to vertices added since the last
 //! balance pass began ([`crate::keys`]).
 
-use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::edges::EdgeTable;
@@ -21,7 +20,7 @@ use crate::keys::{Pass, VertexKeys};
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
 use crate::refine::Tree;
-use crate::repair::{self, Repair};
+use crate::repair::{self, Flat, Repair};
 use crate::subdivide::{self, Chains};
 
 /// Balances `trees` in place.
@@ -54,8 +53,8 @@ pub fn balance_from(
                 if !dirty[t] {
                     return false;
                 }
-                let corners = mesh.corners(t).map(|c| mesh.positions[c.position as usize]);
-                balance_tree(tree, keys, &corners)
+                let flat = Flat::new(mesh.corners(t).map(|c| mesh.positions[c.position as usize]));
+                balance_tree(tree, keys, &flat)
             })
             .collect();
         if !changed.contains(&true) {
@@ -68,13 +67,13 @@ pub fn balance_from(
 }
 
 /// Splits leaves of one tree until none repairs into a sliver; `keys` are
-/// all the vertices the tree can see, `corners` the flat base triangle.
+/// all the vertices the tree can see, `flat` the flat base triangle.
 /// True if anything split.
-fn balance_tree(tree: &mut Tree, keys: &mut VertexKeys, corners: &[Vec3; 3]) -> bool {
+fn balance_tree(tree: &mut Tree, keys: &mut VertexKeys, flat: &Flat) -> bool {
     let (mut chains, mut pieces) = (Chains::default(), Vec::new());
     let mut changed = false;
     while tree.split_leaves(keys, Pass::Balance, |leaf, mark, keys| {
-        (!needs_split(leaf, keys, corners, &mut chains, &mut pieces)).then_some(mark)
+        (!needs_split(leaf, keys, flat, &mut chains, &mut pieces)).then_some(mark)
     }) {
         changed = true;
     }
@@ -98,7 +97,7 @@ fn min_angle_measure() -> f32 {
 fn needs_split(
     leaf: &[Key; 3],
     keys: &VertexKeys,
-    corners: &[Vec3; 3],
+    flat: &Flat,
     chains: &mut Chains,
     pieces: &mut Vec<[Key; 3]>,
 ) -> bool {
@@ -111,8 +110,8 @@ fn needs_split(
         return false;
     }
     pieces.clear();
-    subdivide::repair_leaf(leaf, &|m| keys.contains(m), corners, Repair::Balanced, chains, pieces);
-    pieces.iter().any(|p| repair::min_angle(p.map(|k| subdivide::flat_position(corners, k))) < min_angle_measure())
+    subdivide::repair_leaf(leaf, &|m| keys.contains(m), flat, Repair::Balanced, chains, pieces);
+    pieces.iter().any(|p| repair::min_angle(p.map(|k| flat.position(k))) < min_angle_measure())
 }
 
 #[cfg(test)]

@@ -503,7 +503,10 @@ pub fn error_test<'a>(base: &Mesh, map: &'a HeightMap, options: &Options, texel_
         tolerance: options.tolerance_for(texel_size),
         curvature,
         spread,
-        corners: base.corner_triangles().map(|t| t.map(|c| base.positions[c.position as usize])).collect(),
+        flats: base
+            .corner_triangles()
+            .map(|t| repair::Flat::new(t.map(|c| base.positions[c.position as usize])))
+            .collect(),
         midlevel: options.midlevel,
         max_level: options.max_level.min(lattice::MAX_LEVEL),
     }

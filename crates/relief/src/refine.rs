@@ -36,7 +36,7 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 
-use glam::{Vec2, Vec3};
+use glam::Vec2;
 use rayon::prelude::*;
 
 use crate::derivative::DerivativeMap;
@@ -46,7 +46,7 @@ use crate::key_map::KeySet;
 use crate::keys::{Pass, VertexKeys};
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
-use crate::repair;
+use crate::repair::{self, Flat};
 
 /// The refinement of one base triangle.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -228,9 +228,9 @@ pub struct ErrorTest<'a> {
     pub curvature: Vec<f32>,
     /// Per base triangle, [`crate::deviation::spread_term`] at level 0.
     pub spread: Vec<f32>,
-    /// Per base triangle, its corners' positions: cuts choose diagonals on
-    /// the flat triangle as the repair does.
-    pub corners: Vec<[Vec3; 3]>,
+    /// Per base triangle, its flat triangle: cuts choose diagonals on it
+    /// as the repair does.
+    pub flats: Vec<Flat>,
     /// The height that does not move.
     pub midlevel: f32,
     pub max_level: u32,
@@ -355,7 +355,7 @@ impl ErrorTest<'_> {
         // estimated once, and a candidate holding a piece already known to
         // fail is passed over without a scan.
         memo.clear();
-        let points = node.cut_points(|k| crate::subdivide::flat_position(&self.corners[t], k));
+        let points = node.cut_points();
         // Where the node's scans found their largest differences (each
         // side's and the interior's), before the pieces' scans follow: the
         // memo started empty of interior scans ([`Siblings::start`] clears
@@ -365,9 +365,8 @@ impl ErrorTest<'_> {
             (*slot, found) = (peak, found + 1);
         }
         let peaks = &peaks[..found];
-        // Each pair's diagonal, chosen once and only if asked for.
-        let mut diagonals = [None; 3];
-        let mut second = |u: usize| *diagonals[u].get_or_insert_with(|| repair::second_diagonal(u, |i| points.flat[i]));
+        let flat = &self.flats[t];
+        let second = |u: usize| flat.second_diagonal(node.keys[0], node.keys[1], u);
         for cut in singles.into_iter().chain(pairs) {
             // Passed over unscanned: a cut whose interpolation is still
             // over the tolerance at a point where the node's scans found a
@@ -394,7 +393,7 @@ impl ErrorTest<'_> {
                 if gate > self.tolerance {
                     continue;
                 }
-                let off = off_diagonal(cut, &mut second);
+                let off = off_diagonal(cut, second);
                 let stray = |p: &Peak| match p.side.is_none_or(|k| !cut[k]) {
                     true => (p.delta - cut_lift(cut, off, fixes, p.weights)).abs() * strength,
                     false => 0.0,
@@ -405,7 +404,7 @@ impl ErrorTest<'_> {
                 }
             }
             pieces.clear();
-            node.cut_with(cut, &points, &mut second, pieces);
+            node.cut_with(cut, &points, second, pieces);
             if pieces.iter().any(|p| memo.get(p).is_some_and(|e| e > self.tolerance)) {
                 continue;
             }
@@ -679,25 +678,25 @@ impl Node {
         (m, std::array::from_fn(|i| (p[i] + p[(i + 1) % 3]) * 0.5))
     }
 
-    /// The node's corners and side midpoints, as [`Node::cut`] draws from,
-    /// `position` placing them on the flat base triangle.
-    pub fn cut_points(&self, position: impl Fn(Key) -> Vec3) -> CutPoints {
+    /// The node's corners and side midpoints, as [`Node::cut`] draws from.
+    pub fn cut_points(&self) -> CutPoints {
         let (m, q) = self.side_midpoints();
         let keys: [Key; 6] = std::array::from_fn(|i| if i < 3 { self.keys[i] } else { m[i - 3] });
         let uv = std::array::from_fn(|i| if i < 3 { self.uv[i] } else { q[i - 3] });
-        CutPoints { keys, uv, flat: keys.map(position) }
+        CutPoints { keys, uv }
     }
 
-    /// The triangles the repair draws for this node with the midpoints of
-    /// the flagged sides as vertices (see [`repair::red_green`]), appended
-    /// to `out`; `points` are this node's [`Node::cut_points`]. They keep
-    /// the node's level: each keeps one of its sides whole or nearly.
-    pub fn cut(&self, sides: [bool; 3], points: &CutPoints, out: &mut Vec<Node>) {
-        self.cut_with(sides, points, |u| repair::second_diagonal(u, |i| points.flat[i]), out);
+    /// The triangles the repair draws for this node of the tree of base
+    /// triangle `flat` with the midpoints of the flagged sides as vertices
+    /// (see [`repair::red_green_with`]), appended to `out`; `points` are this
+    /// node's [`Node::cut_points`]. They keep the node's level: each keeps
+    /// one of its sides whole or nearly.
+    pub fn cut(&self, sides: [bool; 3], points: &CutPoints, flat: &Flat, out: &mut Vec<Node>) {
+        self.cut_with(sides, points, |u| flat.second_diagonal(self.keys[0], self.keys[1], u), out);
     }
 
     /// [`Node::cut`] with a two-side cut's diagonal given by `second` (as
-    /// [`repair::second_diagonal`] answers for these points).
+    /// [`Flat::second_diagonal`] answers for this node).
     fn cut_with(&self, sides: [bool; 3], points: &CutPoints, second: impl FnOnce(usize) -> bool, out: &mut Vec<Node>) {
         let mut triangles = [[0; 3]; 4];
         let n = repair::red_green_with(sides, second, &mut triangles);
@@ -710,13 +709,12 @@ impl Node {
     }
 }
 
-/// A node's corners (0, 1, 2) and side midpoints (3 + side): lattice keys,
-/// texel-space points and flat positions, made once per decision for all
-/// the cuts it tries.
+/// A node's corners (0, 1, 2) and side midpoints (3 + side): lattice keys
+/// and texel-space points, made once per decision for all the cuts it
+/// tries.
 pub struct CutPoints {
     keys: [Key; 6],
     uv: [Vec2; 6],
-    flat: [Vec3; 6],
 }
 
 /// Refines every base triangle of `mesh` by `criterion` (in parallel;
@@ -1130,6 +1128,10 @@ impl Tree {
 mod tests {
     use super::*;
     use crate::height_map::{HeightMap, Wrap};
+    use glam::Vec3;
+
+    /// The one base triangle of the tests' error tests.
+    const FLAT: [Vec3; 3] = [Vec3::X, Vec3::Y, Vec3::ZERO];
 
     /// A 4x4 derivative map, zero but for texel (2, 1).
     fn spike() -> DerivativeMap {
@@ -1164,7 +1166,7 @@ mod tests {
             tolerance,
             curvature: vec![0.0],
             spread: vec![0.0],
-            corners: vec![[Vec3::X, Vec3::Y, Vec3::ZERO]],
+            flats: vec![Flat::new(FLAT)],
             midlevel: 0.0,
             max_level: 8,
         }
@@ -1231,12 +1233,11 @@ mod tests {
         let map = HeightMap::new(w, w, texels, Wrap::Repeat).unwrap();
         let mut test = error_test(&map, 0.0);
         let uv = [Vec2::new(3.0, 2.0), Vec2::new(60.0, 9.0), Vec2::new(20.0, 61.0)];
-        let mesh = Mesh {
-            positions: test.corners[0].to_vec(),
-            uvs: uv.iter().map(|&p| p / w as f32).collect(),
-            ..Mesh::default()
-        }
-        .with_corners(&[std::array::from_fn(|k| crate::mesh::Corner::new(k as u32, k as u32, crate::mesh::NONE))]);
+        let mesh =
+            Mesh { positions: FLAT.to_vec(), uvs: uv.iter().map(|&p| p / w as f32).collect(), ..Mesh::default() }
+                .with_corners(&[std::array::from_fn(|k| {
+                    crate::mesh::Corner::new(k as u32, k as u32, crate::mesh::NONE)
+                })]);
         let (mut record, mut sizes, mut replayed) = (None, Vec::new(), 0);
         // Steps of 0.2% to 40%: most decisions stand, or few.
         let mut tolerance = 0.1;
@@ -1266,7 +1267,7 @@ mod tests {
         // Side 0 runs from (4.5, 10.5) to (10.5, 4.5): its midpoint is the
         // bump's texel centre (7.5, 7.5); the other sides stay on zeros.
         let node = Node::root([Vec2::new(4.5, 10.5), Vec2::new(10.5, 4.5), Vec2::new(14.5, 14.5)]);
-        let points = node.cut_points(|k| crate::subdivide::flat_position(&test.corners[0], k));
+        let points = node.cut_points();
         let tiled = test.deviation.into_tile(node.uv);
         let fixes = test.midpoint_fixes(&node, tiled, &mut HeightCache::default()).unwrap();
         assert_eq!(fixes, [0.8, 0.0, 0.0]);
@@ -1276,7 +1277,7 @@ mod tests {
         assert!((e - 0.8).abs() < 1e-6, "{e}");
         for side in [1, 2] {
             let mut pieces = Vec::new();
-            node.cut(std::array::from_fn(|s| s == side), &points, &mut pieces);
+            node.cut(std::array::from_fn(|s| s == side), &points, &test.flats[0], &mut pieces);
             let worst = pieces.iter().map(|p| test.estimate(0, p, false)).fold(0.0f32, f32::max);
             assert!(worst >= e - fixes[side] - 1e-6, "{side}: {worst}");
         }
@@ -1296,7 +1297,7 @@ mod tests {
         let (mut offs, mut checked) = (rustc_hash::FxHashSet::default(), 0);
         for corners in bases {
             let node = Node::root([Vec2::new(1.0, 2.0), Vec2::new(9.0, 3.0), Vec2::new(4.0, 8.0)]);
-            let points = node.cut_points(|k| crate::subdivide::flat_position(&corners, k));
+            let (points, flat) = (node.cut_points(), Flat::new(corners));
             let height = |uv: Vec2| points.uv.iter().position(|&q| q == uv).map(|i| heights[i]).unwrap();
             let fixes = std::array::from_fn(|s| heights[3 + s] - (heights[s] + heights[(s + 1) % 3]) * 0.5);
             for bits in 1..7u8 {
@@ -1305,8 +1306,8 @@ mod tests {
                     continue;
                 }
                 let mut pieces = Vec::new();
-                node.cut(cut, &points, &mut pieces);
-                let off = off_diagonal(cut, |u| repair::second_diagonal(u, |i| points.flat[i]));
+                node.cut(cut, &points, &flat, &mut pieces);
+                let off = off_diagonal(cut, |u| flat.second_diagonal(node.keys[0], node.keys[1], u));
                 offs.insert((bits, off));
                 for i in 0..=20 {
                     for j in 0..=20 - i {
@@ -1341,15 +1342,15 @@ mod tests {
         // set of midpoints, on a slanted base triangle (so diagonals differ)
         // and on a child of each orientation.
         let corners = [Vec3::ZERO, Vec3::new(3.0, 0.2, 0.0), Vec3::new(0.7, 1.3, 0.4)];
-        let position = |k: Key| crate::subdivide::flat_position(&corners, k);
+        let flat = Flat::new(corners);
         let root = Node::root([Vec2::ZERO, Vec2::new(8.0, 0.0), Vec2::new(0.0, 8.0)]);
         let (children, _) = root.children();
         for node in [root, children[1], children[3]] {
-            let points = node.cut_points(position);
+            let points = node.cut_points();
             for bits in 1..8u8 {
                 let sides: [bool; 3] = std::array::from_fn(|s| bits >> s & 1 == 1);
                 let mut pieces = Vec::new();
-                node.cut(sides, &points, &mut pieces);
+                node.cut(sides, &points, &flat, &mut pieces);
                 let chains: Vec<Vec<Key>> = (0..3)
                     .map(|s| {
                         let (a, b) = (node.keys[s], node.keys[(s + 1) % 3]);
@@ -1360,7 +1361,7 @@ mod tests {
                     })
                     .collect();
                 let mut drawn = Vec::new();
-                repair::triangulate_balanced([&chains[0], &chains[1], &chains[2]], position, &mut drawn);
+                repair::triangulate_balanced([&chains[0], &chains[1], &chains[2]], &flat, &mut drawn);
                 assert_eq!(pieces.iter().map(|p| p.keys).collect::<Vec<_>>(), drawn, "{bits}");
                 for p in &pieces {
                     let uv = p.keys.map(|k| {

@@ -19,9 +19,8 @@
 //! instead: 1, 2 (bisection from the opposite corner), 3 (a corner triangle
 //! and a quad cut along its better diagonal) or 4 (1-to-4) triangles.
 
-use glam::{Vec3, Vec4};
+use glam::Vec3;
 
-use crate::lanes::Lanes3;
 use crate::lattice::{self, Key};
 
 /// Which repair makes the triangles of a leaf with split sides.
@@ -35,14 +34,72 @@ pub enum Repair {
     Seed,
 }
 
-/// Triangulates a leaf of a balanced refinement; `position` places a key,
-/// to choose diagonals by their smallest angle. Sides holding at most their
-/// midpoint use the red-green patterns; longer sides (where balancing let a
-/// finer neighbour be, its angles being good enough) the triangulation with
-/// the widest smallest angle.
-pub fn triangulate_balanced(sides: [&[Key]; 3], position: impl Fn(Key) -> Vec3, out: &mut Vec<[Key; 3]>) {
+/// A base triangle on its flat corners, as the balanced repair and the cut
+/// decisions draw on it: the points of lattice keys, and which diagonal
+/// cuts the quad of a split of two sides.
+///
+/// Why the diagonal is known per base triangle: every node of a tree is
+/// its base triangle scaled by a power of two, turned a half turn or not,
+/// its corners renamed by a rotation (so are the four children of a split),
+/// and [`second_diagonal`] compares angles, which none of that changes. So
+/// a node's answer for side `u` is the base triangle's for the base side
+/// its side `u` runs along, three answers found once, rather than four
+/// angle measures for every node that asks (3.5% of the error mode's
+/// samples on the Blender peer job). Only where the two diagonals are
+/// equally good (an equilateral base, say) could a node's own rounding
+/// have picked otherwise; the base's pick holds for all of them.
+#[derive(Clone, Copy, Debug)]
+pub struct Flat {
+    corners: [Vec3; 3],
+    /// [`second_diagonal`] of the base triangle, side by side.
+    second: [bool; 3],
+}
+
+impl Flat {
+    /// The base triangle on `corners`.
+    pub fn new(corners: [Vec3; 3]) -> Self {
+        let keys: [Key; 6] = std::array::from_fn(|i| match i {
+            0..3 => lattice::CORNERS[i],
+            _ => lattice::midpoint(lattice::CORNERS[i - 3], lattice::CORNERS[(i - 2) % 3]).expect("corners are even"),
+        });
+        let mut flat = Flat { corners, second: [false; 3] };
+        flat.second = std::array::from_fn(|u| second_diagonal(u, |i| flat.position(keys[i])));
+        flat
+    }
+
+    /// A key's point on the flat triangle.
+    pub fn position(&self, k: Key) -> Vec3 {
+        let w = lattice::weights(k);
+        self.corners[0] * w[0] + self.corners[1] * w[1] + self.corners[2] * w[2]
+    }
+
+    /// [`second_diagonal`] for side `u` of a node of the tree whose first
+    /// two corners are `k0` and `k1`.
+    pub fn second_diagonal(&self, k0: Key, k1: Key, u: usize) -> bool {
+        self.second[(u + base_side(k0, k1)) % 3]
+    }
+}
+
+/// The base side that the side from `k0` to `k1` of a node runs along,
+/// either way: side 0 runs along the first lattice axis, side 2 along the
+/// second, side 1 along neither.
+fn base_side(k0: Key, k1: Key) -> usize {
+    let ((a0, b0), (a1, b1)) = (lattice::coords(k0), lattice::coords(k1));
+    match (b0 == b1, a0 == a1) {
+        (true, _) => 0,
+        (_, true) => 2,
+        _ => 1,
+    }
+}
+
+/// Triangulates a leaf of a balanced refinement of the base triangle
+/// `flat`, which chooses diagonals by their smallest angle. Sides holding
+/// at most their midpoint use the red-green patterns; longer sides (where
+/// balancing let a finer neighbour be, its angles being good enough) the
+/// triangulation with the widest smallest angle.
+pub fn triangulate_balanced(sides: [&[Key]; 3], flat: &Flat, out: &mut Vec<[Key; 3]>) {
     if sides.iter().any(|s| s.len() > 3) {
-        return triangulate_widest(sides, position, out);
+        return triangulate_widest(sides, |k| flat.position(k), out);
     }
     // Corners 0, 1, 2 and side k's midpoint (if any) as point 3 + k.
     let mut keys = [0; 6];
@@ -52,61 +109,31 @@ pub fn triangulate_balanced(sides: [&[Key]; 3], position: impl Fn(Key) -> Vec3, 
     }
     let split = sides.map(|s| s.len() == 3);
     let mut triangles = [[0; 3]; 4];
-    let n = red_green(split, |i| position(keys[i]), &mut triangles);
+    let n = red_green_with(split, |u| flat.second_diagonal(keys[0], keys[1], u), &mut triangles);
     out.extend(triangles[..n].iter().map(|t| t.map(|i| keys[i])));
-}
-
-/// The red-green pattern of a triangle whose side `k` is split at its
-/// midpoint where `split[k]`: its triangles, as points 0, 1, 2 (the
-/// corners) and 3 + k (side k's midpoint), written to `out`; returns how
-/// many. `position` places a point, to choose a quad's diagonal by its
-/// smallest angle. The cut decisions of refinement draw their pieces with
-/// this too, so what they test is what the repair makes.
-pub fn red_green(split: [bool; 3], position: impl Fn(usize) -> Vec3, out: &mut [[usize; 3]; 4]) -> usize {
-    red_green_with(split, |u| second_diagonal(u, &position), out)
 }
 
 /// For a triangle split at the midpoints of its two sides other than `u`:
 /// whether the quad `a = u, b = u + 1`, then the midpoints `mb` of side
 /// `u + 1` and `ma` of side `u + 2`, takes the diagonal `b-ma` (true) or
 /// `a-mb` (false): the one whose triangles' smallest angle is larger
-/// (`a-mb` on ties). `position` places the points as [`red_green`]'s.
+/// (`a-mb` on ties). `position` places the points as [`red_green_with`]'s.
 pub fn second_diagonal(u: usize, position: impl Fn(usize) -> Vec3) -> bool {
     let (a, b) = (u, (u + 1) % 3);
     let (mb, ma) = (3 + (u + 1) % 3, 3 + (u + 2) % 3);
     let [pa, pb, pmb, pma] = [a, b, mb, ma].map(&position);
-    // The four triangles at once (the cut trials ask this ~400 K times on
-    // the Blender peer job).
-    let m = min_angles4(&[[pa, pb, pmb], [pa, pmb, pma], [pa, pb, pma], [pb, pmb, pma]]);
+    let m = [[pa, pb, pmb], [pa, pmb, pma], [pa, pb, pma], [pb, pmb, pma]].map(min_angle);
     let first = m[0].min(m[1]);
     m[2] > first && m[3] > first
 }
 
-/// [`min_angle`] of four triangles, a lane each ([`Lanes3`]): the same
-/// bits, the four chains of divisions side by side rather than one after
-/// another. Triangles with a coordinate that is not finite take the
-/// scalar code.
-fn min_angles4(t: &[[Vec3; 3]; 4]) -> [f32; 4] {
-    let (p0, p1, p2) = (Lanes3::corner(t, 0), Lanes3::corner(t, 1), Lanes3::corner(t, 2));
-    if !(p0.is_finite() && p1.is_finite() && p2.is_finite()) {
-        return t.map(min_angle);
-    }
-    let (e1, e2) = (p1.sub(&p0), p2.sub(&p0));
-    // Never NaN (finite coordinates), and `abs` makes no -0: the vector
-    // `max` is the scalar one.
-    let scale = e1.abs().max_element().max(e2.abs().max_element());
-    let usable = scale.cmpgt(Vec4::ZERO) & scale.cmplt(Vec4::INFINITY);
-    let (a, b) = (e1.divide(scale), e2.divide(scale));
-    let d = b.sub(&a);
-    let l = [a.dot(&a), b.dot(&b), d.dot(&d)];
-    let longest = (l[1] * l[2]).max(l[0] * l[2]).max(l[0] * l[1]);
-    let c = a.cross(&b);
-    let measure = c.dot(&c) / longest;
-    Vec4::select(usable & longest.cmpgt(Vec4::ZERO), measure, Vec4::ZERO).to_array()
-}
-
-/// [`red_green`] with the quad's diagonal given: `second(u)` as
-/// [`second_diagonal`] answers (asked only for a split of two sides).
+/// The red-green pattern of a triangle whose side `k` is split at its
+/// midpoint where `split[k]`: its triangles, as points 0, 1, 2 (the
+/// corners) and 3 + k (side k's midpoint), written to `out`; returns how
+/// many. `second(u)` says which diagonal cuts a quad, as
+/// [`second_diagonal`] answers (asked only for a split of two sides). The
+/// cut decisions of refinement draw their pieces with this too, so what
+/// they test is what the repair makes.
 pub fn red_green_with(split: [bool; 3], second: impl FnOnce(usize) -> bool, out: &mut [[usize; 3]; 4]) -> usize {
     match split.iter().filter(|&&s| s).count() {
         0 => {
@@ -269,13 +296,43 @@ mod tests {
     }
 
     fn balanced(sides: [&[Key]; 3]) -> Vec<[Key; 3]> {
-        let place = |k: Key| {
-            let (a, b) = lattice::coords(k);
-            Vec3::new(a as f32, b as f32, 0.0)
-        };
+        let flat = Flat::new([Vec3::ZERO, Vec3::new(N as f32, 0.0, 0.0), Vec3::new(0.0, N as f32, 0.0)]);
         let mut out = Vec::new();
-        triangulate_balanced(sides, place, &mut out);
+        triangulate_balanced(sides, &flat, &mut out);
         out
+    }
+
+    #[test]
+    fn every_nodes_diagonals_are_its_base_triangles() {
+        // Down four levels of splits, every node of each slanted base
+        // triangle (no two diagonals nearly equal) picks for each side what
+        // its own points would pick.
+        let bases = [
+            [Vec3::ZERO, Vec3::new(3.0, 0.2, 0.0), Vec3::new(0.7, 1.3, 0.4)],
+            [Vec3::ZERO, Vec3::new(0.8, 0.1, 0.0), Vec3::new(1.9, 2.3, 0.4)],
+            [Vec3::new(1.0, 1.0, 1.0), Vec3::new(-2.0, 0.5, 0.0), Vec3::new(0.3, -0.4, 2.0)],
+        ];
+        let mut picked = [0; 2];
+        for corners in bases {
+            let flat = Flat::new(corners);
+            let mut nodes = vec![lattice::CORNERS];
+            for _ in 0..4 {
+                let node = |keys| crate::refine::Node { keys, uv: Default::default(), level: 0, child: 0 };
+                nodes = nodes.iter().flat_map(|&k| node(k).children().0.map(|c| c.keys)).collect();
+                for k in &nodes {
+                    let points: [Vec3; 6] = std::array::from_fn(|i| match i {
+                        0..3 => flat.position(k[i]),
+                        _ => flat.position(lattice::midpoint(k[i - 3], k[(i - 2) % 3]).unwrap()),
+                    });
+                    for u in 0..3 {
+                        let own = second_diagonal(u, |i| points[i]);
+                        assert_eq!(flat.second_diagonal(k[0], k[1], u), own, "{corners:?} {k:?} side {u}");
+                        picked[own as usize] += 1;
+                    }
+                }
+            }
+        }
+        assert!(picked.iter().all(|&n| n > 100), "{picked:?}");
     }
 
     #[test]
@@ -307,15 +364,6 @@ mod tests {
         };
         let worst = got.iter().map(|t| min_angle(t.map(place))).fold(f32::MAX, f32::min);
         assert!((worst - 18.43f32.to_radians().sin().powi(2)).abs() < 1e-3, "{worst}");
-    }
-
-    #[test]
-    fn four_lane_angle_measures_are_the_scalar_ones_bit_for_bit() {
-        for group in crate::lanes::test_groups() {
-            for (t, lane) in group.iter().zip(min_angles4(&group)) {
-                assert_eq!(lane.to_bits(), min_angle(*t).to_bits(), "{t:?}");
-            }
-        }
     }
 
     #[test]

@@ -1162,7 +1162,7 @@ impl Plan {
         let (mut chains, mut keys) = (Chains::default(), Vec::new());
         let has = |m: Key| number.contains(m);
         // Bare sides: the repair does not look at the triangle's shape.
-        let flat = [Vec3::ZERO, Vec3::X, Vec3::Y];
+        let flat = repair::Flat::new([Vec3::ZERO, Vec3::X, Vec3::Y]);
         let mut triangles = Vec::with_capacity(tree.leaves.len());
         for leaf in &tree.leaves {
             chains.find(leaf, &has);
@@ -1220,7 +1220,7 @@ impl Local {
 fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local, repair: Repair, out: &mut Vec<[u32; 3]>) {
     let mut keys: Vec<[Key; 3]> = Vec::new();
     let mut chains = Chains::default();
-    let corners: [Vec3; 3] = std::array::from_fn(|k| local.verts[k].frame.position);
+    let flat = repair::Flat::new(std::array::from_fn(|k| local.verts[k].frame.position));
     let has = |m: Key| local.index.contains(m);
     for leaf in leaves {
         if bare(leaf, &has) {
@@ -1228,7 +1228,7 @@ fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local, repair: Repair, out: &
             continue;
         }
         keys.clear();
-        repair_leaf(leaf, &has, &corners, repair, &mut chains, &mut keys);
+        repair_leaf(leaf, &has, &flat, repair, &mut chains, &mut keys);
         out.extend(keys.iter().map(|t| t.map(|k| local.get(k).id)));
     }
 }
@@ -1246,18 +1246,18 @@ impl Chains {
 
 /// The triangles of one leaf (as keys): its side chains found through
 /// `has`, then the repair. Balanced repair chooses diagonals on the flat
-/// base triangle `corners`, so the choice does not depend on the midpoint
+/// base triangle `flat`, so the choice does not depend on the midpoint
 /// rule and can be checked before any vertex is placed.
 pub(crate) fn repair_leaf(
     leaf: &[Key; 3],
     has: &impl Fn(Key) -> bool,
-    corners: &[Vec3; 3],
+    flat: &repair::Flat,
     repair: Repair,
     chains: &mut Chains,
     out: &mut Vec<[Key; 3]>,
 ) {
     chains.find(leaf, has);
-    chains.repair(corners, repair, out);
+    chains.repair(flat, repair, out);
 }
 
 impl Chains {
@@ -1270,19 +1270,13 @@ impl Chains {
     }
 
     /// The triangles (as keys) of the leaf whose chains these are.
-    pub(crate) fn repair(&self, corners: &[Vec3; 3], repair: Repair, out: &mut Vec<[Key; 3]>) {
+    pub(crate) fn repair(&self, flat: &repair::Flat, repair: Repair, out: &mut Vec<[Key; 3]>) {
         let sides = [&self.0[0][..], &self.0[1], &self.0[2]];
         match repair {
-            Repair::Balanced => repair::triangulate_balanced(sides, |k| flat_position(corners, k), out),
+            Repair::Balanced => repair::triangulate_balanced(sides, flat, out),
             Repair::Seed => repair::triangulate(sides, out),
         }
     }
-}
-
-/// A key's point on the flat base triangle.
-pub(crate) fn flat_position(corners: &[Vec3; 3], k: Key) -> Vec3 {
-    let w = lattice::weights(k);
-    corners[0] * w[0] + corners[1] * w[1] + corners[2] * w[2]
 }
 
 /// Whether no side of `leaf` holds a vertex but its ends (most leaves'

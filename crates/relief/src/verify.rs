@@ -18,7 +18,7 @@
 //! ([`crate::keys`]); a leaf drawn exactly as refinement tested it (whole,
 //! or with the midpoints it was cut at) is skipped.
 
-use glam::{Vec2, Vec3};
+use glam::Vec2;
 use rayon::prelude::*;
 
 use crate::balance;
@@ -27,7 +27,7 @@ use crate::keys::{Pass, VertexKeys};
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
 use crate::refine::{ErrorTest, Node, Tree, UNTESTED};
-use crate::repair::Repair;
+use crate::repair::{Flat, Repair};
 use crate::subdivide::{self, Chains};
 
 /// Refines `trees` until the repaired triangles meet `test`'s tolerance.
@@ -84,11 +84,10 @@ pub fn verify_with(
                     return false;
                 }
                 let tri = &mesh.corners(t);
-                let corners: [Vec3; 3] = tri.map(|c| mesh.positions[c.position as usize]);
+                let flat = Flat::new(tri.map(|c| mesh.positions[c.position as usize]));
                 let uv: [Vec2; 3] = tri.map(|c| mesh.uvs[c.uv as usize] * scale);
                 let too_far = |n: &Node| test.estimate(t, n, true) > test.tolerance;
-                let changed =
-                    verify_tree(tree, keys, |k| texel_point(&uv, k), &corners, too_far, test.max_level, repair);
+                let changed = verify_tree(tree, keys, |k| texel_point(&uv, k), &flat, too_far, test.max_level, repair);
                 progress.advance(1);
                 changed
             })
@@ -113,7 +112,7 @@ fn verify_tree(
     tree: &mut Tree,
     keys: &mut VertexKeys,
     texel: impl Fn(Key) -> Vec2,
-    corners: &[Vec3; 3],
+    flat: &Flat,
     too_far: impl Fn(&Node) -> bool,
     max_level: u32,
     repair: Repair,
@@ -132,7 +131,7 @@ fn verify_tree(
             return Some(tested);
         }
         pieces.clear();
-        chains.repair(corners, repair, &mut pieces);
+        chains.repair(flat, repair, &mut pieces);
         // Not only leaves the repair cuts: leaves that balancing made were
         // never tested, and a child can stray further from the map than
         // its parent did.
