@@ -614,10 +614,14 @@ impl Memo {
         self.len = 0;
     }
 
+    /// The corner keys in order, by three compare-and-swaps rather than a
+    /// call to the library's sort (callgrind, Blender peer job: 6.408 ->
+    /// 6.399 G, a small step).
     fn key(node: &Node) -> [Key; 3] {
-        let mut k = node.keys;
-        k.sort_unstable();
-        k
+        let [a, b, c] = node.keys;
+        let (a, b) = (a.min(b), a.max(b));
+        let (b, c) = (b.min(c), b.max(c));
+        [a.min(b), a.max(b), c]
     }
 
     fn get(&self, node: &Node) -> Option<f32> {
