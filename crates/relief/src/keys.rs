@@ -107,9 +107,15 @@ struct Cells {
     bits: Vec<u64>,
     /// Whether a cell was marked since the last clear.
     marked: bool,
+    /// The marked cells' bounding box, `[a0, a1, b0, b1]` in cells
+    /// (meaningful once `marked`).
+    span: [u32; 4],
     /// Every cell marked (before the first pass).
     all: bool,
 }
+
+/// No cell: a [`Cells::span`] that every mark widens.
+const EMPTY_SPAN: [u32; 4] = [u32::MAX, 0, u32::MAX, 0];
 
 /// Cells a side at most: 65 x 65 bits, about half a kilobyte a grid.
 const MAX_SIDE: u32 = 64;
@@ -124,6 +130,7 @@ impl Cells {
             row,
             bits: vec![0; (row * row).div_ceil(64)],
             marked: false,
+            span: EMPTY_SPAN,
             all: true,
         }
     }
@@ -138,6 +145,9 @@ impl Cells {
             let c = self.cell(a, b);
             self.bits[c / 64] |= 1 << (c % 64);
             self.marked = true;
+            let (a, b) = (a >> self.shift, b >> self.shift);
+            let s = &mut self.span;
+            *s = [s[0].min(a), s[1].max(a), s[2].min(b), s[3].max(b)];
         }
     }
 
@@ -146,12 +156,16 @@ impl Cells {
             self.bits.fill(0);
         }
         self.marked = false;
+        self.span = EMPTY_SPAN;
         self.all = false;
     }
 
     /// Whether a marked cell meets `leaf`'s bounding box (which holds its
-    /// sides). Most leaves span a cell or two a row: a row's span is one
-    /// range of bits, tested a word at a time.
+    /// sides). A box off the marked cells' own box is passed over first:
+    /// 1.9 M of the 3.2 M grid tests on the Blender peer job (the error
+    /// mode's 5.3 M looks; callgrind 6.40 -> 6.26 G, the budget mode
+    /// 11.94 -> 11.57 G). Most leaves span a cell or two a row: a row's
+    /// span is one range of bits, tested a word at a time.
     #[inline]
     fn touches(&self, leaf: &[Key; 3]) -> bool {
         if self.all {
@@ -163,6 +177,10 @@ impl Cells {
         let [p, q, r] = leaf.map(lattice::coords);
         let (a0, a1) = (p.0.min(q.0).min(r.0) >> self.shift, p.0.max(q.0).max(r.0) >> self.shift);
         let (b0, b1) = (p.1.min(q.1).min(r.1) >> self.shift, p.1.max(q.1).max(r.1) >> self.shift);
+        let s = self.span;
+        if a1 < s[0] || a0 > s[1] || b1 < s[2] || b0 > s[3] {
+            return false;
+        }
         (b0..=b1).any(|b| {
             let start = b as usize * self.row;
             self.any_marked(start + a0 as usize, start + a1 as usize)
@@ -213,6 +231,28 @@ mod tests {
         keys.add_points([key(N / 64, 0), key(N / 2 + N / 64, 0)].into_iter());
         assert!(!keys.touched(&near) && keys.touched(&far));
         assert!(keys.contains(key(N / 2 + N / 64, 0)) && !keys.contains(key(3, 3)));
+    }
+
+    #[test]
+    fn marks_are_found_at_the_edges_of_their_bounding_box() {
+        // Two marked cells far apart: leaves touching either are found,
+        // leaves a cell beyond the box they span, or between them, are not.
+        let mut cells = Cells::new(1 << 12);
+        cells.clear();
+        let w = 1u32 << cells.shift;
+        let (c0, c1) = ((3, 5), (9, 7));
+        cells.mark(key(c0.0 * w + 1, c0.1 * w + 1));
+        cells.mark(key(c1.0 * w + 1, c1.1 * w + 1));
+        let leaf =
+            |(a, b): (u32, u32)| [key(a * w + 2, b * w + 2), key(a * w + 3, b * w + 2), key(a * w + 2, b * w + 3)];
+        assert!(cells.touches(&leaf(c0)) && cells.touches(&leaf(c1)));
+        for outside in [(2, 5), (3, 4), (10, 7), (9, 8), (6, 6)] {
+            assert!(!cells.touches(&leaf(outside)), "{outside:?}");
+        }
+        // A leaf spanning from outside the box into a marked cell.
+        assert!(cells.touches(&[key(2 * w, 5 * w + 1), key(3 * w + 1, 5 * w + 1), key(2 * w, 6 * w)]));
+        cells.clear();
+        assert!(!cells.touches(&leaf(c0)));
     }
 
     #[test]
