@@ -105,10 +105,8 @@ struct Cells {
     shift: u32,
     row: usize,
     bits: Vec<u64>,
-    /// Whether a cell was marked since the last clear.
-    marked: bool,
-    /// The marked cells' bounding box, `[a0, a1, b0, b1]` in cells
-    /// (meaningful once `marked`).
+    /// The bounding box, `[a0, a1, b0, b1]` in cells, of the cells marked
+    /// since the last clear ([`EMPTY_SPAN`] when none is).
     span: [u32; 4],
     /// Every cell marked (before the first pass).
     all: bool,
@@ -129,7 +127,6 @@ impl Cells {
             shift: lattice::MAX_LEVEL - side.ilog2(),
             row,
             bits: vec![0; (row * row).div_ceil(64)],
-            marked: false,
             span: EMPTY_SPAN,
             all: true,
         }
@@ -144,7 +141,6 @@ impl Cells {
             let (a, b) = lattice::coords(k);
             let c = self.cell(a, b);
             self.bits[c / 64] |= 1 << (c % 64);
-            self.marked = true;
             let (a, b) = (a >> self.shift, b >> self.shift);
             let s = &mut self.span;
             *s = [s[0].min(a), s[1].max(a), s[2].min(b), s[3].max(b)];
@@ -152,10 +148,9 @@ impl Cells {
     }
 
     fn clear(&mut self) {
-        if self.marked {
+        if self.marked() {
             self.bits.fill(0);
         }
-        self.marked = false;
         self.span = EMPTY_SPAN;
         self.all = false;
     }
@@ -171,7 +166,7 @@ impl Cells {
         if self.all {
             return true;
         }
-        if !self.marked {
+        if !self.marked() {
             return false;
         }
         let [p, q, r] = leaf.map(lattice::coords);
@@ -185,6 +180,11 @@ impl Cells {
             let start = b as usize * self.row;
             self.any_marked(start + a0 as usize, start + a1 as usize)
         })
+    }
+
+    /// Whether a cell was marked since the last clear.
+    fn marked(&self) -> bool {
+        self.span != EMPTY_SPAN
     }
 
     /// Whether a cell of `lo..=hi` is marked.

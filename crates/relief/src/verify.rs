@@ -84,10 +84,10 @@ pub fn verify_with(
                     return false;
                 }
                 let tri = &mesh.corners(t);
-                let flat = Flat::new(tri.map(|c| mesh.positions[c.position as usize]));
                 let uv: [Vec2; 3] = tri.map(|c| mesh.uvs[c.uv as usize] * scale);
                 let too_far = |n: &Node| test.estimate(t, n, true) > test.tolerance;
-                let changed = verify_tree(tree, keys, |k| texel_point(&uv, k), &flat, too_far, test.max_level, repair);
+                let changed =
+                    verify_tree(tree, keys, |k| texel_point(&uv, k), &test.flats[t], too_far, test.max_level, repair);
                 progress.advance(1);
                 changed
             })
