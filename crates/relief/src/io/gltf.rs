@@ -391,9 +391,10 @@ pub fn write(path: &Path, document: &Document) -> Result<()> {
     let (root, buffer) = build(&mesh, document, if binary { None } else { bin_uri });
     let json = json::serialize::to_vec(&root).map_err(|e| Error::io(path, std::io::Error::other(e)))?;
     if binary {
-        super::write_atomically(path, |w| write_glb(w, &json, &buffer))
+        let size = glb_length(&json, &buffer) as u64;
+        super::write_atomically_sized(path, Some(size), |w| write_glb(w, &json, &buffer))
     } else {
-        super::write_atomically(&bin_name, |w| buffer.write(w))?;
+        super::write_atomically_sized(&bin_name, Some(buffer.length as u64), |w| buffer.write(w))?;
         super::write_atomically(path, |w| std::io::Write::write_all(w, &json))
     }
 }
@@ -414,8 +415,8 @@ pub fn glb_bytes(document: &Document) -> std::io::Result<Vec<u8>> {
 /// triangles it was 28 bytes per triangle on top of the mesh).
 fn write_glb(w: &mut (impl std::io::Write + Send), json: &[u8], buffer: &Buffer) -> std::io::Result<()> {
     let json_length = pad4(json.len());
-    let length = 12 + 8 + json_length + 8 + buffer.length;
-    let length = u32::try_from(length).map_err(|_| std::io::Error::other("the output exceeds GLB's 4 GiB limit"))?;
+    let length = u32::try_from(glb_length(json, buffer))
+        .map_err(|_| std::io::Error::other("the output exceeds GLB's 4 GiB limit"))?;
     w.write_all(b"glTF")?;
     w.write_all(&2u32.to_le_bytes())?;
     w.write_all(&length.to_le_bytes())?;
@@ -426,6 +427,12 @@ fn write_glb(w: &mut (impl std::io::Write + Send), json: &[u8], buffer: &Buffer)
     w.write_all(&(buffer.length as u32).to_le_bytes())?;
     w.write_all(b"BIN\0")?;
     buffer.write(w)
+}
+
+/// The GLB file's length: its header and two chunks, each with its own
+/// header.
+fn glb_length(json: &[u8], buffer: &Buffer) -> usize {
+    12 + 8 + pad4(json.len()) + 8 + buffer.length
 }
 
 fn pad4(n: usize) -> usize {

@@ -160,7 +160,8 @@ impl<'a, T, F: Fn(&'a T) -> R, R: Serialize> Serialize for Lazy<'a, T, F, R> {
 
 /// Writes `mesh` as PLY (atomically): its vertices and triangles.
 pub fn write(path: &Path, mesh: &Mesh, ascii: bool) -> Result<()> {
-    super::write_atomically(path, |w| write_to(w, mesh, ascii))
+    let size = (!ascii).then(|| binary_size(mesh));
+    super::write_atomically_sized(path, size, |w| write_to(w, mesh, ascii))
 }
 
 /// Writes `mesh` as PLY to `w`.
@@ -210,6 +211,31 @@ fn serde_options(ascii: bool) -> serde_ply::SerializeOptions {
     options.with_comments(vec![format!("written by relief {}", env!("CARGO_PKG_VERSION"))])
 }
 
+/// A binary vertex record: eight floats.
+const VERTEX_BYTES: usize = 32;
+
+/// A binary face record: a count byte and three `u32`.
+const FACE_BYTES: usize = 13;
+
+/// The binary file's header, which gives its element counts.
+fn binary_header(mesh: &Mesh) -> String {
+    let properties: String =
+        ["x", "y", "z", "nx", "ny", "nz", "s", "t"].map(|p| format!("property float {p}\n")).concat();
+    format!(
+        "ply\nformat binary_little_endian 1.0\ncomment written by relief {}\nelement vertex {}\n{properties}\
+         element face {}\nproperty list uint8 uint32 vertex_indices\nend_header\n",
+        env!("CARGO_PKG_VERSION"),
+        mesh.vertices.len(),
+        mesh.triangles.len()
+    )
+}
+
+/// The length of the binary file [`write_binary`] writes.
+fn binary_size(mesh: &Mesh) -> u64 {
+    let records = mesh.vertices.len() * VERTEX_BYTES + mesh.triangles.len() * FACE_BYTES;
+    (binary_header(mesh).len() + records) as u64
+}
+
 /// Binary PLY by hand, byte for byte what `serde_ply` writes for the same
 /// elements (a test compares them): its per-field serialisation ran at
 /// ~215 MB/s, below the disk, while the layout is fixed — eight floats per
@@ -220,21 +246,12 @@ fn write_binary(
     mesh: &Mesh,
     vertex: impl Fn(&Corner) -> OutVertex + Sync,
 ) -> std::io::Result<()> {
-    let properties: String =
-        ["x", "y", "z", "nx", "ny", "nz", "s", "t"].map(|p| format!("property float {p}\n")).concat();
-    write!(
-        w,
-        "ply\nformat binary_little_endian 1.0\ncomment written by relief {}\nelement vertex {}\n{properties}\
-         element face {}\nproperty list uint8 uint32 vertex_indices\nend_header\n",
-        env!("CARGO_PKG_VERSION"),
-        mesh.vertices.len(),
-        mesh.triangles.len()
-    )?;
-    write_records(w, &mesh.vertices, 32, |c, out| {
+    w.write_all(binary_header(mesh).as_bytes())?;
+    write_records(w, &mesh.vertices, VERTEX_BYTES, |c, out| {
         let v = vertex(c);
         put_words(out, [v.x, v.y, v.z, v.nx, v.ny, v.nz, v.s, v.t].map(f32::to_bits));
     })?;
-    write_records(w, &mesh.triangles, 13, |t, out| {
+    write_records(w, &mesh.triangles, FACE_BYTES, |t, out| {
         out[0] = 3;
         put_words(&mut out[1..], *t);
     })
@@ -267,6 +284,8 @@ mod tests {
         serialise(&mut theirs, &mesh.vertices, &mesh.triangles, |c| out_vertex(&mesh, c), false).unwrap();
         assert_eq!(ours, theirs);
         assert_eq!(from_bytes(&ours, "t.ply").unwrap().mesh.triangles.len(), 2);
+        // The length reserved before writing is the length written.
+        assert_eq!(binary_size(&mesh), ours.len() as u64);
     }
 
     #[test]
