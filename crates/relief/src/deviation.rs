@@ -21,7 +21,6 @@
 use glam::{Vec2, Vec3, Vec4};
 
 use crate::height_map::{HeightMap, Wrap};
-use crate::key_map::KeyMap;
 use crate::lattice::Key;
 use crate::midpoint::{self, Frame, MidpointRule};
 
@@ -543,48 +542,62 @@ impl ScanMemo {
     }
 }
 
-/// The heights at one tree's lattice points, kept for the whole tree: a
-/// point is a corner of up to six nodes of its level, of their cut
-/// pieces and of its parents' midpoint fixes, decided at different times,
-/// and a decision's [`ScanMemo`] only knew the heights of its own. A
-/// point's texel-space coordinates do not depend on the node they are
-/// reached from (midpoints are `(a + b) * 0.5` of the same two points),
-/// but the tiling of a node's corners does; the coordinates a height was
-/// sampled at are kept with it and must match, so a height found here is
-/// the one sampling would give, bit for bit.
+/// Recent heights, by the point they were sampled at: a point is a corner
+/// of up to six nodes of its level, of their cut pieces and of its
+/// parents' midpoint fixes, decided at different times, and a decision's
+/// [`ScanMemo`] only knew the heights of its own.
+///
+/// A height is a function of the texel-space point alone (one cache serves
+/// one map: a worker's scratch, made anew for every refinement), so the table
+/// keeps `(key, point, height)` in a slot found from the lattice key and
+/// answers only for the very point (its coordinates' bits) it sampled: a
+/// height found here is the one sampling gives, bit for bit, whichever
+/// tree or tiling asked before. Direct-mapped: a slot holds the last point
+/// that fell in it and a miss samples again, so nothing is ever cleared
+/// and no index is kept. Against the per-tree hash map of every point it
+/// replaces: callgrind `--threads 1` on the Blender peer job 6.294 -> 6.203
+/// G, refine 0.441 -> 0.424 s on 1 thread (medians of 9 interleaved runs),
+/// the same output bytes.
 #[derive(Default)]
 pub struct HeightCache {
-    index: KeyMap,
-    /// Per point: the coordinates' bits and the height there.
-    heights: Vec<([u32; 2], f32)>,
+    /// `SLOTS` entries once used; empty before.
+    slots: Vec<Slot>,
 }
 
-impl HeightCache {
-    /// Forgets every point, for a new tree.
-    pub fn reset(&mut self) {
-        self.index.reset(self.heights.len());
-        self.heights.clear();
-    }
+/// A cached height: the key it was asked for (its slot's hash, and
+/// [`crate::key_map`]'s empty key for a slot never written), the point's
+/// coordinates and the height, as bits.
+#[derive(Clone, Copy)]
+#[repr(align(16))]
+struct Slot([u32; 4]);
 
+/// Slots per cache: 4 KiB. A tree's decisions go depth first, so the
+/// heights asked again are mostly recent ones: 256 slots sample about as
+/// rarely as a map of the tree's every point (1.06 M samples against 1.05
+/// M on the Blender peer job) and stay in the L1 cache, which 4096 did not
+/// (fewer instructions, but refine 0.455 -> 0.511 s on 1 thread, medians
+/// of 7 interleaved runs); 64 sample 4% more often.
+const SLOTS: usize = 1 << 8;
+
+/// A key no slot is written for ([`crate::key_map`]'s empty key).
+const NO_KEY: Key = u32::MAX;
+
+impl HeightCache {
     /// The height at lattice point `k`, at texel-space `p`: kept, or
     /// `height(p)`, which is then kept.
     #[inline]
     fn get_or(&mut self, k: Key, p: Vec2, height: impl FnOnce(Vec2) -> f32) -> f32 {
-        let bits = [p.x.to_bits(), p.y.to_bits()];
-        match self.index.get(k) {
-            Some(i) if self.heights[i as usize].0 == bits => self.heights[i as usize].1,
-            Some(i) => {
-                let h = height(p);
-                self.heights[i as usize] = (bits, h);
-                h
-            }
-            None => {
-                let h = height(p);
-                self.index.insert(k, self.heights.len() as u32);
-                self.heights.push((bits, h));
-                h
-            }
+        if self.slots.is_empty() {
+            self.slots = vec![Slot([NO_KEY, 0, 0, 0]); SLOTS];
         }
+        let (x, y) = (p.x.to_bits(), p.y.to_bits());
+        let slot = &mut self.slots[(k.wrapping_mul(0x9e37_79b9) >> (32 - SLOTS.trailing_zeros())) as usize];
+        if slot.0[0] == k && slot.0[1] == x && slot.0[2] == y {
+            return f32::from_bits(slot.0[3]);
+        }
+        let h = height(p);
+        *slot = Slot([k, x, y, h.to_bits()]);
+        h
     }
 }
 
@@ -743,8 +756,17 @@ mod tests {
         // sampled there, not taken from the cache.
         let moved = p.map(|q| q + Vec2::new(8.0, 0.0));
         assert_eq!(d.heights_cached(keys, moved, &mut cache), d.heights(moved));
-        cache.reset();
         assert_eq!(d.heights_cached(keys, p, &mut cache), d.heights(p));
+        // Far more points than slots, asked twice over: every answer is the
+        // sampled height, whatever the slots last held.
+        for round in 0..2 {
+            for k in 0..3 * SLOTS as u32 {
+                let (a, b) = (k % 61, k / 61);
+                let q = [Vec2::new(a as f32 * 0.13, b as f32 * 0.29), Vec2::new(a as f32 * 0.07, 7.9), Vec2::ZERO];
+                let keys = [lattice::key(a, b), lattice::key(b, a), lattice::key(0, 0)];
+                assert_eq!(d.heights_cached(keys, q, &mut cache), d.heights(q), "point {k}, round {round}");
+            }
+        }
     }
 
     #[test]

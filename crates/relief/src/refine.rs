@@ -545,15 +545,15 @@ pub struct Siblings {
     levels: Vec<ScanMemo>,
 }
 
-/// What a decision's estimates share: its side scans and the tree's
+/// What a decision's estimates share: its side scans and the recent
 /// heights (the other channels of a vector map share neither).
 struct Memos<'a> {
     scans: &'a mut ScanMemo,
     heights: &'a mut HeightCache,
 }
 
-/// What a decision works in: its scan memo, the tree's heights (kept
-/// across its decisions) and its cut trials' pieces.
+/// What a decision works in: its scan memo, the recent heights (kept
+/// across decisions and trees: they are the map's, wherever asked) and its cut trials' pieces.
 #[derive(Default)]
 struct Work {
     scans: ScanMemo,
@@ -565,11 +565,10 @@ struct Work {
 }
 
 impl Siblings {
-    /// Forgets everything, for a new tree.
+    /// Forgets the scans, for a new tree (heights stay true).
     fn reset(&mut self) {
         self.work.scans.clear();
         self.levels.iter_mut().for_each(ScanMemo::clear);
-        self.work.heights.reset();
         self.work.pieces.clear();
     }
 
