@@ -553,7 +553,8 @@ struct Memos<'a> {
 }
 
 /// What a decision works in: its scan memo, the recent heights (kept
-/// across decisions and trees: they are the map's, wherever asked) and its cut trials' pieces.
+/// across decisions and trees: they are the map's, wherever asked) and its
+/// cut trials' pieces.
 #[derive(Default)]
 struct Work {
     scans: ScanMemo,
