@@ -21,6 +21,7 @@
 use glam::{Vec2, Vec3, Vec4};
 
 use crate::height_map::{HeightMap, Wrap};
+use crate::key_map::EMPTY;
 use crate::lattice::Key;
 use crate::midpoint::{self, Frame, MidpointRule};
 
@@ -558,10 +559,17 @@ impl ScanMemo {
 /// replaces: callgrind `--threads 1` on the Blender peer job 6.294 -> 6.203
 /// G, refine 0.441 -> 0.424 s on 1 thread (medians of 9 interleaved runs),
 /// the same output bytes.
-#[derive(Default)]
 pub struct HeightCache {
-    /// `SLOTS` entries once used; empty before.
+    /// `SLOTS` entries.
     slots: Vec<Slot>,
+}
+
+impl Default for HeightCache {
+    /// Every slot empty: made with the worker's scratch, so that a look-up
+    /// on the hot path needs no test for a table not made yet.
+    fn default() -> Self {
+        HeightCache { slots: vec![Slot([EMPTY, 0, 0, 0]); SLOTS] }
+    }
 }
 
 /// A cached height: the key it was asked for (its slot's hash, and
@@ -579,17 +587,11 @@ struct Slot([u32; 4]);
 /// of 7 interleaved runs); 64 sample 4% more often.
 const SLOTS: usize = 1 << 8;
 
-/// A key no slot is written for ([`crate::key_map`]'s empty key).
-const NO_KEY: Key = u32::MAX;
-
 impl HeightCache {
     /// The height at lattice point `k`, at texel-space `p`: kept, or
     /// `height(p)`, which is then kept.
     #[inline]
     fn get_or(&mut self, k: Key, p: Vec2, height: impl FnOnce(Vec2) -> f32) -> f32 {
-        if self.slots.is_empty() {
-            self.slots = vec![Slot([NO_KEY, 0, 0, 0]); SLOTS];
-        }
         let (x, y) = (p.x.to_bits(), p.y.to_bits());
         let slot = &mut self.slots[(k.wrapping_mul(0x9e37_79b9) >> (32 - SLOTS.trailing_zeros())) as usize];
         if slot.0[0] == k && slot.0[1] == x && slot.0[2] == y {

@@ -20,7 +20,7 @@
 use crate::lattice::Key;
 
 /// An empty slot's key: no lattice key packs to it.
-const EMPTY: Key = u32::MAX;
+pub(crate) const EMPTY: Key = u32::MAX;
 
 /// Lattice keys to values (`u32` vertex ids; none for a [`KeySet`]).
 #[derive(Clone, Debug)]

@@ -239,8 +239,8 @@ pub fn write_atomically(path: &Path, body: impl FnOnce(&mut BufWriter<Output>) -
 /// (binary PLY, GLB and glTF buffers): the file system reserves its blocks
 /// in one call (Linux's `fallocate`) instead of page by page as the bytes
 /// arrive. On the Blender peer job's 41 MB of PLY here the write stage went
-/// 29.5 -> 24.8 ms (medians of 8 interleaved runs), most of it in the
-/// rename, which then has no blocks left to allocate. Only a hint: where
+/// 31 -> 24 ms (medians of 11 interleaved runs), most of it in the rename
+/// (18-36 -> 3-20 ms), which then has no blocks left to allocate. Only a hint: where
 /// it fails (another file system, a full disk) the writes go on as usual
 /// and report any error themselves, and a body that writes another length
 /// leaves the file at the length it wrote.
