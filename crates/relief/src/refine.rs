@@ -742,24 +742,29 @@ pub fn refine_with(
         Criterion::Uniform { width, height, .. } => (*width, *height),
     };
     let scale = Vec2::new(w as f32, h as f32);
+    let pool = ScratchPool::default();
     mesh.par_corner_triangles()
         .enumerate()
-        .map_init(Scratch::default, |scratch, (t, tri)| {
-            let uv = tri.map(|k| mesh.uvs[k.uv as usize] * scale);
-            match criterion {
-                Criterion::Derivative(test) => {
-                    let [a, b, c] = tri.map(|k| mesh.positions[k.position as usize]);
-                    let area = 0.5 * (b - a).cross(c - a).length() as f64 / test.texel_area;
-                    build_tree_bisected_in(scratch, uv, &budget, |node| {
-                        node.level < test.max_level && test.splits(node.uv, area / four_to_the(node.level))
-                    })
+        .with_max_len(TREES_PER_JOB)
+        .map_init(
+            || pool.lend(),
+            |scratch, (t, tri)| {
+                let uv = tri.map(|k| mesh.uvs[k.uv as usize] * scale);
+                match criterion {
+                    Criterion::Derivative(test) => {
+                        let [a, b, c] = tri.map(|k| mesh.positions[k.position as usize]);
+                        let area = 0.5 * (b - a).cross(c - a).length() as f64 / test.texel_area;
+                        build_tree_bisected_in(scratch, uv, &budget, |node| {
+                            node.level < test.max_level && test.splits(node.uv, area / four_to_the(node.level))
+                        })
+                    }
+                    Criterion::Uniform { max_level, .. } => {
+                        build_tree_bisected_in(scratch, uv, &budget, |node| node.level < *max_level)
+                    }
+                    Criterion::Error(test) => error_tree(scratch, test, t, uv, &budget, &mut Replay::new(None, false)),
                 }
-                Criterion::Uniform { max_level, .. } => {
-                    build_tree_bisected_in(scratch, uv, &budget, |node| node.level < *max_level)
-                }
-                Criterion::Error(test) => error_tree(scratch, test, t, uv, &budget, &mut Replay::new(None, false)),
-            }
-        })
+            },
+        )
         .inspect(|_| progress.advance(1))
         .collect()
 }
@@ -821,15 +826,20 @@ pub fn refine_replaying(
     let previous = previous.filter(|r| r.tolerance >= test.tolerance);
     let budget = Budget::new(max_triangles);
     let scale = Vec2::new(test.deviation.width() as f32, test.deviation.height_texels() as f32);
+    let pool = ScratchPool::default();
     let (trees, decisions): (Vec<Tree>, Vec<(Vec<Decided>, usize)>) = mesh
         .par_corner_triangles()
         .enumerate()
-        .map_init(Scratch::default, |scratch, (t, tri)| {
-            let uv = tri.map(|k| mesh.uvs[k.uv as usize] * scale);
-            let mut replay = Replay::new(previous.map(|r| &r.trees[t][..]), true);
-            let tree = error_tree(scratch, test, t, uv, &budget, &mut replay)?;
-            Ok((tree, (replay.decisions, replay.replayed)))
-        })
+        .with_max_len(TREES_PER_JOB)
+        .map_init(
+            || pool.lend(),
+            |scratch, (t, tri)| {
+                let uv = tri.map(|k| mesh.uvs[k.uv as usize] * scale);
+                let mut replay = Replay::new(previous.map(|r| &r.trees[t][..]), true);
+                let tree = error_tree(scratch, test, t, uv, &budget, &mut replay)?;
+                Ok((tree, (replay.decisions, replay.replayed)))
+            },
+        )
         .collect::<Result<Vec<_>>>()?
         .into_iter()
         .unzip();
@@ -982,6 +992,58 @@ pub struct Scratch {
     seen: KeySet,
     stack: Vec<Node>,
     siblings: Siblings,
+}
+
+/// Trees a parallel job builds at most. Rayon splits a job in two only
+/// while it has splits left or when it is stolen, and otherwise runs it to
+/// the end: with the default splits, the last jobs held about a quarter of
+/// the trees each, and when one thread's ran long (a costly stretch of
+/// the mesh, or time the host took from it), the other sat idle, up to
+/// 54 ms of the error mode's ~0.25 s refinement on the Blender peer job
+/// (timed per tree). Jobs of two trees leave it at most one tree's time.
+pub(crate) const TREES_PER_JOB: usize = 2;
+
+/// Scratch lent to parallel jobs and given back as each ends: `map_init`
+/// makes one scratch per job, and with jobs of [`TREES_PER_JOB`] trees
+/// fresh ones, growing their buffers anew, cost 0.6% more instructions
+/// (callgrind `--threads 1`, peer job). Which scratch a job gets never
+/// changes a tree: its buffers start empty for each, and its table of
+/// heights answers only for the exact points it sampled.
+#[derive(Default)]
+struct ScratchPool(std::sync::Mutex<Vec<Scratch>>);
+
+impl ScratchPool {
+    fn lend(&self) -> Lent<'_> {
+        let scratch = self.0.lock().expect("no job panics holding the lock").pop().unwrap_or_default();
+        Lent { pool: self, scratch }
+    }
+}
+
+/// A scratch out of its [`ScratchPool`] until dropped.
+struct Lent<'a> {
+    pool: &'a ScratchPool,
+    scratch: Scratch,
+}
+
+impl std::ops::Deref for Lent<'_> {
+    type Target = Scratch;
+    fn deref(&self) -> &Scratch {
+        &self.scratch
+    }
+}
+
+impl std::ops::DerefMut for Lent<'_> {
+    fn deref_mut(&mut self) -> &mut Scratch {
+        &mut self.scratch
+    }
+}
+
+impl Drop for Lent<'_> {
+    fn drop(&mut self) {
+        if let Ok(mut pool) = self.pool.0.lock() {
+            pool.push(std::mem::take(&mut self.scratch));
+        }
+    }
 }
 
 impl Scratch {
