@@ -52,6 +52,7 @@ pub mod edges;
 pub mod error;
 pub mod height_map;
 pub mod io;
+mod jobs;
 pub mod key_map;
 pub mod keys;
 pub mod lanes;

@@ -42,6 +42,7 @@ use rayon::prelude::*;
 use crate::derivative::DerivativeMap;
 use crate::deviation::{Deviation, HeightCache, Peak, ScanMemo};
 use crate::error::{Error, Result};
+use crate::jobs::{self, Pool};
 use crate::key_map::KeySet;
 use crate::keys::{Pass, VertexKeys};
 use crate::lattice::{self, Key};
@@ -742,10 +743,10 @@ pub fn refine_with(
         Criterion::Uniform { width, height, .. } => (*width, *height),
     };
     let scale = Vec2::new(w as f32, h as f32);
-    let pool = ScratchPool::default();
+    let pool = Pool::<Scratch>::new();
     mesh.par_corner_triangles()
         .enumerate()
-        .with_max_len(TREES_PER_JOB)
+        .with_max_len(jobs::TREES_PER_JOB)
         .map_init(
             || pool.lend(),
             |scratch, (t, tri)| {
@@ -826,11 +827,11 @@ pub fn refine_replaying(
     let previous = previous.filter(|r| r.tolerance >= test.tolerance);
     let budget = Budget::new(max_triangles);
     let scale = Vec2::new(test.deviation.width() as f32, test.deviation.height_texels() as f32);
-    let pool = ScratchPool::default();
+    let pool = Pool::<Scratch>::new();
     let (trees, decisions): (Vec<Tree>, Vec<(Vec<Decided>, usize)>) = mesh
         .par_corner_triangles()
         .enumerate()
-        .with_max_len(TREES_PER_JOB)
+        .with_max_len(jobs::TREES_PER_JOB)
         .map_init(
             || pool.lend(),
             |scratch, (t, tri)| {
@@ -992,58 +993,6 @@ pub struct Scratch {
     seen: KeySet,
     stack: Vec<Node>,
     siblings: Siblings,
-}
-
-/// Trees a parallel job builds at most. Rayon splits a job in two only
-/// while it has splits left or when it is stolen, and otherwise runs it to
-/// the end: with the default splits, the last jobs held about a quarter of
-/// the trees each, and when one thread's ran long (a costly stretch of
-/// the mesh, or time the host took from it), the other sat idle, up to
-/// 54 ms of the error mode's ~0.25 s refinement on the Blender peer job
-/// (timed per tree). Jobs of two trees leave it at most one tree's time.
-pub(crate) const TREES_PER_JOB: usize = 2;
-
-/// Scratch lent to parallel jobs and given back as each ends: `map_init`
-/// makes one scratch per job, and with jobs of [`TREES_PER_JOB`] trees
-/// fresh ones, growing their buffers anew, cost 0.6% more instructions
-/// (callgrind `--threads 1`, peer job). Which scratch a job gets never
-/// changes a tree: its buffers start empty for each, and its table of
-/// heights answers only for the exact points it sampled.
-#[derive(Default)]
-struct ScratchPool(std::sync::Mutex<Vec<Scratch>>);
-
-impl ScratchPool {
-    fn lend(&self) -> Lent<'_> {
-        let scratch = self.0.lock().expect("no job panics holding the lock").pop().unwrap_or_default();
-        Lent { pool: self, scratch }
-    }
-}
-
-/// A scratch out of its [`ScratchPool`] until dropped.
-struct Lent<'a> {
-    pool: &'a ScratchPool,
-    scratch: Scratch,
-}
-
-impl std::ops::Deref for Lent<'_> {
-    type Target = Scratch;
-    fn deref(&self) -> &Scratch {
-        &self.scratch
-    }
-}
-
-impl std::ops::DerefMut for Lent<'_> {
-    fn deref_mut(&mut self) -> &mut Scratch {
-        &mut self.scratch
-    }
-}
-
-impl Drop for Lent<'_> {
-    fn drop(&mut self) {
-        if let Ok(mut pool) = self.pool.0.lock() {
-            pool.push(std::mem::take(&mut self.scratch));
-        }
-    }
 }
 
 impl Scratch {

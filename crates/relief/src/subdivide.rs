@@ -46,6 +46,7 @@ use rayon::prelude::*;
 use crate::butterfly::{Butterfly, Memo};
 use crate::edges::{EdgeKind, EdgeTable};
 use crate::error::{Error, Result};
+use crate::jobs::{self, Pool};
 use crate::key_map::{KeyMap, KeySet};
 use crate::keys::VertexKeys;
 use crate::lattice::{self, Key};
@@ -343,6 +344,7 @@ fn assemble(
     // 0.214 -> 0.183 s there (2 threads, medians of 12 interleaved runs).
     // Edge vertices are read from `edge_verts`, not the output, for that.
     let mut pools: [Vec<TrianglePart>; 2] = Default::default();
+    let locals = Pool::<Local>::new();
     let mut waiting: Option<usize> = None;
     let mut start = 0;
     let (trim_leaves, mut untrimmed) = ((all_leaves / TRIM_SHARE).max(TRIM_MIN_LEAVES), 0);
@@ -355,8 +357,9 @@ fn assemble(
         rayon::join(
             || waiting.map(|n| out.append(&filled[..n])),
             || {
-                trees[start..end].par_iter_mut().zip(parts).enumerate().for_each_init(
-                    Local::default,
+                let tasks = trees[start..end].par_iter_mut().zip(parts).enumerate();
+                tasks.with_max_len(jobs::TREES_PER_JOB).for_each_init(
+                    || locals.lend(),
                     |local, (i, (tree, part))| {
                         // Freed once drawn: see `ROUND_LEAVES`.
                         let tree = std::mem::take(tree);
