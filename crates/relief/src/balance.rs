@@ -63,7 +63,7 @@ pub fn balance_from(
             return (changed_any, points);
         }
         dirty.iter_mut().for_each(|d| *d = false);
-        points = subdivide::add_new_points(edges, trees, points, keys, &mut dirty);
+        points = subdivide::add_new_points(edges, trees, points, &changed, keys, &mut dirty);
         changed_any.iter_mut().zip(changed.iter().zip(&dirty)).for_each(|(a, (c, d))| *a |= c | d);
     }
 }

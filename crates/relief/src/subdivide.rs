@@ -505,21 +505,47 @@ pub fn edge_points(edges: &EdgeTable, trees: &[Tree]) -> Vec<Vec<u32>> {
     // check call this every round, where a serial gather over the trees
     // held the other core idle.
     debug_assert_eq!(trees.len(), edges.sides.len(), "one tree per base triangle");
-    (0..edges.len())
+    (0..edges.len()).into_par_iter().map(|e| merged_points(edges, trees, e)).collect()
+}
+
+/// [`edge_points`] after the trees flagged in `split` split leaves, from
+/// the points `before`, and which edges changed. A tree's side points grow
+/// only when it splits, so only those trees' edges are merged again, the
+/// others' points kept: the balance and the repair check ask after every
+/// pass, and late passes split few trees (the peer job's ten calls, each
+/// merging every edge, took 6.4-9.5 ms).
+fn edge_points_after(
+    edges: &EdgeTable,
+    trees: &[Tree],
+    before: Vec<Vec<u32>>,
+    split: &[bool],
+) -> (Vec<Vec<u32>>, Vec<bool>) {
+    before
         .into_par_iter()
-        .map(|e| {
-            let faces = &edges.face_sides[edges.face_first[e] as usize..edges.face_first[e + 1] as usize];
-            let side_points =
-                |&(t, k): &(u32, u8)| (edges.sides[t as usize][k as usize], &trees[t as usize].side_points[k as usize]);
-            let mut points = Vec::with_capacity(faces.iter().map(|f| side_points(f).1.len()).sum());
-            for (side, ts) in faces.iter().map(side_points) {
-                points.extend(ts.iter().map(|&t| side_distance(side, t)));
+        .enumerate()
+        .map(|(e, old)| match edges.faces(e).iter().any(|&(t, _)| split[t as usize]) {
+            true => {
+                let new = merged_points(edges, trees, e);
+                let changed = new != old;
+                (new, changed)
             }
-            points.sort_unstable();
-            points.dedup();
-            points
+            false => (old, false),
         })
-        .collect()
+        .unzip()
+}
+
+/// Edge `e`'s split points, merged from its faces' side points.
+fn merged_points(edges: &EdgeTable, trees: &[Tree], e: usize) -> Vec<u32> {
+    let faces = edges.faces(e);
+    let side_points =
+        |&(t, k): &(u32, u8)| (edges.sides[t as usize][k as usize], &trees[t as usize].side_points[k as usize]);
+    let mut points = Vec::with_capacity(faces.iter().map(|f| side_points(f).1.len()).sum());
+    for (side, ts) in faces.iter().map(side_points) {
+        points.extend(ts.iter().map(|&t| side_distance(side, t)));
+    }
+    points.sort_unstable();
+    points.dedup();
+    points
 }
 
 /// Every vertex key base triangle `t` sees: its corners, its interior
@@ -546,7 +572,8 @@ pub fn all_vertex_keys(edges: &EdgeTable, points: &[Vec<u32>], trees: &[Tree]) -
         .collect()
 }
 
-/// The edges' points now; where they differ from `before`, adds them to
+/// The edges' points now, the trees flagged in `split` having split
+/// leaves since `before`; where they differ from `before`, adds them to
 /// both faces' `keys` and flags the faces in `dirty` (a leaf is drawn anew
 /// only when a point appears on its side: a neighbour's change inside its
 /// own triangle changes nothing here).
@@ -554,11 +581,11 @@ pub fn add_new_points(
     edges: &EdgeTable,
     trees: &[Tree],
     before: Vec<Vec<u32>>,
+    split: &[bool],
     keys: &mut [VertexKeys],
     dirty: &mut [bool],
 ) -> Vec<Vec<u32>> {
-    let after = edge_points(edges, trees);
-    let changed: Vec<bool> = before.par_iter().zip(&after).map(|(old, new)| old != new).collect();
+    let (after, changed) = edge_points_after(edges, trees, before, split);
     // Per triangle, in parallel: early rounds change nearly every edge.
     keys.par_iter_mut().zip(dirty.par_iter_mut()).enumerate().for_each(|(t, (keys, dirty))| {
         for (k, side) in edges.sides[t].iter().enumerate() {

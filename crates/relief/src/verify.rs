@@ -97,8 +97,8 @@ pub fn verify_with(
         if !changed.contains(&true) {
             return keys;
         }
-        dirty = changed;
-        points = subdivide::add_new_points(edges, trees, points, &mut keys, &mut dirty);
+        dirty.clone_from(&changed);
+        points = subdivide::add_new_points(edges, trees, points, &changed, &mut keys, &mut dirty);
     }
 }
 
