@@ -35,8 +35,8 @@ impl<T: Default> Pool<T> {
 
     /// A scratch from the pool, or a new one when all are lent.
     pub(crate) fn lend(&self) -> Lent<'_, T> {
-        let scratch = self.0.lock().map(|mut p| p.pop()).unwrap_or_default().unwrap_or_default();
-        Lent { pool: self, scratch }
+        let pooled = self.0.lock().ok().and_then(|mut pool| pool.pop());
+        Lent { pool: self, scratch: pooled.unwrap_or_default() }
     }
 }
 
