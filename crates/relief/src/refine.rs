@@ -984,9 +984,9 @@ pub fn build_tree_with(uv: [Vec2; 3], budget: &Budget, split: impl FnMut(&Node) 
 
 /// What building a tree uses besides the tree, kept by each worker from
 /// tree to tree: the tree is built in `tree`'s arrays, which grow once per
-/// worker, and copied out at its size. Grown from empty in every tree, the
-/// leaves doubled into fresh pages, copying as they went (7.7 K of the
-/// derivative peer job's 18.7 K page faults were the trees').
+/// worker, and copied out at about its size. Grown from empty in every
+/// tree, the leaves doubled into fresh pages, copying as they went (7.7 K
+/// of the derivative peer job's 18.7 K page faults were the trees').
 #[derive(Default)]
 pub struct Scratch {
     tree: Tree,
@@ -1008,15 +1008,25 @@ impl Scratch {
         self.stack.push(Node::root(uv));
     }
 
-    /// The tree built in `self.tree`, at its size (`clone` allocates no
-    /// more than the length).
+    /// The tree built in `self.tree`, with a little room to grow.
     fn copy_tree(&self) -> Tree {
         let t = &self.tree;
+        // With a sixteenth more room than the tree holds: the balance and
+        // the repair check go on splitting leaves, and a tree copied at its
+        // size doubled its arrays into fresh pages at their first split
+        // (peer job: the check's page faults 5.0 K -> 2.6 K, the whole
+        // process's 25.5-26.2 K -> 22.6-23.3 K, peak 95-97 -> 90-92 MB;
+        // `bench speed --triangles 10000000`: repair check 1.19 -> 0.77 s).
+        fn roomy<T: Clone>(v: &[T]) -> Vec<T> {
+            let mut out = Vec::with_capacity(v.len() + v.len() / 16 + 8);
+            out.extend_from_slice(v);
+            out
+        }
         Tree {
-            leaves: t.leaves.clone(),
-            interior: t.interior.clone(),
+            leaves: roomy(&t.leaves),
+            interior: roomy(&t.interior),
             side_points: t.side_points.clone(),
-            tested: t.tested.clone(),
+            tested: roomy(&t.tested),
             max_error: 0.0,
         }
     }
