@@ -501,9 +501,9 @@ fn prefix_sums(counts: impl Iterator<Item = u32>) -> Vec<u32> {
 /// Per base edge, the sorted split points in lattice units from its `lo`
 /// end, merged from all its faces; `trees` has one tree per base triangle.
 pub fn edge_points(edges: &EdgeTable, trees: &[Tree]) -> Vec<Vec<u32>> {
-    // Per edge, in parallel, from its faces: the balance and the repair
-    // check call this every round, where a serial gather over the trees
-    // held the other core idle.
+    // Per edge, in parallel, from its faces: a serial gather over the
+    // trees held the other core idle (the balance and the repair check
+    // then merge again only what changed: `edge_points_after`).
     debug_assert_eq!(trees.len(), edges.sides.len(), "one tree per base triangle");
     (0..edges.len()).into_par_iter().map(|e| merged_points(edges, trees, e)).collect()
 }

@@ -23,7 +23,7 @@ use rayon::prelude::*;
 
 use crate::balance;
 use crate::edges::EdgeTable;
-use crate::jobs::TREES_PER_JOB;
+use crate::jobs;
 use crate::keys::{Pass, VertexKeys};
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
@@ -80,7 +80,7 @@ pub fn verify_with(
             .par_iter_mut()
             .zip(keys.par_iter_mut())
             .enumerate()
-            .with_max_len(TREES_PER_JOB)
+            .with_max_len(jobs::TREES_PER_JOB)
             .map(|(t, (tree, keys))| {
                 if !dirty[t] {
                     return false;
