@@ -68,7 +68,7 @@ fn angles3(y: f32, x: [f32; 3]) -> [f32; 3] {
 
 /// `atan2(y, x)` lane by lane for `y >= 0`: every lane does the scalar
 /// [`angle`]'s operations (its branches become selects), so the same bits.
-#[inline]
+#[inline(always)]
 fn angle4(y: Vec4, x: Vec4) -> Vec4 {
     use std::f32::consts::{FRAC_PI_2, PI};
     let ax = x.abs();
@@ -124,7 +124,12 @@ pub fn corner_terms4_of(positions: &[Vec3], triangles: &[[Corner; 3]; 4]) -> [[V
 }
 
 /// The corner terms of four triangles with finite corners in lanes.
-#[inline]
+/// Always inlined, with [`angle4`] and [`atan_unit4`]: called, it handed
+/// its 144 bytes of terms back through the stack, to be copied again
+/// (callgrind `--threads 1`, Suzanne uniform level 5: 558.6 -> 552.2 M
+/// instructions; level 6 normals on 1 thread, fastest of 9 interleaved
+/// runs, 0.109 -> 0.099 s).
+#[inline(always)]
 fn lane_terms([p0, p1, p2]: [Lanes3; 3]) -> [[Vec3; 3]; 4] {
     let (e1, e2) = (p1.sub(&p0), p2.sub(&p0));
     // Differences of finite coordinates may overflow but are never NaN,
@@ -211,7 +216,7 @@ fn atan_unit(t: f32) -> f32 {
 }
 
 /// [`atan_unit`] lane by lane (the same operations in each).
-#[inline]
+#[inline(always)]
 fn atan_unit4(t: Vec4) -> Vec4 {
     let c = ATAN_C.map(Vec4::splat);
     let s = t * t;
