@@ -44,11 +44,28 @@ pub fn displace(refined: &Refined, map: &HeightMap, params: &Displacement) -> Ve
 /// [`displace`] in place: `refined`'s positions become the displaced ones.
 /// The pipeline's way: a new array would be fresh pages, and a first touch
 /// costs ~2.5 us a page on these machines (2 K pages on the Blender peer
-/// job).
+/// job). The interior vertices (most of the output), which have one UV
+/// and one normal each, in order, are zipped with them rather than looked
+/// up through [`offset`]: the same bits, for less work per vertex
+/// (callgrind `--threads 1`, Suzanne uniform level 5: 552.2 -> 521.8 M
+/// instructions; level 6 on 2 threads, 11 interleaved runs: displace
+/// 26 -> 16 ms, median, 18 -> 14 ms fastest).
 pub fn displace_in_place(refined: &mut Refined, map: &HeightMap, params: &Displacement) {
     let mut positions = std::mem::take(&mut refined.positions);
-    positions.par_iter_mut().enumerate().for_each(|(p, x)| *x += offset(refined, map, params, p));
+    let listed = refined.uv_first.len() - 1;
+    debug_assert_eq!(refined.normal_first.len() - 1, listed);
+    let (listed_positions, interior) = positions.split_at_mut(listed);
+    listed_positions.par_iter_mut().enumerate().for_each(|(p, x)| *x += offset(refined, map, params, p));
+    let uvs = &refined.uvs[refined.uv_first[listed] as usize..];
+    let normals = &refined.normals[refined.normal_first[listed] as usize..];
+    interior.par_iter_mut().zip(uvs).zip(normals).for_each(|((x, &uv), &n)| *x += along(map, params, uv, n));
     refined.positions = positions;
+}
+
+/// The displacement of a vertex with one UV and one normal.
+#[inline]
+fn along(map: &HeightMap, params: &Displacement, uv: glam::Vec2, normal: Vec3) -> Vec3 {
+    normal * (params.strength * (map.sample(uv) - params.midlevel))
 }
 
 /// The displacement vector of position `p` (reads no position).
@@ -58,8 +75,7 @@ fn offset(refined: &Refined, map: &HeightMap, params: &Displacement, p: usize) -
     // The general arm below gives the same bits (a sum of one height, by
     // one) for more work.
     if uv.len() == 1 && normal.len() == 1 {
-        let h = map.sample(refined.uvs[uv.start]);
-        return refined.normals[normal.start] * (params.strength * (h - params.midlevel));
+        return along(map, params, refined.uvs[uv.start], refined.normals[normal.start]);
     }
     let (uvs, normals) = (&refined.uvs[uv], &refined.normals[normal]);
     if uvs.is_empty() || normals.is_empty() || (normals.len() > 1 && params.crease == Crease::None) {
