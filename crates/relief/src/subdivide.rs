@@ -1546,9 +1546,16 @@ fn draw_planned(
         return;
     }
     let (per_triangle, per_interior) = (plan.triangles.len(), plan.interior.len());
-    let mut verts = Vec::new();
+    let (mut verts, mut ids) = (Vec::new(), Vec::new());
     for (i, t) in range.enumerate() {
         let first_interior = planned_vertices(inputs, t, plan, &mut verts);
+        // The ids apart, for the triangles' three look-ups each: a
+        // level-6 triangle's vertices are 94 KB, their ids 9 KB, which
+        // stay in the L1 cache (callgrind `--threads 1`, Suzanne uniform
+        // level 5: 521.8 -> 514.2 M instructions; level 6 subdivide on 1
+        // thread, 9 interleaved runs in a busy spell: 171 -> 164 ms).
+        ids.clear();
+        ids.extend(verts.iter().map(|v| v.id));
         let at = i * per_interior..(i + 1) * per_interior;
         let interior = &verts[first_interior..];
         assert_eq!(interior.len(), per_interior, "a plan's triangle makes its interior vertices");
@@ -1566,7 +1573,7 @@ fn draw_planned(
         // samples).
         for (o, tri) in triangles.iter_mut().zip(&plan.triangles) {
             for (o, &v) in o.iter_mut().zip(tri) {
-                o.write(verts[v as usize].id);
+                o.write(ids[v as usize]);
             }
         }
         progress.advance(1);
