@@ -993,10 +993,19 @@ impl TrianglePart {
         }
         let first_interior = local.verts.len();
         let patch = pn_patch(inputs, t, &local.verts);
-        for (l, &[m, a, b]) in tree.interior.iter().enumerate() {
-            let parents = [local.get(a), local.get(b)];
-            let frame = interior_frame(inputs, t, m, parents, patch.as_ref(), &mut memo);
-            local.add(m, interior_vertex(inputs, t, l, parents.map(|p| p.uv), frame));
+        let lanes = patch.is_none() && inputs.butterfly.is_none();
+        let mut l = 0;
+        while l < tree.interior.len() {
+            let n = if lanes { independent_run(&tree.interior[l..]) } else { 1 };
+            if n == 1 {
+                let [m, a, b] = tree.interior[l];
+                let parents = [local.get(a), local.get(b)];
+                let frame = interior_frame(inputs, t, m, parents, patch.as_ref(), &mut memo);
+                local.add(m, interior_vertex(inputs, t, l, parents.map(|p| p.uv), frame));
+            } else {
+                add_four(inputs, t, &tree.interior[l..l + n], l, local);
+            }
+            l += n;
         }
         self.triangles.clear();
         triangulate_leaves(&tree.leaves, local, settings.repair, &mut self.triangles);
@@ -1022,6 +1031,42 @@ impl TrianglePart {
             self.verts.extend_from_slice(&verts[first_interior..]);
             self.first_interior = 0;
         }
+    }
+}
+
+/// How many of `interior`'s first vertices (at most four) can be made at
+/// once: none of them is a parent of another.
+fn independent_run(interior: &[[Key; 3]]) -> usize {
+    let mut n = 1;
+    while n < interior.len().min(4) {
+        let [_, a, b] = interior[n];
+        if interior[..n].iter().any(|e| e[0] == a || e[0] == b) {
+            break;
+        }
+        n += 1;
+    }
+    n
+}
+
+/// `group`'s two to four interior vertices (the `l`-th on), none a parent
+/// of another, made in the lanes of [`midpoint::split4`] (a short group's
+/// last lanes repeat its first vertex and are dropped) and added in order:
+/// the vertices [`interior_frame`] makes one by one, with the same bits.
+/// Adaptive trees make their vertices mostly in twos and threes, the
+/// midpoints of one split; one by one, each vertex's Hermite chain of
+/// divisions and square roots barely overlapped the next (error peer job,
+/// subdivide on 1 thread, 7 interleaved runs in a busy spell: median 162
+/// -> 124 ms, fastest 140 -> 118 ms).
+fn add_four(inputs: &PartInputs, t: usize, group: &[[Key; 3]], l: usize, local: &mut Local) {
+    let parents: [[Vertex; 2]; 4] = std::array::from_fn(|i| {
+        let [_, a, b] = group[if i < group.len() { i } else { 0 }];
+        [local.get(a), local.get(b)]
+    });
+    let end = |k: usize| [0, 1, 2, 3].map(|i| &parents[i][k].frame);
+    let frames = midpoint::split4(inputs.settings.midpoint, end(0), end(1));
+    for (i, &[m, _, _]) in group.iter().enumerate() {
+        let [a, b] = parents[i];
+        local.add(m, interior_vertex(inputs, t, l + i, [a.uv, b.uv], frames[i]));
     }
 }
 
@@ -1786,6 +1831,18 @@ mod tests {
         assert_eq!(values, lists.concat());
         assert_eq!(first.len(), 202);
         assert_eq!(first[200], first[201], "position 200 is never used");
+    }
+
+    #[test]
+    fn independent_runs_stop_at_a_child_and_at_four() {
+        use super::independent_run;
+        // 12 is 10's child, 13 is 11's; 14 and 15 hang off the corners.
+        let interior = [[10, 0, 1], [11, 1, 2], [12, 10, 2], [13, 0, 11], [14, 0, 2]];
+        assert_eq!(independent_run(&interior), 2);
+        assert_eq!(independent_run(&interior[2..]), 3);
+        let corners = [[10, 0, 1], [11, 1, 2], [14, 0, 2], [15, 1, 3], [16, 2, 3]];
+        assert_eq!(independent_run(&corners), 4);
+        assert_eq!(independent_run(&corners[4..]), 1);
     }
 
     #[test]
