@@ -798,7 +798,7 @@ fn fill_edge(
 /// first `ts.len()`), and an interval with none stops at once: searched in
 /// the whole list, and every empty half tested, the search and the
 /// recursion were 60% of the function's instructions (callgrind `--threads
-/// 1`, Suzanne uniform level 5: 514.2 -> TODO M instructions in all).
+/// 1`, Suzanne uniform level 5: 514.2 -> 504.1 M instructions in all).
 fn fill_dyadic<T: Copy>(ts: &[u32], lo: T, hi: T, mid: impl Fn(T, T) -> T, mut put: impl FnMut(usize, T)) {
     #[allow(clippy::too_many_arguments)]
     fn go<T: Copy>(
