@@ -159,6 +159,9 @@ pub(crate) fn put_words<const N: usize>(out: &mut [u8], words: [u32; N]) {
     }
 }
 
+/// The output file's buffer, in bytes.
+const WRITE_BUFFER: usize = 1 << 20;
+
 /// Items written as records of `size` bytes, `put(item, record)` filling
 /// every byte of each: blocks of records are formatted in parallel, and
 /// each is written while the next is formatted (serial, formatting and
@@ -170,11 +173,16 @@ pub(crate) fn write_records<T: Sync>(
     size: usize,
     put: impl Fn(&T, &mut [u8]) + Sync,
 ) -> std::io::Result<()> {
-    // Records per block (2 MiB of PLY vertices), and per parallel task.
-    const BLOCK: usize = 1 << 16;
+    // Records per block: 2 MiB of them, at least the output's buffer
+    // ([`WRITE_BUFFER`]), which a block then bypasses. Blocks of 2^16
+    // records, 0.8 MiB of PLY faces and of every glTF view, were copied
+    // into it first (callgrind, Suzanne uniform level 6 to PLY: 51 M of
+    // `memcpy`'s 58 M instructions).
+    let block = (2 * WRITE_BUFFER / size.max(1)).max(1);
+    // Records per parallel task.
     const TASK: usize = 1 << 12;
     let mut buffers: [Vec<u8>; 2] = Default::default();
-    for block in items.chunks(BLOCK).map(Some).chain([None]) {
+    for block in items.chunks(block).map(Some).chain([None]) {
         let [next, ready] = &mut buffers;
         let (written, ()) = rayon::join(
             || w.write_all(ready),
@@ -261,7 +269,7 @@ pub fn write_atomically_sized(
     let sync = SYNC.load(Ordering::Relaxed);
     let result = File::create(&tmp).and_then(|file| {
         let reserved = size.is_some_and(|n| reserve(&file, n));
-        let mut writer = BufWriter::with_capacity(1 << 20, Output { file, sync, written: 0, writeback_from: 0 });
+        let mut writer = BufWriter::with_capacity(WRITE_BUFFER, Output { file, sync, written: 0, writeback_from: 0 });
         body(&mut writer)?;
         writer.flush()?;
         let output = writer.into_inner().map_err(|e| e.into_error())?;
