@@ -1068,10 +1068,12 @@ fn independent_run(interior: &[[Key; 3]]) -> usize {
 /// last lanes repeat its first vertex and are dropped) and added in order:
 /// the vertices [`interior_frame`] makes one by one, with the same bits.
 /// Adaptive trees make their vertices mostly in twos and threes, the
-/// midpoints of one split; one by one, each vertex's Hermite chain of
-/// divisions and square roots barely overlapped the next (error peer job,
-/// subdivide on 1 thread, 7 interleaved runs in a busy spell: median 162
-/// -> 124 ms, fastest 140 -> 118 ms).
+/// midpoints of one split, hence the padding; one by one, each vertex's
+/// Hermite chain of divisions and square roots barely overlapped the next
+/// (error peer job, subdivide on 1 thread, interleaved: medians 162 -> 124
+/// ms over 7 runs in a busy spell and 135 -> 126 ms over 11 later, fastest
+/// 140 -> 118 and 124 -> 120 ms). Batches of four only, unpadded, had
+/// gained nothing (the third session).
 fn add_four(inputs: &PartInputs, t: usize, group: &[[Key; 3]], l: usize, local: &mut Local) {
     let parents: [[Vertex; 2]; 4] = std::array::from_fn(|i| {
         let [_, a, b] = group[if i < group.len() { i } else { 0 }];
