@@ -11,8 +11,10 @@
 //!    it, so a shared edge is split once, by the edge;
 //! 3. edge vertices — positions (Hermite on smooth edges), and one UV per UV
 //!    class and one normal per normal class (per side of a seam or crease);
-//! 4. per base triangle, in parallel: interior vertices in creation order,
-//!    then every leaf triangulated over the vertices on its sides (repair);
+//! 4. per base triangle, in parallel: interior vertices in creation order
+//!    (runs of up to four that are not each other's parents at once, in
+//!    [`midpoint::split4`]'s lanes), then every leaf triangulated over the
+//!    vertices on its sides (repair);
 //!    the tree is freed once used;
 //! 5. concatenation in base-triangle order, ids given by prefix sums, round
 //!    by round (a round is about [`ROUND_LEAVES`] leaves), so that only one
@@ -794,11 +796,13 @@ fn fill_edge(
 /// Values at the sorted dyadic points `ts` of `[0, N]`, each the `mid` of
 /// the values at the ends of the interval it halves, given to `put` with
 /// their index in `ts`.
-/// Each interval searches only the points inside it (`ts[first..]`'s
-/// first `ts.len()`), and an interval with none stops at once: searched in
-/// the whole list, and every empty half tested, the search and the
-/// recursion were 60% of the function's instructions (callgrind `--threads
-/// 1`, Suzanne uniform level 5: 514.2 -> 504.1 M instructions in all).
+///
+/// Each interval searches only its own points (`go`'s `ts`, which start
+/// at index `first` of the whole list), and one with none stops at once:
+/// searched in the whole list, with every empty half visited, the search
+/// and the recursion were 60% of the function's instructions (callgrind
+/// `--threads 1`, Suzanne uniform level 5: 514.2 -> 504.1 M instructions
+/// in all).
 fn fill_dyadic<T: Copy>(ts: &[u32], lo: T, hi: T, mid: impl Fn(T, T) -> T, mut put: impl FnMut(usize, T)) {
     #[allow(clippy::too_many_arguments)]
     fn go<T: Copy>(
@@ -1853,10 +1857,11 @@ mod tests {
     #[test]
     fn independent_runs_stop_at_a_child_and_at_four() {
         use super::independent_run;
-        // 12 is 10's child, 13 is 11's; 14 and 15 hang off the corners.
+        // 12 is 10's child, 13 is 11's, 14 nobody's.
         let interior = [[10, 0, 1], [11, 1, 2], [12, 10, 2], [13, 0, 11], [14, 0, 2]];
         assert_eq!(independent_run(&interior), 2);
         assert_eq!(independent_run(&interior[2..]), 3);
+        // Five midpoints between corners 0-3: at most four at once.
         let corners = [[10, 0, 1], [11, 1, 2], [14, 0, 2], [15, 1, 3], [16, 2, 3]];
         assert_eq!(independent_run(&corners), 4);
         assert_eq!(independent_run(&corners[4..]), 1);
