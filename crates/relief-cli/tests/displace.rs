@@ -182,7 +182,7 @@ fn report_json_has_the_counts_stages_and_settings() {
     assert_eq!(json["output_triangles"], mesh.triangles.len());
     assert_eq!(json["output_vertices"], mesh.positions.len());
     assert!(json["seconds"].as_f64().unwrap() > 0.0);
-    for stage in ["refine", "subdivide", "displace", "normals", "write"] {
+    for stage in ["refine", "subdivide", "displace", "normals", "output mesh", "write"] {
         assert!(json["stages"][stage].is_number(), "{stage}");
     }
     // The error mode's default tolerance: |strength| / 256.

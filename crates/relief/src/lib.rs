@@ -393,6 +393,10 @@ pub fn displace_field(
         smoothing: None,
         material,
     };
+    // The output's vertex list is part of the finished mesh, so of the
+    // pipeline's time: unlapped, it fell between the stages (7-9 ms at
+    // uniform level 6 on two threads).
+    clock.lap("output mesh");
     Ok(Displaced {
         mesh: mesh_out,
         input_triangles: mesh.triangles.len(),
