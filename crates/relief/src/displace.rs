@@ -52,12 +52,11 @@ pub fn displace(refined: &Refined, map: &HeightMap, params: &Displacement) -> Ve
 /// 26 -> 16 ms, median, 18 -> 14 ms fastest).
 pub fn displace_in_place(refined: &mut Refined, map: &HeightMap, params: &Displacement) {
     let mut positions = std::mem::take(&mut refined.positions);
-    let listed = refined.uv_first.len() - 1;
-    debug_assert_eq!(refined.normal_first.len() - 1, listed);
-    let (listed_positions, interior) = positions.split_at_mut(listed);
-    listed_positions.par_iter_mut().enumerate().for_each(|(p, x)| *x += offset(refined, map, params, p));
-    let uvs = &refined.uvs[refined.uv_first[listed] as usize..];
-    let normals = &refined.normals[refined.normal_first[listed] as usize..];
+    let first = refined.interior_first;
+    let (listed, interior) = positions.split_at_mut(first.position as usize);
+    listed.par_iter_mut().enumerate().for_each(|(p, x)| *x += offset(refined, map, params, p));
+    let uvs = &refined.uvs[first.uv as usize..];
+    let normals = &refined.normals[first.normal as usize..];
     interior.par_iter_mut().zip(uvs).zip(normals).for_each(|((x, &uv), &n)| *x += along(map, params, uv, n));
     refined.positions = positions;
 }

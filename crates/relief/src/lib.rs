@@ -394,7 +394,7 @@ pub fn displace_field(
         material,
     };
     // The output's vertex list is part of the finished mesh, so of the
-    // pipeline's time: unlapped, it fell between the stages (7-9 ms at
+    // pipeline's time: unlapped, it fell between the stages (8.5-9 ms at
     // uniform level 6 on two threads).
     clock.lap("output mesh");
     Ok(Displaced {

@@ -1012,7 +1012,7 @@ impl TrianglePart {
         }
         let first_interior = local.verts.len();
         let patch = pn_patch(inputs, t, &local.verts);
-        let lanes = patch.is_none() && inputs.butterfly.is_none();
+        let lanes = splits_in_lanes(inputs, patch.as_ref());
         let mut l = 0;
         while l < tree.interior.len() {
             let n = if lanes { independent_run(&tree.interior[l..]) } else { 1 };
@@ -1051,6 +1051,13 @@ impl TrianglePart {
             self.first_interior = 0;
         }
     }
+}
+
+/// Whether [`interior_frame`] is the midpoint rule's `split` (no PN patch,
+/// no Butterfly stencil), which [`midpoint::split4`] makes four at a time
+/// with the same bits.
+fn splits_in_lanes(inputs: &PartInputs, patch: Option<&midpoint::PnPatch>) -> bool {
+    patch.is_none() && inputs.butterfly.is_none()
 }
 
 /// How many of `interior`'s first vertices (at most four) can be made at
@@ -1108,7 +1115,7 @@ fn planned_vertices(inputs: &PartInputs, t: usize, plan: &Plan, verts: &mut Vec<
     }
     let first_interior = verts.len();
     let patch = pn_patch(inputs, t, verts);
-    if patch.is_none() && inputs.butterfly.is_none() {
+    if splits_in_lanes(inputs, patch.as_ref()) {
         // Four at a time, in the plan's schedule, each into its place.
         verts.resize(first_interior + plan.interior.len(), verts[0]);
         for group in &plan.schedule {
