@@ -13,10 +13,11 @@
 //! with every one of its guarantees, and as good at equal triangle count.
 //!
 //! The search works in `log tau`: the triangle count falls about as a
-//! power of the tolerance, so it interpolates in log-log between a tolerance
-//! that fits and one that does not, bisecting whenever a step fails to
-//! halve the bracket; it stops within one percent below `N`. Every
-//! evaluation is deterministic, so the result is too.
+//! power of the tolerance, so it steps by secants in log-log through the
+//! two runs nearest the goal, inside the bracket of a tolerance that fits
+//! and one that does not; when steps stop closing in, it interpolates
+//! between the bracket's ends, then bisects it. It stops within one percent
+//! below `N`. Every evaluation is deterministic, so the result is too.
 //!
 //! Each run but the first replays the decisions of the last run that fit
 //! (made at a larger tolerance) where they still stand
@@ -105,37 +106,85 @@ pub fn refine(
 /// Narrows the bracket between `hi` (fits) and `lo` (does not, or not yet
 /// found) until `hi` is close below the budget; returns the best fitting
 /// run.
+///
+/// Each step is a secant through the two runs nearest the goal, while
+/// steps keep halving the distance to it; after a step that does not, one
+/// interpolates between the bracket's ends, after two one bisects it, and
+/// then the secant is tried again.
+/// Interpolating between the ends alone stalled when one end stayed far
+/// away: on Suzanne with the gravel map, `--budget 3000000`, every run
+/// overshot the coarse root run's bracket end, and the bisections that
+/// broke the stall ran at 92 k and 723 k triangles.
 fn search(
     mut hi: Run,
     mut lo: Option<Run>,
     target: u64,
     run: &mut impl FnMut(f32, Option<&Record>) -> Result<Run>,
 ) -> Result<Run> {
-    let mut bisect = false;
-    // The fitting run before `hi`, for the count's growth between them.
-    let mut before_hi: Option<(f32, u64)> = None;
+    let goal = goal(target);
+    let mut seen: Vec<(f32, u64)> =
+        [&Some(&hi), &lo.as_ref()].into_iter().flatten().filter_map(|r| Some((r.tolerance, r.count?))).collect();
+    let mut stalls = 0;
     for _ in 0..MAX_RUNS {
         match hi.count {
             Some(count) if (count as f64) < CLOSE * target as f64 => {}
             _ => break,
         }
-        let growth = before_hi.and_then(|b| growth(b, (hi.tolerance, hi.count?), target));
-        let guess = next_tolerance(&hi, lo.as_ref(), target, bisect, growth);
-        if !(guess < hi.tolerance && lo.as_ref().is_none_or(|l| guess > l.tolerance)) {
+        let inside = |t: f32| t < hi.tolerance && lo.as_ref().is_none_or(|l| t > l.tolerance);
+        let guess = match secant(&seen, goal) {
+            Some(t) if stalls == 0 && inside(t) => t,
+            _ => next_tolerance(&hi, lo.as_ref(), target, stalls >= 2),
+        };
+        if !inside(guess) {
             break;
         }
-        let before = lo.as_ref().map(|l| (hi.tolerance / l.tolerance).ln());
+        let nearest = seen.iter().map(|p| distance(p.1, goal)).fold(f64::INFINITY, f64::min);
         let r = run(guess, hi.record.as_ref())?;
+        stalls = match r.count {
+            Some(c) if distance(c, goal) * 2.0 <= nearest => 0,
+            _ => (stalls + 1) % 3,
+        };
+        seen.extend(r.count.map(|c| (r.tolerance, c)));
         if r.fits(target) {
-            before_hi = hi.count.map(|c| (hi.tolerance, c));
             hi = r;
         } else {
             lo = Some(r);
         }
-        let after = lo.as_ref().map(|l| (hi.tolerance / l.tolerance).ln());
-        bisect = matches!((before, after), (Some(b), Some(a)) if a * 2.0 > b) && !bisect;
     }
     Ok(hi)
+}
+
+/// The count the search aims at: the middle of the window it stops in, so
+/// that a step a little off still lands inside it (on the peer job and the
+/// gravel map, ten budgets from 10k to 1.5M took 54 runs, 58 aiming at
+/// 99.9%).
+fn goal(target: u64) -> f64 {
+    (1.0 + CLOSE) / 2.0 * target as f64
+}
+
+/// How far a count is from the goal, as the log of their ratio.
+fn distance(count: u64, goal: f64) -> f64 {
+    (count.max(1) as f64 / goal).ln().abs()
+}
+
+/// The secant step in log-log through the two runs `(tolerance, count)`
+/// of `seen` whose counts are nearest `goal`: `None` unless both are
+/// within a factor 4 of it (coarser runs are in another regime) and the
+/// count grows plausibly as the tolerance falls (as `tolerance^-k`, `k`
+/// within 1/4 and 4). So a step goes at most a factor `4^4` from the
+/// nearest run.
+fn secant(seen: &[(f32, u64)], goal: f64) -> Option<f32> {
+    let mut near: Vec<(f32, u64)> = seen.iter().copied().filter(|p| distance(p.1, goal) <= 4f64.ln()).collect();
+    near.sort_by(|a, b| distance(a.1, goal).total_cmp(&distance(b.1, goal)));
+    let [(ta, ca), (tb, cb)] = [*near.first()?, *near.get(1)?].map(|(t, c)| (t as f64, c as f64));
+    if ta == tb {
+        return None;
+    }
+    let k = (cb / ca).ln() / (ta / tb).ln();
+    if !(0.25..=4.0).contains(&k) {
+        return None;
+    }
+    Some((ta * (ca / goal).powf(1.0 / k)) as f32)
 }
 
 impl Run {
@@ -156,38 +205,18 @@ fn worst_left(trees: &[Tree]) -> f32 {
     trees.iter().map(|t| t.max_error).fold(0.0f32, f32::max)
 }
 
-/// How the count grows as the tolerance falls, as the exponent `k` of
-/// `count ~ tolerance^-k` between two fitting runs `(tolerance, count)`:
-/// `None` unless both are within a factor 4 of `target` (coarser runs are
-/// in another regime) and `k` is plausible.
-fn growth(a: (f32, u64), b: (f32, u64), target: u64) -> Option<f64> {
-    let near = |c: u64| c as f64 * 4.0 >= target as f64;
-    if !(near(a.1) && near(b.1)) || a.0 == b.0 {
-        return None;
-    }
-    let k = (b.1 as f64 / a.1 as f64).ln() / (a.0 as f64 / b.0 as f64).ln();
-    (0.25..=4.0).contains(&k).then_some(k)
-}
-
 /// The next tolerance to try, below the fitting `hi` and above the
-/// failing `lo` (if known): log-log interpolation towards `target`, or the
-/// geometric midpoint when bisecting or when `lo`'s count is unknown; with
-/// no `lo` yet, extrapolation by the `growth` measured between the last two
-/// fitting runs, or as if the count grew like `1 / tolerance` (measured on
-/// the Blender peer job, `--budget 1500000`, the growth was 0.89, and
-/// using it saved one of four runs).
-fn next_tolerance(hi: &Run, lo: Option<&Run>, target: u64, bisect: bool, growth: Option<f64>) -> f32 {
+/// failing `lo` (if known): log-log interpolation between them towards the
+/// goal, or their geometric midpoint when bisecting or when `lo`'s count is
+/// unknown; with no `lo` yet, extrapolation as if the count grew like
+/// `1 / tolerance`.
+fn next_tolerance(hi: &Run, lo: Option<&Run>, target: u64, bisect: bool) -> f32 {
     let (t_hi, c_hi) = (hi.tolerance as f64, hi.count.unwrap_or(1).max(1) as f64);
-    // Aim at the middle of the window the search stops in, so that an
-    // interpolation a little off still lands inside it (on the peer job
-    // and the gravel map, ten budgets from 10k to 1.5M took 54 runs, 58
-    // aiming at 99.9%).
-    let goal = (1.0 + CLOSE) / 2.0 * target as f64;
+    let goal = goal(target);
     let Some(lo) = lo else {
         // At most a factor 1024 per step: an overshoot costs little, as a
         // run stops once its leaves alone exceed the budget.
-        let k = growth.unwrap_or(1.0);
-        return (t_hi * (c_hi / goal).powf(1.0 / k).max(1.0 / 1024.0)) as f32;
+        return (t_hi * (c_hi / goal).max(1.0 / 1024.0)) as f32;
     };
     let t_lo = lo.tolerance as f64;
     let mid = (t_hi * t_lo).sqrt();
@@ -200,4 +229,47 @@ fn next_tolerance(hi: &Run, lo: Option<&Run>, target: u64, bisect: bool, growth:
     }
     let s = (goal.ln() - c_hi.ln()) / (c_lo.ln() - c_hi.ln());
     (t_hi.ln() + s.clamp(0.0, 1.0) * (t_lo.ln() - t_hi.ln())).exp() as f32
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A count growing exactly as `tolerance^-k`, and its inverse.
+    fn power_law(t: f32, k: f64) -> f64 {
+        1e3 * (t as f64).powf(-k)
+    }
+    fn tolerance_for(count: f64, k: f64) -> f32 {
+        (count / 1e3).powf(-1.0 / k) as f32
+    }
+
+    #[test]
+    fn the_secant_lands_on_a_power_law() {
+        let goal = goal(1_000_000);
+        for k in [0.6, 0.9, 1.3, 2.0] {
+            // Two runs under the goal, or one on each side.
+            for shares in [[0.5, 0.8], [0.7, 1.3]] {
+                let seen = shares.map(|s| {
+                    let t = tolerance_for(s * goal, k);
+                    (t, power_law(t, k).round() as u64)
+                });
+                let t = secant(&seen, goal).expect("a plausible growth");
+                let c = power_law(t, k);
+                assert!((c / goal - 1.0).abs() < 1e-3, "k {k}, {shares:?}: {c} for {goal}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_secant_needs_two_runs_near_the_goal_and_a_plausible_growth() {
+        let goal = goal(1_000_000);
+        // One run near, the other 20x away: no secant.
+        assert_eq!(secant(&[(1e-3, 900_000), (1e-1, 50_000)], goal), None);
+        // The count falling as the tolerance falls: no secant.
+        assert_eq!(secant(&[(1e-3, 900_000), (2e-3, 950_000)], goal), None);
+        // The nearest two are used: the far run changes nothing.
+        let near = [(1e-3f32, 900_000u64), (9e-4, 990_000)];
+        let with_far = [near[0], (1e-1, 50_000), near[1]];
+        assert_eq!(secant(&near, goal), secant(&with_far, goal));
+    }
 }
