@@ -541,6 +541,7 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
         "max_derivative": done.max_derivative,
         "tolerance": done.tolerance,
         "estimated_max_error": done.estimated_max_error,
+        "budget_runs": done.budget_runs,
         "seconds": total,
         "stages": stages.iter().map(|(n, s)| (n.to_string(), serde_json::json!(s))).collect::<serde_json::Map<_, _>>(),
         "settings": args.settings.json(),
@@ -629,6 +630,9 @@ fn print_summary(done: &relief::Displaced, unchanged: usize, stages: &[(&str, f6
     );
     if unchanged > 0 {
         say!("{unchanged} triangles without UVs written unchanged");
+    }
+    if let Some(runs) = done.budget_runs {
+        say!("budget met at tolerance {:e} after {runs} error-mode refinements", done.tolerance);
     }
     let line: Vec<String> = stages.iter().map(|(n, s)| format!("{n} {s:.3}")).collect();
     say!("stages (s): {}", line.join(", "));

@@ -53,21 +53,26 @@ struct Run {
     record: Option<Record>,
 }
 
+/// What the search found.
+pub struct Found {
+    /// Balanced and checked as the repair needs.
+    pub trees: Vec<Tree>,
+    /// The estimated deviation left.
+    pub left: f32,
+    /// The error-mode refinements it ran, the unrefined one included.
+    pub runs: usize,
+}
+
 /// Refines `mesh` worst first to at most `target` output triangles; the
 /// test's tolerance is the floor (`0` for none) and is left at the one
-/// used. Returns the trees (balanced and checked as the repair needs) and
-/// the estimated deviation left.
-pub fn refine(
-    mesh: &Mesh,
-    edges: &EdgeTable,
-    test: &mut ErrorTest,
-    target: u64,
-    repair: Repair,
-) -> Result<(Vec<Tree>, f32)> {
+/// used.
+pub fn refine(mesh: &Mesh, edges: &EdgeTable, test: &mut ErrorTest, target: u64, repair: Repair) -> Result<Found> {
     let floor = test.tolerance;
+    let mut runs = 0;
     // Each run replays the decisions of the last fitting one (made at a
     // larger tolerance) where they stand.
     let mut run = |tolerance: f32, previous: Option<&Record>| -> Result<Run> {
+        runs += 1;
         test.tolerance = tolerance;
         let (mut trees, record) = match refine::refine_replaying(mesh, test, target, previous) {
             Ok(done) => done,
@@ -94,13 +99,14 @@ pub fn refine(
     if floor > 0.0 {
         let r = run(floor, hi.record.as_ref())?;
         if r.fits(target) {
-            return Ok(finish(r));
+            return Ok(finish(r, runs));
         }
         lo = Some(r);
     }
     // Nothing splits at any tolerance from the worst root's deviation up.
     hi.tolerance = worst_left(&hi.trees).max(f32::MIN_POSITIVE);
-    Ok(finish(search(hi, lo, target, &mut run)?))
+    let found = search(hi, lo, target, &mut run)?;
+    Ok(finish(found, runs))
 }
 
 /// Narrows the bracket between `hi` (fits) and `lo` (does not, or not yet
@@ -194,10 +200,11 @@ impl Run {
     }
 }
 
-/// The output of a run: its trees and the deviation its leaves leave.
-fn finish(run: Run) -> (Vec<Tree>, f32) {
+/// The output of a run: its trees and the deviation its leaves leave;
+/// `runs` were made in all.
+fn finish(run: Run, runs: usize) -> Found {
     let left = worst_left(&run.trees);
-    (run.trees, left)
+    Found { trees: run.trees, left, runs }
 }
 
 /// The largest estimated deviation over the leaves of `trees`.

@@ -243,13 +243,16 @@ pub struct Displaced {
     pub height_scale: f32,
     /// The largest value of the derivative map, radians (derivative mode).
     pub max_derivative: Option<f32>,
-    /// The tolerance used.
+    /// The tolerance used: in the budget mode, the one its search reached.
     pub tolerance: f32,
     /// Leaves of the refinement before repair (each becomes one or more
     /// output triangles).
     pub leaves: usize,
     /// The error and budget modes' estimate of the largest deviation left.
     pub estimated_max_error: Option<f32>,
+    /// The budget mode's error-mode refinements, its search's runs (the
+    /// unrefined one included).
+    pub budget_runs: Option<usize>,
     /// Each output triangle's split level below its base triangle (empty
     /// unless [`Options::levels`]): `floor(log4)` of their UV areas' ratio,
     /// so a repair's half of a level-`L` leaf counts as `L`.
@@ -335,11 +338,11 @@ pub fn displace_field(
         repair: options.repair,
         max_triangles: options.max_triangles,
     };
-    let (mut refined, leaves, max_derivative, estimated_max_error) = if options.refine == Refine::Uniform {
+    let (mut refined, leaves, told) = if options.refine == Refine::Uniform {
         let (refined, leaves) = subdivide_uniform(&base, &edges, options, &settings, &mut clock)?;
-        (refined, leaves, None, None)
+        (refined, leaves, Told::default())
     } else {
-        let (mut trees, max_derivative, estimated_max_error) =
+        let (mut trees, told) =
             decide_splits(&base, &edges, field, options, (texel_size, height_scale), test.as_mut(), &mut clock)?;
         clock.lap("refine");
         // The budget's search runs the repair check with every refinement.
@@ -359,8 +362,10 @@ pub fn displace_field(
         let refined = subdivide::subdivide_with(&base, &edges, trees, &settings, progress)?;
         memory::release_for(leaves);
         clock.lap("subdivide");
-        (refined, leaves, max_derivative, estimated_max_error)
+        (refined, leaves, told)
     };
+    // The budget's search leaves its test at the tolerance it reached.
+    let tolerance = test.as_ref().map_or(tolerance, |t| t.tolerance);
     let params =
         displace::Displacement { strength: options.strength, midlevel: options.midlevel, crease: options.crease };
     progress.stage("displace", 0);
@@ -403,10 +408,11 @@ pub fn displace_field(
         degenerate_removed,
         texel_size,
         height_scale,
-        max_derivative,
+        max_derivative: told.max_derivative,
         tolerance,
         leaves,
-        estimated_max_error,
+        estimated_max_error: told.estimated_max_error,
+        budget_runs: told.budget_runs,
         levels,
         stages: clock.stages,
     })
@@ -450,8 +456,18 @@ fn subdivide_uniform(
     Ok((refined, leaves))
 }
 
-/// The split decisions of the chosen mode (not uniform): trees, the largest derivative
-/// (derivative mode) and the estimated deviation left (error modes).
+/// What the report tells of a mode's split decisions.
+#[derive(Default)]
+struct Told {
+    /// The largest derivative (derivative mode).
+    max_derivative: Option<f32>,
+    /// The estimated deviation left (error modes).
+    estimated_max_error: Option<f32>,
+    /// The budget's search's refinements (budget mode).
+    budget_runs: Option<usize>,
+}
+
+/// The split decisions of the chosen mode (not uniform).
 fn decide_splits(
     base: &Mesh,
     edges: &edges::EdgeTable,
@@ -460,7 +476,7 @@ fn decide_splits(
     (texel_size, height_scale): (f64, f32),
     error_test: Option<&mut refine::ErrorTest>,
     clock: &mut Clock<'_>,
-) -> Result<(Vec<refine::Tree>, Option<f32>, Option<f32>)> {
+) -> Result<(Vec<refine::Tree>, Told)> {
     let tolerance = options.tolerance_for(texel_size);
     let map = field.primary();
     if options.refine == Refine::Derivative {
@@ -474,17 +490,18 @@ fn decide_splits(
         let test = refine::SplitTest::new(&der, tolerance as f64, texel_size, options.max_level);
         let criterion = refine::Criterion::Derivative(test);
         let trees = refine::refine_with(base, &criterion, options.max_triangles, clock.progress)?;
-        return Ok((trees, Some(der.max()), None));
+        return Ok((trees, Told { max_derivative: Some(der.max()), ..Told::default() }));
     }
     let test = error_test.expect("the error mode builds its test");
     if let Some(target) = options.budget {
         clock.progress.stage("refine", 0);
-        let (trees, left) = budget::refine(base, edges, test, target, options.repair)?;
-        return Ok((trees, None, Some(left)));
+        let found = budget::refine(base, edges, test, target, options.repair)?;
+        let told = Told { estimated_max_error: Some(found.left), budget_runs: Some(found.runs), ..Told::default() };
+        return Ok((found.trees, told));
     }
     let trees = refine::refine_with(base, &refine::Criterion::Error(&*test), options.max_triangles, clock.progress)?;
     let worst = trees.iter().map(|t| t.max_error).fold(0.0f32, f32::max);
-    Ok((trees, None, Some(worst)))
+    Ok((trees, Told { estimated_max_error: Some(worst), ..Told::default() }))
 }
 
 /// The error-driven split test for `base` (prepared) and `map`: the map's
