@@ -119,8 +119,10 @@ pub fn refine(mesh: &Mesh, edges: &EdgeTable, test: &mut ErrorTest, target: u64,
 /// then the secant is tried again.
 /// Interpolating between the ends alone stalled when one end stayed far
 /// away: on Suzanne with the gravel map, `--budget 3000000`, every run
-/// overshot the coarse root run's bracket end, and the bisections that
-/// broke the stall ran at 92 k and 723 k triangles.
+/// overshot while the fitting end stayed the unrefined run, and the
+/// bisections that broke the stall ran at 92 k and 723 k triangles (9
+/// runs, now 5; over 28 budgets on four maps, 173 runs, now 155:
+/// `scripts/budget_runs.sh`).
 fn search(
     mut hi: Run,
     mut lo: Option<Run>,
@@ -128,8 +130,9 @@ fn search(
     run: &mut impl FnMut(f32, Option<&Record>) -> Result<Run>,
 ) -> Result<Run> {
     let goal = goal(target);
+    // Every run's tolerance and count, for the secant.
     let mut seen: Vec<(f32, u64)> =
-        [&Some(&hi), &lo.as_ref()].into_iter().flatten().filter_map(|r| Some((r.tolerance, r.count?))).collect();
+        std::iter::once(&hi).chain(lo.as_ref()).filter_map(|r| Some((r.tolerance, r.count?))).collect();
     let mut stalls = 0;
     for _ in 0..MAX_RUNS {
         match hi.count {
