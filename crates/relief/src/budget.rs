@@ -117,6 +117,7 @@ pub fn refine(mesh: &Mesh, edges: &EdgeTable, test: &mut ErrorTest, target: u64,
 /// steps keep halving the distance to it; after a step that does not, one
 /// interpolates between the bracket's ends, after two one bisects it, and
 /// then the secant is tried again.
+///
 /// Interpolating between the ends alone stalled when one end stayed far
 /// away: on Suzanne with the gravel map, `--budget 3000000`, every run
 /// overshot while the fitting end stayed the unrefined run, and the
@@ -142,7 +143,7 @@ fn search(
         let inside = |t: f32| t < hi.tolerance && lo.as_ref().is_none_or(|l| t > l.tolerance);
         let guess = match secant(&seen, goal) {
             Some(t) if stalls == 0 && inside(t) => t,
-            _ => next_tolerance(&hi, lo.as_ref(), target, stalls >= 2),
+            _ => next_tolerance(&hi, lo.as_ref(), goal, stalls >= 2),
         };
         if !inside(guess) {
             break;
@@ -216,13 +217,12 @@ fn worst_left(trees: &[Tree]) -> f32 {
 }
 
 /// The next tolerance to try, below the fitting `hi` and above the
-/// failing `lo` (if known): log-log interpolation between them towards the
-/// goal, or their geometric midpoint when bisecting or when `lo`'s count is
+/// failing `lo` (if known): log-log interpolation between them towards
+/// `goal`, or their geometric midpoint when bisecting or when `lo`'s count is
 /// unknown; with no `lo` yet, extrapolation as if the count grew like
 /// `1 / tolerance`.
-fn next_tolerance(hi: &Run, lo: Option<&Run>, target: u64, bisect: bool) -> f32 {
+fn next_tolerance(hi: &Run, lo: Option<&Run>, goal: f64, bisect: bool) -> f32 {
     let (t_hi, c_hi) = (hi.tolerance as f64, hi.count.unwrap_or(1).max(1) as f64);
-    let goal = goal(target);
     let Some(lo) = lo else {
         // At most a factor 1024 per step: an overshoot costs little, as a
         // run stops once its leaves alone exceed the budget.
