@@ -198,7 +198,7 @@ struct Settings {
     /// Derivative mode: area (in texels) * largest derivative (radians) [default: 1].
     #[arg(long, value_name = "T", allow_negative_numbers = true)]
     tolerance: Option<f32>,
-    /// Refine worst error first until the output has at most N triangles (error mode).
+    /// Refine worst error first until the output has at most N triangles, and at least 99% of N (error mode).
     #[arg(long, value_name = "N")]
     budget: Option<u64>,
     /// Deepest 1-to-4 split below a base triangle (0..=15).

@@ -1,5 +1,5 @@
 //! Fidelity features through the CLI: the error mode keeps its tolerance,
-//! the budget lands within 5% below N, balanced repair makes no slivers,
+//! the budget lands within 1% below N, balanced repair makes no slivers,
 //! analytic normals match the surface, and curved midpoint rules beat the
 //! straight one on a sphere.
 
@@ -46,12 +46,12 @@ fn the_error_mode_keeps_its_tolerance() {
 }
 
 #[test]
-fn the_budget_lands_within_five_percent_below_it() {
+fn the_budget_lands_within_one_percent_below_it() {
     let dir = tempfile::tempdir().unwrap();
-    for n in [2000usize, 8000] {
+    for n in [500usize, 2000, 8000, 30000] {
         let mesh = displace_case("plane_bumps", &dir.path().join("o.obj"), &["--budget", &n.to_string()]);
         let got = mesh.triangles.len();
-        assert!(got <= n && got * 100 >= n * 95, "budget {n}: {got}");
+        assert!(got <= n && got * 100 >= n * 99, "budget {n}: {got}");
         assert_sound(&mesh, false);
     }
 }
