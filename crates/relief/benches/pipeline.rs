@@ -11,6 +11,10 @@
 //!   ([`relief::synthetic::uniform_speed_case`]): the pipeline and its
 //!   subdivision from the shared tree.
 //!
+//! In `spot_bricks_1M` and each `grid_noise_<N>`, `pipeline_budget` runs
+//! the budget mode at the count `pipeline` makes: the cost of its
+//! tolerance search against one error-mode run, in the same process.
+//!
 //! Run: `cargo bench -p relief --bench pipeline`
 
 use std::path::Path;
@@ -73,6 +77,10 @@ fn stages(c: &mut Criterion, name: &str, mesh: &relief::Mesh, map: &HeightMap, o
     group.sample_size(10);
     group.throughput(Throughput::Elements(triangles));
     group.bench_function("pipeline", |b| b.iter(|| relief::displace(mesh, map, options).unwrap()));
+    // The budget mode at the error mode's count: its tolerance search
+    // against the one error-mode run above, in the same process.
+    let budget = Options { budget: Some(triangles), tolerance: None, ..options.clone() };
+    group.bench_function("pipeline_budget", |b| b.iter(|| relief::displace(mesh, map, &budget).unwrap()));
 
     // The stages one by one, each on the previous stage's output.
     let (base, _) = relief::prepare(mesh, options).unwrap();
