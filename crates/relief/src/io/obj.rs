@@ -467,18 +467,23 @@ fn write_parallel<T: Sync>(
     line: impl Fn(&mut Vec<u8>, &mut ryu::Buffer, &mut itoa::Buffer, &T) + Sync,
 ) -> std::io::Result<()> {
     const CHUNK: usize = 1 << 14;
-    // A batch bounds the memory held by formatted text (~16 chunks).
-    for batch in items.chunks(CHUNK * 16) {
-        let texts: Vec<Vec<u8>> = batch
-            .par_chunks(CHUNK)
-            .map(|chunk| {
-                let (mut f, mut i) = (ryu::Buffer::new(), itoa::Buffer::new());
-                let mut out = Vec::with_capacity(chunk.len() * 40);
-                chunk.iter().for_each(|x| line(&mut out, &mut f, &mut i, x));
-                out
-            })
-            .collect();
-        texts.iter().try_for_each(|t| w.write_all(t))?;
+    const CHUNKS: usize = 16;
+    // A batch bounds the memory held by formatted text (16 chunks). The
+    // chunks' buffers are kept from batch to batch: made anew, each was
+    // fresh memory from the system (~650 KB, over the allocator's mapping
+    // threshold), faulted in page by page: the bundled example to OBJ
+    // took 29-30.5 K page faults, now 23-24 K, and its write stage 220.6
+    // -> 204.9 ms (medians of 10 alternating runs, the same bytes).
+    let mut texts: Vec<Vec<u8>> = (0..CHUNKS.min(items.len().div_ceil(CHUNK))).map(|_| Vec::new()).collect();
+    for batch in items.chunks(CHUNK * CHUNKS) {
+        let used = batch.len().div_ceil(CHUNK);
+        texts[..used].par_iter_mut().zip(batch.par_chunks(CHUNK)).for_each(|(out, chunk)| {
+            let (mut f, mut i) = (ryu::Buffer::new(), itoa::Buffer::new());
+            out.clear();
+            out.reserve(chunk.len() * 40);
+            chunk.iter().for_each(|x| line(out, &mut f, &mut i, x));
+        });
+        texts[..used].iter().try_for_each(|t| w.write_all(t))?;
     }
     Ok(())
 }
