@@ -439,11 +439,13 @@ fn write_parts(w: &mut impl Write, mesh: &Mesh, names: &[String], libraries: &[S
     for library in libraries {
         writeln!(w, "mtllib {library}")?;
     }
-    write_parallel(w, &mesh.positions, |out, f, _, p| put_numbers(out, f, "v", &p.to_array()))?;
-    write_parallel(w, &mesh.uvs, |out, f, _, t| put_numbers(out, f, "vt", &t.to_array()))?;
-    write_parallel(w, &mesh.normals, |out, f, _, n| put_numbers(out, f, "vn", &n.to_array()))?;
+    // One set of chunk buffers for every section (see `write_parallel`).
+    let texts = &mut vec![Vec::new(); CHUNKS];
+    write_parallel(w, texts, &mesh.positions, |out, f, _, p| put_numbers(out, f, "v", &p.to_array()))?;
+    write_parallel(w, texts, &mesh.uvs, |out, f, _, t| put_numbers(out, f, "vt", &t.to_array()))?;
+    write_parallel(w, texts, &mesh.normals, |out, f, _, n| put_numbers(out, f, "vn", &n.to_array()))?;
     match &mesh.material {
-        None => write_parallel(w, &mesh.triangles, |out, _, i, tri| face(out, i, mesh, tri)),
+        None => write_parallel(w, texts, &mesh.triangles, |out, _, i, tri| face(out, i, mesh, tri)),
         Some(materials) => {
             // One run of faces per stretch of equal material.
             let mut start = 0;
@@ -452,7 +454,7 @@ fn write_parts(w: &mut impl Write, mesh: &Mesh, names: &[String], libraries: &[S
                 let end = materials[start..].iter().position(|&x| x != m).map_or(materials.len(), |n| start + n);
                 let name = names.get(m as usize).map_or("default", String::as_str);
                 writeln!(w, "usemtl {name}")?;
-                write_parallel(w, &mesh.triangles[start..end], |out, _, i, tri| face(out, i, mesh, tri))?;
+                write_parallel(w, texts, &mesh.triangles[start..end], |out, _, i, tri| face(out, i, mesh, tri))?;
                 start = end;
             }
             Ok(())
@@ -460,29 +462,35 @@ fn write_parts(w: &mut impl Write, mesh: &Mesh, names: &[String], libraries: &[S
     }
 }
 
-/// Formats `items` with `line` in parallel chunks and writes them in order.
+/// Items formatted by one task.
+const CHUNK: usize = 1 << 14;
+
+/// Chunks formatted at once: a batch bounds the memory held by formatted
+/// text.
+const CHUNKS: usize = 16;
+
+/// Formats `items` with `line` in parallel chunks and writes them in
+/// order; `texts` holds one buffer per chunk of a batch, [`CHUNKS`] of
+/// them. The buffers are kept from batch to batch and section to section:
+/// made anew, each was fresh memory from the system (~650 KB, over the
+/// allocator's mapping threshold), faulted in page by page: the bundled
+/// example to OBJ took 26-32.5 K page faults, now 20-21 K, and its write
+/// stage 240.9 -> 199.6 ms (medians of 10 alternating runs, the same
+/// bytes).
 fn write_parallel<T: Sync>(
     w: &mut impl Write,
+    texts: &mut [Vec<u8>],
     items: &[T],
     line: impl Fn(&mut Vec<u8>, &mut ryu::Buffer, &mut itoa::Buffer, &T) + Sync,
 ) -> std::io::Result<()> {
-    const CHUNK: usize = 1 << 14;
-    const CHUNKS: usize = 16;
-    // A batch bounds the memory held by formatted text (16 chunks). The
-    // chunks' buffers are kept from batch to batch: made anew, each was
-    // fresh memory from the system (~650 KB, over the allocator's mapping
-    // threshold), faulted in page by page: the bundled example to OBJ
-    // took 29-30.5 K page faults, now 23-24 K, and its write stage 220.6
-    // -> 204.9 ms (medians of 10 alternating runs, the same bytes).
-    let mut texts: Vec<Vec<u8>> = (0..CHUNKS.min(items.len().div_ceil(CHUNK))).map(|_| Vec::new()).collect();
-    for batch in items.chunks(CHUNK * CHUNKS) {
-        let used = batch.len().div_ceil(CHUNK);
-        texts[..used].par_iter_mut().zip(batch.par_chunks(CHUNK)).for_each(|(out, chunk)| {
+    for batch in items.chunks(CHUNK * texts.len()) {
+        texts.par_iter_mut().zip(batch.par_chunks(CHUNK)).for_each(|(out, chunk)| {
             let (mut f, mut i) = (ryu::Buffer::new(), itoa::Buffer::new());
             out.clear();
             out.reserve(chunk.len() * 40);
             chunk.iter().for_each(|x| line(out, &mut f, &mut i, x));
         });
+        let used = batch.len().div_ceil(CHUNK);
         texts[..used].iter().try_for_each(|t| w.write_all(t))?;
     }
     Ok(())
