@@ -542,6 +542,7 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
         "tolerance": done.tolerance,
         "estimated_max_error": done.estimated_max_error,
         "budget_runs": done.budget_runs,
+        "budget_probes": done.budget_probes,
         "seconds": total,
         "stages": stages.iter().map(|(n, s)| (n.to_string(), serde_json::json!(s))).collect::<serde_json::Map<_, _>>(),
         "settings": args.settings.json(),
@@ -632,7 +633,8 @@ fn print_summary(done: &relief::Displaced, unchanged: usize, stages: &[(&str, f6
         say!("{unchanged} triangles without UVs written unchanged");
     }
     if let Some(runs) = done.budget_runs {
-        say!("budget met at tolerance {:e} after {runs} error-mode refinements", done.tolerance);
+        let probes = done.budget_probes.unwrap_or(0);
+        say!("budget met at tolerance {:e} after {runs} error-mode refinements and {probes} probes", done.tolerance);
     }
     let line: Vec<String> = stages.iter().map(|(n, s)| format!("{n} {s:.3}")).collect();
     say!("stages (s): {}", line.join(", "));

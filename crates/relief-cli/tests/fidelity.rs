@@ -69,8 +69,11 @@ fn the_budget_is_the_error_mode_at_the_tolerance_it_reaches() {
     );
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
     let left = json["estimated_max_error"].as_f64().unwrap() as f32;
-    // The unrefined run and at least one search step.
+    // The unrefined run and at least one search step, its tolerance
+    // chosen by probes (the plane has 128 base triangles: enough to
+    // sample).
     assert!(json["budget_runs"].as_u64().unwrap() >= 2, "{json}");
+    assert!(json["budget_probes"].as_u64().unwrap() >= 1, "{json}");
     let error = displace_case("plane_bumps", &dir.path().join("e.obj"), &["--tolerance", &left.to_string()]);
     assert_eq!(budget.triangles.len(), error.triangles.len());
     assert_eq!(budget.positions, error.positions);

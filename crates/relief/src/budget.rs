@@ -27,12 +27,23 @@
 //! `--budget 1500000`: the last two runs replayed 44% and 91%; refinement
 //! 1.69 -> 1.16 s with the same output bytes, before the growth
 //! extrapolation and the 1% stop saved one run of four).
+//!
+//! The first full run's tolerance comes from probes ([`probe`]): the
+//! same search on one base triangle in eight, without the repair check,
+//! each probe costing about an eighth of a run. They take the place of
+//! the full runs far from the budget the search made before, and give
+//! the growth its next step extrapolates with (Suzanne on four maps, 28
+//! budgets from 10 k to 3 M, `scripts/budget_runs.sh`: 155 runs -> 85,
+//! their refine stages 27.8-29.9 s -> 17.7-19.5 s, two rounds each).
 
 use crate::edges::EdgeTable;
 use crate::error::{Error, Result};
+use crate::key_map::KeySet;
+use crate::lattice;
 use crate::mesh::Mesh;
 use crate::refine::{self, ErrorTest, Record, Tree};
 use crate::repair::Repair;
+use crate::subdivide;
 use crate::verify;
 
 /// Close enough below the budget: the search stops at this share of it.
@@ -61,6 +72,9 @@ pub struct Found {
     pub left: f32,
     /// The error-mode refinements it ran, the unrefined one included.
     pub runs: usize,
+    /// The probes it ran before them (refinements of a sample of the base
+    /// triangles: see [`probe`]).
+    pub probes: usize,
 }
 
 /// Refines `mesh` worst first to at most `target` output triangles; the
@@ -71,21 +85,12 @@ pub fn refine(mesh: &Mesh, edges: &EdgeTable, test: &mut ErrorTest, target: u64,
     let mut runs = 0;
     // Each run replays the decisions of the last fitting one (made at a
     // larger tolerance) where they stand.
-    let mut run = |tolerance: f32, previous: Option<&Record>| -> Result<Run> {
+    let mut run = |test: &mut ErrorTest, tolerance: f32, previous: Option<&Record>| -> Result<Run> {
         runs += 1;
-        test.tolerance = tolerance;
-        let (mut trees, record) = match refine::refine_replaying(mesh, test, target, previous) {
-            Ok(done) => done,
-            Err(Error::TooManyTriangles { .. }) => {
-                return Ok(Run { tolerance, count: None, trees: Vec::new(), record: None });
-            }
-            Err(e) => return Err(e),
-        };
-        let count = Some(verify::verify_counting(mesh, edges, &mut trees, test, repair));
-        Ok(Run { tolerance, count, trees, record: Some(record) })
+        run_at(mesh, edges, test, target, repair, tolerance, previous)
     };
     // Nothing splits at the worst root's deviation: the coarsest answer.
-    let mut hi = run(f32::MAX, None)?;
+    let mut hi = run(test, f32::MAX, None)?;
     if !hi.fits(target) {
         // Refinement stopped at the budget only when the base mesh alone
         // has more triangles, which is then the count.
@@ -97,16 +102,156 @@ pub fn refine(mesh: &Mesh, edges: &EdgeTable, test: &mut ErrorTest, target: u64,
     }
     let mut lo = None;
     if floor > 0.0 {
-        let r = run(floor, hi.record.as_ref())?;
+        let r = run(test, floor, hi.record.as_ref())?;
         if r.fits(target) {
-            return Ok(finish(r, runs));
+            return Ok(finish(r, runs, 0));
         }
         lo = Some(r);
     }
     // Nothing splits at any tolerance from the worst root's deviation up.
     hi.tolerance = worst_left(&hi.trees).max(f32::MIN_POSITIVE);
-    let found = search(hi, lo, target, &mut run)?;
-    Ok(finish(found, runs))
+    let probed = match lo {
+        None => probe(mesh, test, target, &hi)?,
+        Some(_) => Probed::default(),
+    };
+    let found = search(hi, lo, target, &probed, &mut |tolerance, previous| run(test, tolerance, previous))?;
+    Ok(finish(found, runs, probed.probes))
+}
+
+/// One error-mode run at `tolerance`, replaying `previous`, with its
+/// repair check and count.
+fn run_at(
+    mesh: &Mesh,
+    edges: &EdgeTable,
+    test: &mut ErrorTest,
+    target: u64,
+    repair: Repair,
+    tolerance: f32,
+    previous: Option<&Record>,
+) -> Result<Run> {
+    test.tolerance = tolerance;
+    let (mut trees, record) = match refine::refine_replaying(mesh, test, target, previous) {
+        Ok(done) => done,
+        Err(Error::TooManyTriangles { .. }) => {
+            return Ok(Run { tolerance, count: None, trees: Vec::new(), record: None });
+        }
+        Err(e) => return Err(e),
+    };
+    let count = Some(verify::verify_counting(mesh, edges, &mut trees, test, repair));
+    Ok(Run { tolerance, count, trees, record: Some(record) })
+}
+
+/// Base triangles a probe refines: one in this many, in mesh order.
+const STRIDE: usize = 8;
+
+/// Meshes with fewer base triangles are not probed: their sample would
+/// say little of the rest, and their runs are cheap.
+const PROBE_MIN: usize = 64;
+
+/// The share of the goal the probes aim the first full run at: below it,
+/// as a sample is a few percent off the whole and the repair check adds
+/// triangles a probe does not count (a run over the budget cannot be
+/// replayed by the next, which is then made afresh).
+const AIM: f64 = 0.96;
+
+/// Probes stop within this distance of their aim (a log ratio: 1%).
+const PROBE_CLOSE: f64 = 0.03;
+
+/// Probes at most.
+const MAX_PROBES: usize = 8;
+
+/// What the probes found for the search: the tolerance its first full
+/// run is made at, and how the count grew with the tolerance there.
+#[derive(Default)]
+struct Probed {
+    first: Option<f32>,
+    /// `k` of a count growing as `tolerance^-k`, from the two probes
+    /// nearest their aim.
+    growth: Option<f64>,
+    probes: usize,
+}
+
+/// Searches, on every [`STRIDE`]th base triangle alone, for a tolerance
+/// whose trees, scaled to the whole mesh, make [`AIM`] of the goal;
+/// `unrefined` is the unrefined run. A probe costs about `1 / STRIDE` of
+/// a run and no repair check, and counts the triangles each sampled tree
+/// draws with its own vertices (cuts and the repair inside it; not its
+/// neighbours' points, nor the balance's and the check's splits). It
+/// takes the place of the full runs far from the budget that the search
+/// made before (on the Blender peer job, runs at 59% and 94% of it).
+fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Result<Probed> {
+    let triangles = mesh.triangles.len();
+    let Some(count) = unrefined.count.filter(|_| triangles >= PROBE_MIN) else {
+        return Ok(Probed::default());
+    };
+    let sample: Vec<u32> = (0..triangles as u32).step_by(STRIDE).collect();
+    let scale = triangles as f64 / sample.len() as f64;
+    let aim = AIM * goal(target);
+    let mut seen = vec![(unrefined.tolerance, count)];
+    // The bracket: the probe under the aim with the smallest tolerance
+    // (with its record, which probes at smaller tolerances replay), and
+    // the one over it with the largest.
+    let (mut under, mut over): (Option<(f32, Record)>, Option<f32>) = (None, None);
+    let mut t = (unrefined.tolerance as f64 * (count as f64 / aim).max(1.0 / 1024.0)) as f32;
+    let mut probes = 0;
+    while probes < MAX_PROBES {
+        probes += 1;
+        test.tolerance = t;
+        let previous = under.as_ref().map(|u| &u.1);
+        let c = match refine::refine_replaying_of(mesh, test, target, previous, &sample) {
+            Ok((trees, record)) => {
+                let c = (trees.iter().map(drawn_alone).sum::<u64>() as f64 * scale).round() as u64;
+                seen.push((t, c));
+                if c as f64 <= aim {
+                    under = Some((t, record));
+                } else {
+                    over = Some(t);
+                }
+                Some(c)
+            }
+            Err(Error::TooManyTriangles { .. }) => {
+                over = Some(t);
+                None
+            }
+            Err(e) => return Err(e),
+        };
+        if c.is_some_and(|c| distance(c, aim) <= PROBE_CLOSE) {
+            break;
+        }
+        let hi = under.as_ref().map_or(unrefined.tolerance, |u| u.0);
+        let inside = |g: f32| g < hi && over.is_none_or(|o| g > o);
+        t = match secant(&seen, aim) {
+            Some(g) if inside(g) => g,
+            _ => match over {
+                Some(o) => (hi * o).sqrt(),
+                None => (hi as f64 * (nearest_count(&seen, hi) as f64 / aim).max(1.0 / 1024.0)) as f32,
+            },
+        };
+        if !inside(t) {
+            break;
+        }
+    }
+    let growth = growth(&seen, aim);
+    let first = seen.iter().skip(1).min_by(|a, b| distance(a.1, aim).total_cmp(&distance(b.1, aim))).map(|p| p.0);
+    Ok(Probed { first, growth, probes })
+}
+
+/// The count of the probe made at tolerance `t` among `seen`.
+fn nearest_count(seen: &[(f32, u64)], t: f32) -> u64 {
+    seen.iter().find(|p| p.0 == t).map_or(1, |p| p.1.max(1))
+}
+
+/// The triangles `tree` draws with its own vertices alone: its corners,
+/// interior vertices and side points (a probe's count).
+fn drawn_alone(tree: &Tree) -> u64 {
+    let sides: usize = tree.side_points.iter().map(Vec::len).sum();
+    let mut keys = KeySet::with_capacity(3 + tree.interior.len() + sides);
+    keys.extend(lattice::CORNERS);
+    keys.extend(tree.interior.iter().map(|v| v[0]));
+    for (k, points) in tree.side_points.iter().enumerate() {
+        keys.extend(points.iter().map(|&d| lattice::on_side(k, d)));
+    }
+    subdivide::count_leaves(tree, |m| keys.contains(m))
 }
 
 /// Narrows the bracket between `hi` (fits) and `lo` (does not, or not yet
@@ -128,8 +273,10 @@ fn search(
     mut hi: Run,
     mut lo: Option<Run>,
     target: u64,
+    probed: &Probed,
     run: &mut impl FnMut(f32, Option<&Record>) -> Result<Run>,
 ) -> Result<Run> {
+    let mut first = probed.first;
     let goal = goal(target);
     // Every run's tolerance and count, for the secant.
     let mut seen: Vec<(f32, u64)> =
@@ -141,9 +288,10 @@ fn search(
             _ => break,
         }
         let inside = |t: f32| t < hi.tolerance && lo.as_ref().is_none_or(|l| t > l.tolerance);
-        let guess = match secant(&seen, goal) {
-            Some(t) if stalls == 0 && inside(t) => t,
-            _ => next_tolerance(&hi, lo.as_ref(), goal, stalls >= 2),
+        let guess = match (first.take(), secant(&seen, goal)) {
+            (Some(t), _) if inside(t) => t,
+            (_, Some(t)) if stalls == 0 && inside(t) => t,
+            _ => next_tolerance(&hi, lo.as_ref(), goal, stalls >= 2, probed.growth),
         };
         if !inside(guess) {
             break;
@@ -184,6 +332,19 @@ fn distance(count: u64, goal: f64) -> f64 {
 /// within 1/4 and 4). So a step goes at most a factor `4^4` from the
 /// nearest run.
 fn secant(seen: &[(f32, u64)], goal: f64) -> Option<f32> {
+    let (t, c, k) = nearest_growth(seen, goal)?;
+    Some((t * (c / goal).powf(1.0 / k)) as f32)
+}
+
+/// `k` of a count growing as `tolerance^-k` through the two runs of `seen`
+/// nearest `goal` (see [`secant`]).
+fn growth(seen: &[(f32, u64)], goal: f64) -> Option<f64> {
+    nearest_growth(seen, goal).map(|g| g.2)
+}
+
+/// The run of `seen` nearest `goal` (tolerance, count) and the growth
+/// through it and the next nearest, as [`secant`] accepts them.
+fn nearest_growth(seen: &[(f32, u64)], goal: f64) -> Option<(f64, f64, f64)> {
     let mut near: Vec<(f32, u64)> = seen.iter().copied().filter(|p| distance(p.1, goal) <= 4f64.ln()).collect();
     near.sort_by(|a, b| distance(a.1, goal).total_cmp(&distance(b.1, goal)));
     let [(ta, ca), (tb, cb)] = [*near.first()?, *near.get(1)?].map(|(t, c)| (t as f64, c as f64));
@@ -191,10 +352,7 @@ fn secant(seen: &[(f32, u64)], goal: f64) -> Option<f32> {
         return None;
     }
     let k = (cb / ca).ln() / (ta / tb).ln();
-    if !(0.25..=4.0).contains(&k) {
-        return None;
-    }
-    Some((ta * (ca / goal).powf(1.0 / k)) as f32)
+    (0.25..=4.0).contains(&k).then_some((ta, ca, k))
 }
 
 impl Run {
@@ -205,10 +363,10 @@ impl Run {
 }
 
 /// The output of a run: its trees and the deviation its leaves leave;
-/// `runs` were made in all.
-fn finish(run: Run, runs: usize) -> Found {
+/// `runs` and `probes` were made in all.
+fn finish(run: Run, runs: usize, probes: usize) -> Found {
     let left = worst_left(&run.trees);
-    Found { trees: run.trees, left, runs }
+    Found { trees: run.trees, left, runs, probes }
 }
 
 /// The largest estimated deviation over the leaves of `trees`.
@@ -220,13 +378,17 @@ fn worst_left(trees: &[Tree]) -> f32 {
 /// failing `lo` (if known): log-log interpolation between them towards
 /// `goal`, or their geometric midpoint when bisecting or when `lo`'s count is
 /// unknown; with no `lo` yet, extrapolation as if the count grew like
-/// `1 / tolerance`.
-fn next_tolerance(hi: &Run, lo: Option<&Run>, goal: f64, bisect: bool) -> f32 {
+/// `tolerance^-k`, `k` the probes' `growth` (else 1). With a growth, a
+/// step from whichever end is nearer the goal comes before the
+/// interpolation (after a first full run over the budget, the other end is
+/// the unrefined run, far off).
+fn next_tolerance(hi: &Run, lo: Option<&Run>, goal: f64, bisect: bool, growth: Option<f64>) -> f32 {
     let (t_hi, c_hi) = (hi.tolerance as f64, hi.count.unwrap_or(1).max(1) as f64);
+    let k = growth.unwrap_or(1.0);
     let Some(lo) = lo else {
         // At most a factor 1024 per step: an overshoot costs little, as a
         // run stops once its leaves alone exceed the budget.
-        return (t_hi * (c_hi / goal).max(1.0 / 1024.0)) as f32;
+        return (t_hi * (c_hi / goal).powf(1.0 / k).max(1.0 / 1024.0)) as f32;
     };
     let t_lo = lo.tolerance as f64;
     let mid = (t_hi * t_lo).sqrt();
@@ -237,6 +399,13 @@ fn next_tolerance(hi: &Run, lo: Option<&Run>, goal: f64, bisect: bool) -> f32 {
     if c_lo <= c_hi {
         return mid as f32;
     }
+    if growth.is_some() {
+        let (t, c) = if (c_lo / goal).ln().abs() < (c_hi / goal).ln().abs() { (t_lo, c_lo) } else { (t_hi, c_hi) };
+        let step = t * (c / goal).powf(1.0 / k);
+        if step > t_lo && step < t_hi {
+            return step as f32;
+        }
+    }
     let s = (goal.ln() - c_hi.ln()) / (c_lo.ln() - c_hi.ln());
     (t_hi.ln() + s.clamp(0.0, 1.0) * (t_lo.ln() - t_hi.ln())).exp() as f32
 }
@@ -244,6 +413,51 @@ fn next_tolerance(hi: &Run, lo: Option<&Run>, goal: f64, bisect: bool) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_probe_counts_what_the_repair_draws_of_a_triangle_without_neighbours() {
+        // One base triangle: no neighbour puts points on its sides, so the
+        // triangles it draws with its own vertices are the whole count
+        // before the repair check.
+        let mut mesh = crate::synthetic::plane_mesh(1);
+        let first: Vec<_> = mesh.corner_triangles().take(1).collect();
+        mesh.set_corners(&first);
+        let map = crate::synthetic::plane_map(64, crate::synthetic::noise_2d);
+        let options = crate::Options { strength: 0.05, tolerance: Some(1e-3), ..crate::Options::default() };
+        let (base, _) = crate::prepare(&mesh, &options).unwrap();
+        let texel = crate::derivative::texel_size(&base, &map).unwrap();
+        let test = crate::error_test(&base, &map, &options, texel);
+        let trees = refine::refine(&base, &refine::Criterion::Error(&test), u64::MAX).unwrap();
+        let edges = EdgeTable::new(&base);
+        // Refined deep enough for leaves with midpoints on their sides.
+        assert!(trees[0].leaves.len() > 100, "{}", trees[0].leaves.len());
+        let drawn = drawn_alone(&trees[0]);
+        assert!(drawn > trees[0].leaves.len() as u64);
+        assert_eq!(drawn, subdivide::count_triangles(&edges, &trees));
+    }
+
+    #[test]
+    fn growth_is_the_secants_and_extrapolates_from_the_end_nearer_the_goal() {
+        let goal = goal(1_000_000);
+        let k = 0.8;
+        let seen = [0.8, 0.9].map(|s| {
+            let t = tolerance_for(s * goal, k);
+            (t, power_law(t, k).round() as u64)
+        });
+        assert!((growth(&seen, goal).unwrap() - k).abs() < 1e-3);
+        // A first full run over the budget, the other end the unrefined
+        // run, off the power law (another regime): the step goes from the
+        // run over the budget, by the growth.
+        let run = |t: f32, c: u64| Run { tolerance: t, count: Some(c), trees: Vec::new(), record: None };
+        let over = tolerance_for(1.05 * goal, k);
+        let (hi, lo) = (run(10.0, 1_000), run(over, power_law(over, k).round() as u64));
+        let t = next_tolerance(&hi, Some(&lo), goal, false, Some(k));
+        assert!((power_law(t, k) / goal - 1.0).abs() < 1e-3, "{}", power_law(t, k) / goal);
+        // Without a growth, the log-log interpolation between the ends is
+        // off by more than the window.
+        let t = next_tolerance(&hi, Some(&lo), goal, false, None);
+        assert!((power_law(t, k) / goal - 1.0).abs() > 0.01, "{}", power_law(t, k) / goal);
+    }
 
     /// A count growing exactly as `tolerance^-k`, and its inverse.
     fn power_law(t: f32, k: f64) -> f64 {

@@ -253,6 +253,9 @@ pub struct Displaced {
     /// The budget mode's error-mode refinements, its search's runs (the
     /// unrefined one included).
     pub budget_runs: Option<usize>,
+    /// The budget mode's probes: refinements of one base triangle in eight
+    /// that chose its first full run's tolerance.
+    pub budget_probes: Option<usize>,
     /// Each output triangle's split level below its base triangle (empty
     /// unless [`Options::levels`]): `floor(log4)` of their UV areas' ratio,
     /// so a repair's half of a level-`L` leaf counts as `L`.
@@ -413,6 +416,7 @@ pub fn displace_field(
         leaves,
         estimated_max_error: told.estimated_max_error,
         budget_runs: told.budget_runs,
+        budget_probes: told.budget_probes,
         levels,
         stages: clock.stages,
     })
@@ -463,8 +467,9 @@ struct Told {
     max_derivative: Option<f32>,
     /// The estimated deviation left (error modes).
     estimated_max_error: Option<f32>,
-    /// The budget's search's refinements (budget mode).
+    /// The budget's search's refinements and probes (budget mode).
     budget_runs: Option<usize>,
+    budget_probes: Option<usize>,
 }
 
 /// The split decisions of the chosen mode (not uniform).
@@ -496,7 +501,12 @@ fn decide_splits(
     if let Some(target) = options.budget {
         clock.progress.stage("refine", 0);
         let found = budget::refine(base, edges, test, target, options.repair)?;
-        let told = Told { estimated_max_error: Some(found.left), budget_runs: Some(found.runs), ..Told::default() };
+        let told = Told {
+            estimated_max_error: Some(found.left),
+            budget_runs: Some(found.runs),
+            budget_probes: Some(found.probes),
+            ..Told::default()
+        };
         return Ok((found.trees, told));
     }
     let trees = refine::refine_with(base, &refine::Criterion::Error(&*test), options.max_triangles, clock.progress)?;

@@ -824,19 +824,34 @@ pub fn refine_replaying(
     max_triangles: u64,
     previous: Option<&Record>,
 ) -> Result<(Vec<Tree>, Record)> {
-    let previous = previous.filter(|r| r.tolerance >= test.tolerance);
+    let all: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
+    refine_replaying_of(mesh, test, max_triangles, previous, &all)
+}
+
+/// [`refine_replaying`] of the base triangles `triangles` alone: their
+/// trees in that order, and a record that only a run of the same
+/// triangles replays (the budget's probes run on a sample of them).
+pub fn refine_replaying_of(
+    mesh: &Mesh,
+    test: &ErrorTest,
+    max_triangles: u64,
+    previous: Option<&Record>,
+    triangles: &[u32],
+) -> Result<(Vec<Tree>, Record)> {
+    let previous = previous.filter(|r| r.tolerance >= test.tolerance && r.trees.len() == triangles.len());
     let budget = Budget::new(max_triangles);
     let scale = Vec2::new(test.deviation.width() as f32, test.deviation.height_texels() as f32);
     let pool = Pool::<Scratch>::new();
-    let (trees, decisions): (Vec<Tree>, Vec<(Vec<Decided>, usize)>) = mesh
-        .par_corner_triangles()
+    let (trees, decisions): (Vec<Tree>, Vec<(Vec<Decided>, usize)>) = triangles
+        .par_iter()
         .enumerate()
         .with_max_len(jobs::TREES_PER_JOB)
         .map_init(
             || pool.lend(),
-            |scratch, (t, tri)| {
-                let uv = tri.map(|k| mesh.uvs[k.uv as usize] * scale);
-                let mut replay = Replay::new(previous.map(|r| &r.trees[t][..]), true);
+            |scratch, (i, &t)| {
+                let t = t as usize;
+                let uv = mesh.corners(t).map(|k| mesh.uvs[k.uv as usize] * scale);
+                let mut replay = Replay::new(previous.map(|r| &r.trees[i][..]), true);
                 let tree = error_tree(scratch, test, t, uv, &budget, &mut replay)?;
                 Ok((tree, (replay.decisions, replay.replayed)))
             },
