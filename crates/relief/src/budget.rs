@@ -165,6 +165,9 @@ const MAX_PROBES: usize = 8;
 #[derive(Default)]
 struct Probed {
     first: Option<f32>,
+    /// The probe's decisions at `first`, for the whole mesh: the first
+    /// run replays the sampled trees rather than decide them again.
+    record: Option<Record>,
     /// `k` of a count growing as `tolerance^-k`, from the two probes
     /// nearest their aim.
     growth: Option<f64>,
@@ -178,7 +181,10 @@ struct Probed {
 /// draws with its own vertices (cuts and the repair inside it; not its
 /// neighbours' points, nor the balance's and the check's splits). It
 /// takes the place of the full runs far from the budget that the search
-/// made before (on the Blender peer job, runs at 59% and 94% of it).
+/// made before (on the Blender peer job, runs at 59% and 94% of it). The
+/// first run replays the sampled trees of the probe nearest the aim, made
+/// at its tolerance, rather than decide them again (the same trees:
+/// budget peer job 0.834 -> 0.797 s, medians of 8 interleaved runs).
 fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Result<Probed> {
     let triangles = mesh.triangles.len();
     let Some(count) = unrefined.count.filter(|_| triangles >= PROBE_MIN) else {
@@ -191,19 +197,30 @@ fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Res
     // The bracket: the probe under the aim with the smallest tolerance
     // (with its record, which probes at smaller tolerances replay), and
     // the one over it with the largest.
-    let (mut under, mut over): (Option<(f32, Record)>, Option<f32>) = (None, None);
+    let (mut under, mut over): (Option<(f32, usize)>, Option<f32>) = (None, None);
+    // Every probe's decisions, kept for the probes after it and the first
+    // run (a probe's are an eighth of a run's).
+    let mut records: Vec<Record> = Vec::new();
     let mut t = (unrefined.tolerance as f64 * (count as f64 / aim).max(1.0 / 1024.0)) as f32;
     let mut probes = 0;
+    // The probe nearest the aim: its distance, tolerance and record.
+    let mut nearest: Option<(f64, f32, usize)> = None;
     while probes < MAX_PROBES {
         probes += 1;
         test.tolerance = t;
-        let previous = under.as_ref().map(|u| &u.1);
+        let previous = under.map(|u| &records[u.1]);
         let c = match refine::refine_replaying_of(mesh, test, target, previous, &sample) {
             Ok((trees, record)) => {
                 let c = (trees.iter().map(drawn_alone).sum::<u64>() as f64 * scale).round() as u64;
                 seen.push((t, c));
+                let d = distance(c, aim);
+                records.push(record);
+                let id = records.len() - 1;
+                if nearest.is_none_or(|n| d < n.0) {
+                    nearest = Some((d, t, id));
+                }
                 if c as f64 <= aim {
-                    under = Some((t, record));
+                    under = Some((t, id));
                 } else {
                     over = Some(t);
                 }
@@ -218,7 +235,7 @@ fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Res
         if c.is_some_and(|c| distance(c, aim) <= PROBE_CLOSE) {
             break;
         }
-        let hi = under.as_ref().map_or(unrefined.tolerance, |u| u.0);
+        let hi = under.map_or(unrefined.tolerance, |u| u.0);
         let inside = |g: f32| g < hi && over.is_none_or(|o| g > o);
         t = match secant(&seen, aim) {
             Some(g) if inside(g) => g,
@@ -232,8 +249,11 @@ fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Res
         }
     }
     let growth = growth(&seen, aim);
-    let first = seen.iter().skip(1).min_by(|a, b| distance(a.1, aim).total_cmp(&distance(b.1, aim))).map(|p| p.0);
-    Ok(Probed { first, growth, probes })
+    let (first, record) = match nearest {
+        Some((_, t, id)) => (Some(t), Some(records.swap_remove(id).spread(&sample, triangles))),
+        None => (None, None),
+    };
+    Ok(Probed { first, record, growth, probes })
 }
 
 /// The count of the probe made at tolerance `t` among `seen`.
@@ -276,7 +296,7 @@ fn search(
     probed: &Probed,
     run: &mut impl FnMut(f32, Option<&Record>) -> Result<Run>,
 ) -> Result<Run> {
-    let mut first = probed.first;
+    let mut first = probed.first.map(|t| (t, probed.record.as_ref()));
     let goal = goal(target);
     // Every run's tolerance and count, for the secant.
     let mut seen: Vec<(f32, u64)> =
@@ -288,16 +308,16 @@ fn search(
             _ => break,
         }
         let inside = |t: f32| t < hi.tolerance && lo.as_ref().is_none_or(|l| t > l.tolerance);
-        let guess = match (first.take(), secant(&seen, goal)) {
-            (Some(t), _) if inside(t) => t,
-            (_, Some(t)) if stalls == 0 && inside(t) => t,
-            _ => next_tolerance(&hi, lo.as_ref(), goal, stalls >= 2, probed.growth),
+        let (guess, record) = match (first.take(), secant(&seen, goal)) {
+            (Some((t, record)), _) if inside(t) => (t, record.or(hi.record.as_ref())),
+            (_, Some(t)) if stalls == 0 && inside(t) => (t, hi.record.as_ref()),
+            _ => (next_tolerance(&hi, lo.as_ref(), goal, stalls >= 2, probed.growth), hi.record.as_ref()),
         };
         if !inside(guess) {
             break;
         }
         let nearest = seen.iter().map(|p| distance(p.1, goal)).fold(f64::INFINITY, f64::min);
-        let r = run(guess, hi.record.as_ref())?;
+        let r = run(guess, record)?;
         stalls = match r.count {
             Some(c) if distance(c, goal) * 2.0 <= nearest => 0,
             _ => (stalls + 1) % 3,

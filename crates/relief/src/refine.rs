@@ -796,6 +796,20 @@ pub struct Record {
     pub replayed: usize,
 }
 
+impl Record {
+    /// This record of the base triangles `sample` (in order) as one of
+    /// all `triangles`, holding no decision for the others: a run of the
+    /// whole mesh at its tolerance replays the sample's trees whole and
+    /// decides the rest.
+    pub fn spread(self, sample: &[u32], triangles: usize) -> Record {
+        let mut trees = vec![Vec::new(); triangles];
+        for (&t, decided) in sample.iter().zip(self.trees) {
+            trees[t as usize] = decided;
+        }
+        Record { trees, ..self }
+    }
+}
+
 /// The error mode's refinement at `test`'s tolerance, replaying the
 /// decisions of `previous` (made at a tolerance at least as large) that
 /// stand at this one, and recording its own for the next run: the budget's
@@ -1294,6 +1308,29 @@ mod tests {
         let decisions: usize = record.iter().map(|r| r.trees[0].len()).sum();
         assert!(sizes.windows(2).all(|s| s[0] <= s[1]) && sizes[0] > 50 && sizes[29] > 4 * sizes[0], "{sizes:?}");
         assert!(replayed > decisions, "{replayed} of the last run's {decisions}");
+    }
+
+    #[test]
+    fn a_samples_record_spread_to_the_mesh_replays_its_trees() {
+        // The budget's first run replays the nearest probe's trees, made at
+        // its tolerance on one base triangle in eight: the whole run is the
+        // fresh one, and the sampled trees come from the record whole.
+        let mesh = crate::synthetic::plane_mesh(4);
+        let map = crate::synthetic::plane_map(64, crate::synthetic::noise_2d);
+        let options = crate::Options { strength: 0.05, ..crate::Options::default() };
+        let texel = crate::derivative::texel_size(&mesh, &map).unwrap();
+        let mut test = crate::error_test(&mesh, &map, &options, texel);
+        test.tolerance = 2e-4;
+        let sample: Vec<u32> = (0..mesh.triangles.len() as u32).step_by(8).collect();
+        let (sampled, record) = refine_replaying_of(&mesh, &test, u64::MAX, None, &sample).unwrap();
+        let decided: usize = record.trees.iter().map(Vec::len).sum();
+        let (trees, next) =
+            refine_replaying(&mesh, &test, u64::MAX, Some(&record.spread(&sample, mesh.triangles.len()))).unwrap();
+        assert_eq!(trees, refine(&mesh, &Criterion::Error(&test), u64::MAX).unwrap());
+        for (&t, tree) in sample.iter().zip(&sampled) {
+            assert_eq!(&trees[t as usize], tree);
+        }
+        assert!(decided > 100 && next.replayed == decided, "{} of {decided}", next.replayed);
     }
 
     #[test]
