@@ -154,7 +154,9 @@ const PROBE_MIN: usize = 64;
 /// replayed by the next, which is then made afresh).
 const AIM: f64 = 0.96;
 
-/// Probes stop within this distance of their aim (a log ratio: 1%).
+/// Probes stop within this distance of their aim (a log ratio: 3%).
+/// Closer costs probes and gains little: the first full run is several
+/// percent from the probes' count anyway.
 const PROBE_CLOSE: f64 = 0.03;
 
 /// Probes at most.
@@ -201,7 +203,7 @@ fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Res
     // Every probe's decisions, kept for the probes after it and the first
     // run (a probe's are an eighth of a run's).
     let mut records: Vec<Record> = Vec::new();
-    let mut t = (unrefined.tolerance as f64 * (count as f64 / aim).max(1.0 / 1024.0)) as f32;
+    let mut t = next_probe(&seen, aim, unrefined.tolerance, None);
     let mut probes = 0;
     // The probe nearest the aim: its distance, tolerance and record.
     let mut nearest: Option<(f64, f32, usize)> = None;
@@ -236,15 +238,8 @@ fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Res
             break;
         }
         let hi = under.map_or(unrefined.tolerance, |u| u.0);
-        let inside = |g: f32| g < hi && over.is_none_or(|o| g > o);
-        t = match secant(&seen, aim) {
-            Some(g) if inside(g) => g,
-            _ => match over {
-                Some(o) => (hi * o).sqrt(),
-                None => (hi as f64 * (nearest_count(&seen, hi) as f64 / aim).max(1.0 / 1024.0)) as f32,
-            },
-        };
-        if !inside(t) {
+        t = next_probe(&seen, aim, hi, over);
+        if !(t < hi && over.is_none_or(|o| t > o)) {
             break;
         }
     }
@@ -256,9 +251,21 @@ fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Res
     Ok(Probed { first, record, growth, probes })
 }
 
-/// The count of the probe made at tolerance `t` among `seen`.
-fn nearest_count(seen: &[(f32, u64)], t: f32) -> u64 {
-    seen.iter().find(|p| p.0 == t).map_or(1, |p| p.1.max(1))
+/// The next probe's tolerance, inside the bracket of `hi` (under the
+/// aim) and `over` (over it, if known): the secant through the two
+/// probes nearest the aim, else the bracket's geometric midpoint, else an
+/// extrapolation from `hi` as if the count grew like `1 / tolerance` (at
+/// most a factor 1024).
+fn next_probe(seen: &[(f32, u64)], aim: f64, hi: f32, over: Option<f32>) -> f32 {
+    let inside = |g: f32| g < hi && over.is_none_or(|o| g > o);
+    match (secant(seen, aim), over) {
+        (Some(g), _) if inside(g) => g,
+        (_, Some(o)) => (hi * o).sqrt(),
+        (_, None) => {
+            let count = seen.iter().find(|p| p.0 == hi).map_or(1, |p| p.1.max(1));
+            (hi as f64 * (count as f64 / aim).max(1.0 / 1024.0)) as f32
+        }
+    }
 }
 
 /// The triangles `tree` draws with its own vertices alone: its corners,
