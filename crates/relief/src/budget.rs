@@ -28,7 +28,7 @@
 //! 1.69 -> 1.16 s with the same output bytes, before the growth
 //! extrapolation and the 1% stop saved one run of four).
 //!
-//! The first full run's tolerance comes from probes ([`probe`]): the
+//! The first full run's tolerance comes from probes (`probe`): the
 //! same search on one base triangle in eight, without the repair check,
 //! each probe costing about an eighth of a run. They take the place of
 //! the full runs far from the budget the search made before, and give
@@ -73,7 +73,7 @@ pub struct Found {
     /// The error-mode refinements it ran, the unrefined one included.
     pub runs: usize,
     /// The probes it ran before them (refinements of a sample of the base
-    /// triangles: see [`probe`]).
+    /// triangles).
     pub probes: usize,
 }
 
