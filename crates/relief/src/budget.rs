@@ -38,8 +38,6 @@
 
 use crate::edges::EdgeTable;
 use crate::error::{Error, Result};
-use crate::key_map::KeySet;
-use crate::lattice;
 use crate::mesh::Mesh;
 use crate::refine::{self, ErrorTest, Record, Tree};
 use crate::repair::Repair;
@@ -203,7 +201,10 @@ fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Res
     // Every probe's decisions, kept for the probes after it and the first
     // run (a probe's are an eighth of a run's).
     let mut records: Vec<Record> = Vec::new();
-    let mut t = next_probe(&seen, aim, unrefined.tolerance, None);
+    let Some(mut t) = next_probe(&seen, aim, unrefined.tolerance, None) else {
+        // The unrefined mesh is at the aim already.
+        return Ok(Probed::default());
+    };
     let mut probes = 0;
     // The probe nearest the aim: its distance, tolerance and record.
     let mut nearest: Option<(f64, f32, usize)> = None;
@@ -238,10 +239,10 @@ fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Res
             break;
         }
         let hi = under.map_or(unrefined.tolerance, |u| u.0);
-        t = next_probe(&seen, aim, hi, over);
-        if !(t < hi && over.is_none_or(|o| t > o)) {
+        let Some(next) = next_probe(&seen, aim, hi, over) else {
             break;
-        }
+        };
+        t = next;
     }
     let growth = growth(&seen, aim);
     let (first, record) = match nearest {
@@ -255,29 +256,25 @@ fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Res
 /// aim) and `over` (over it, if known): the secant through the two
 /// probes nearest the aim, else the bracket's geometric midpoint, else an
 /// extrapolation from `hi` as if the count grew like `1 / tolerance` (at
-/// most a factor 1024).
-fn next_probe(seen: &[(f32, u64)], aim: f64, hi: f32, over: Option<f32>) -> f32 {
+/// most a factor 1024); `None` when that is not inside (the bracket is
+/// closed within the floats' precision, or `hi` is at the aim already).
+fn next_probe(seen: &[(f32, u64)], aim: f64, hi: f32, over: Option<f32>) -> Option<f32> {
     let inside = |g: f32| g < hi && over.is_none_or(|o| g > o);
-    match (secant(seen, aim), over) {
+    let next = match (secant(seen, aim), over) {
         (Some(g), _) if inside(g) => g,
         (_, Some(o)) => (hi * o).sqrt(),
         (_, None) => {
             let count = seen.iter().find(|p| p.0 == hi).map_or(1, |p| p.1.max(1));
             (hi as f64 * (count as f64 / aim).max(1.0 / 1024.0)) as f32
         }
-    }
+    };
+    inside(next).then_some(next)
 }
 
 /// The triangles `tree` draws with its own vertices alone: its corners,
 /// interior vertices and side points (a probe's count).
 fn drawn_alone(tree: &Tree) -> u64 {
-    let sides: usize = tree.side_points.iter().map(Vec::len).sum();
-    let mut keys = KeySet::with_capacity(3 + tree.interior.len() + sides);
-    keys.extend(lattice::CORNERS);
-    keys.extend(tree.interior.iter().map(|v| v[0]));
-    for (k, points) in tree.side_points.iter().enumerate() {
-        keys.extend(points.iter().map(|&d| lattice::on_side(k, d)));
-    }
+    let keys = subdivide::keys_with_sides(tree, tree.side_points.each_ref().map(|p| p.iter().copied()));
     subdivide::count_leaves(tree, |m| keys.contains(m))
 }
 

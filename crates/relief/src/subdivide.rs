@@ -553,12 +553,19 @@ fn merged_points(edges: &EdgeTable, trees: &[Tree], e: usize) -> Vec<u32> {
 /// Every vertex key base triangle `t` sees: its corners, its interior
 /// vertices and the merged split points on its sides.
 pub fn vertex_keys(edges: &EdgeTable, points: &[Vec<u32>], t: usize, tree: &Tree) -> KeySet {
-    let on_sides: usize = edges.sides[t].iter().map(|s| points[s.id()].len()).sum();
+    let sides = edges.sides[t].map(|side| points[side.id()].iter().map(move |&c| side_distance(side, c)));
+    keys_with_sides(tree, sides)
+}
+
+/// `tree`'s corners and interior vertices, and on each side `k` the points
+/// at the distances `sides[k]` gives from the side's first corner.
+pub(crate) fn keys_with_sides<I: ExactSizeIterator<Item = u32>>(tree: &Tree, sides: [I; 3]) -> KeySet {
+    let on_sides: usize = sides.iter().map(ExactSizeIterator::len).sum();
     let mut keys = KeySet::with_capacity(3 + tree.interior.len() + on_sides);
     keys.extend(lattice::CORNERS);
     keys.extend(tree.interior.iter().map(|v| v[0]));
-    for (k, side) in edges.sides[t].iter().enumerate() {
-        keys.extend(points[side.id()].iter().map(|&c| lattice::on_side(k, side_distance(*side, c))));
+    for (k, distances) in sides.into_iter().enumerate() {
+        keys.extend(distances.map(|d| lattice::on_side(k, d)));
     }
     keys
 }
