@@ -46,7 +46,7 @@ pub struct Mesh {
     pub uvs: Vec<Vec2>,
     pub normals: Vec<Vec3>,
     /// The distinct corners: what PLY and glTF call vertices.
-    pub vertices: Vec<Corner>,
+    pub vertices: VertexList,
     /// Per triangle, its three vertices.
     pub triangles: Vec<[u32; 3]>,
     /// Smoothing group of each triangle (0 = off: flat), when the source
@@ -77,7 +77,8 @@ impl Mesh {
     /// Replaces the triangles (and vertices) by `triangles` given corner by
     /// corner; the per-triangle lists are kept.
     pub fn set_corners(&mut self, triangles: &[[Corner; 3]]) {
-        (self.vertices, self.triangles) = index_corners(self.positions.len(), triangles);
+        let (vertices, triangles) = index_corners(self.positions.len(), triangles);
+        (self.vertices, self.triangles) = (vertices.into(), triangles);
     }
 
     /// Triangle `t`'s three corners.
@@ -98,7 +99,7 @@ impl Mesh {
 
     /// The vertices, as the stages that take either kind read them.
     pub fn vertex_table(&self) -> Vertices<'_> {
-        Vertices::listed(&self.vertices)
+        self.vertices.table()
     }
 
     /// True when every corner has a normal.
@@ -177,7 +178,7 @@ impl Mesh {
         let shift = |i: u32, by: u32| if i == NONE { NONE } else { i + by };
         let (before, added) = (self.triangles.len(), other.triangles.len());
         let first_vertex = self.vertices.len() as u32;
-        self.vertices.extend(
+        self.vertices.listed_mut().extend(
             other
                 .vertices
                 .iter()
@@ -215,6 +216,73 @@ impl Mesh {
             uv_area += 0.5 * (tb - ta).perp_dot(tc - ta).abs();
         }
         (area, uv_area)
+    }
+}
+
+/// A mesh's vertices: the corners `listed`, then `made` more by rule,
+/// vertex `listed.len() + j` being `next` with `j` added to each of its
+/// indices ([`Vertices`]). Subdivision's interior vertices are so (one
+/// position, UV slot and normal slot each, in order): listed, they were 12
+/// bytes a vertex of fresh pages (96 MB at level 7 on Suzanne) written at
+/// the end of the pipeline, for the writers to read back. Readers and
+/// [`Mesh::from_corners`] list every vertex.
+#[derive(Clone, Debug, Default)]
+pub struct VertexList {
+    pub listed: Vec<Corner>,
+    pub made: u32,
+    pub next: Corner,
+}
+
+impl VertexList {
+    /// How many vertices there are.
+    pub fn len(&self) -> usize {
+        self.listed.len() + self.made as usize
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// The vertices as the stages read them.
+    pub fn table(&self) -> Vertices<'_> {
+        Vertices { listed: &self.listed, next: self.next }
+    }
+
+    /// Vertex `v` (`v < len()`).
+    #[inline]
+    pub fn get(&self, v: u32) -> Corner {
+        self.table().get(v)
+    }
+
+    /// Every vertex, in order.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = Corner> + '_ {
+        let table = self.table();
+        (0..self.len() as u32).map(move |v| table.get(v))
+    }
+
+    /// Every vertex as a list, to change: the vertices made by rule are
+    /// listed first.
+    pub fn listed_mut(&mut self) -> &mut Vec<Corner> {
+        if self.made > 0 {
+            let made = self.listed.len() as u32..self.len() as u32;
+            let more: Vec<Corner> = made.map(|v| self.get(v)).collect();
+            self.listed.extend(more);
+            self.made = 0;
+        }
+        &mut self.listed
+    }
+}
+
+impl From<Vec<Corner>> for VertexList {
+    fn from(listed: Vec<Corner>) -> Self {
+        VertexList { listed, made: 0, next: Corner::default() }
+    }
+}
+
+/// The same vertices, however many of them are listed.
+impl PartialEq for VertexList {
+    fn eq(&self, other: &Self) -> bool {
+        self.len() == other.len() && self.iter().eq(other.iter())
     }
 }
 
@@ -351,6 +419,25 @@ mod tests {
         let mesh = Mesh::from_corners(vec![Vec3::ZERO; 3], vec![Vec2::ZERO], vec![], &[[c(0), c(1), c(7)]]);
         let message = mesh.validate("m.obj").unwrap_err().to_string();
         assert!(message.contains("m.obj") && message.contains("position index out of range"), "{message}");
+    }
+
+    #[test]
+    fn vertices_made_by_rule_read_and_compare_as_listed_ones() {
+        let listed = vec![Corner::new(0, 0, 0), Corner::new(1, 2, 3)];
+        let made = VertexList { listed: listed.clone(), made: 3, next: Corner::new(5, 6, 7) };
+        let all: Vec<Corner> = (0..3).map(|j| Corner::new(5 + j, 6 + j, 7 + j)).collect();
+        let everything = [listed, all].concat();
+        assert_eq!(made.len(), 5);
+        assert_eq!(made.iter().collect::<Vec<_>>(), everything);
+        assert_eq!((0..5).map(|v| made.get(v)).collect::<Vec<_>>(), everything);
+        let plain = VertexList::from(everything.clone());
+        assert_eq!(made, plain, "equal whatever is listed");
+        assert_ne!(made, VertexList::from(everything[..4].to_vec()));
+        let mut changed = made.clone();
+        changed.listed_mut()[4].normal = 0;
+        assert_eq!((changed.made, changed.listed.len()), (0, 5), "listed before a change");
+        assert_eq!(changed.get(3), everything[3]);
+        assert_eq!(changed.get(4), Corner::new(7, 8, 0));
     }
 
     #[test]

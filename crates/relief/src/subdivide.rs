@@ -52,7 +52,7 @@ use crate::jobs::{self, Pool};
 use crate::key_map::{KeyMap, KeySet};
 use crate::keys::VertexKeys;
 use crate::lattice::{self, Key};
-use crate::mesh::{Corner, Mesh, Vertices};
+use crate::mesh::{Corner, Mesh, VertexList, Vertices};
 use crate::midpoint::{self, Frame, MidpointRule};
 use crate::refine::Tree;
 use crate::repair::{self, Repair};
@@ -111,20 +111,12 @@ impl Refined {
         Vertices { listed: &self.vertices, next: self.interior_first }
     }
 
-    /// Every vertex in a list, as a [`Mesh`] holds them; `vertices` is
-    /// taken (and grown). Counted by the UVs (the interior vertices' are
-    /// the last, one each), which the pipeline still has here.
-    pub fn take_all_vertices(&mut self) -> Vec<Corner> {
-        let mut vertices = std::mem::take(&mut self.vertices);
-        let interior = self.uvs.len() - self.interior_first.uv as usize;
-        crate::memory::reserve_populated_in_parallel(&mut vertices, interior);
-        let first = self.interior_first;
-        vertices.par_extend(
-            (0..interior as u32)
-                .into_par_iter()
-                .map(|j| Corner::new(first.position + j, first.uv + j, first.normal + j)),
-        );
-        vertices
+    /// Every vertex, as a [`Mesh`] holds them: the listed ones taken, the
+    /// interior ones by rule, counted by the UVs (the interior vertices'
+    /// are the last, one each), which the pipeline still has here.
+    pub fn take_all_vertices(&mut self) -> VertexList {
+        let made = (self.uvs.len() - self.interior_first.uv as usize) as u32;
+        VertexList { listed: std::mem::take(&mut self.vertices), made, next: self.interior_first }
     }
 
     /// Position `p`'s UV slots.
@@ -1784,7 +1776,9 @@ mod tests {
             for mut out in [subdivide(&mesh, &edges, trees.clone(), &settings).unwrap(), shared.unwrap()] {
                 let listed = out.vertices.len();
                 let table: Vec<Corner> = (0..listed + 10).map(|v| out.vertex_table().get(v as u32)).collect();
-                out.vertices = out.take_all_vertices();
+                let all = out.take_all_vertices();
+                assert_eq!(all.listed.len(), listed, "the listed vertices are taken");
+                out.vertices = all.iter().collect();
                 assert_eq!(&out.vertices[..listed + 10], &table[..], "the rule is the list");
                 let mut used = vec![false; out.vertices.len()];
                 out.triangles.iter().flatten().for_each(|&v| used[v as usize] = true);

@@ -30,7 +30,7 @@ use json::validation::{Checked::Valid, USize64};
 
 use super::{put_words, weld, write_records, Document};
 use crate::error::{Error, Result};
-use crate::mesh::{Corner, Mesh, NONE};
+use crate::mesh::{Corner, Mesh, VertexList, NONE};
 
 /// A glTF input's materials and what they refer to.
 #[derive(Clone, Debug, Default)]
@@ -478,9 +478,9 @@ fn build<'a>(mesh: &'a Mesh, document: &'a Document, bin_uri: Option<String>) ->
 }
 
 /// The bounds glTF requires on positions.
-fn position_bounds(mesh: &Mesh, vertices: &[Corner]) -> (Vec3, Vec3) {
+fn position_bounds(mesh: &Mesh, vertices: &VertexList) -> (Vec3, Vec3) {
     let mut bounds = (Vec3::INFINITY, Vec3::NEG_INFINITY);
-    for c in vertices {
+    for c in vertices.iter() {
         let p = mesh.positions[c.position as usize];
         bounds = (bounds.0.min(p), bounds.1.max(p));
     }
@@ -564,11 +564,13 @@ impl Buffer<'_> {
                 View::Positions => write_records(w, vertices, 12, |c, out| {
                     floats(out, mesh.positions[c.position as usize].to_array())
                 })?,
-                View::Normals => write_records(w, vertices, 12, |c, out| floats(out, normal(mesh, c).to_array()))?,
-                View::Uvs => write_records(w, vertices, 8, |c, out| floats(out, uv(mesh, c).to_array()))?,
+                View::Normals => write_records(w, vertices, 12, |c, out| floats(out, normal(mesh, &c).to_array()))?,
+                View::Uvs => write_records(w, vertices, 8, |c, out| floats(out, uv(mesh, &c).to_array()))?,
                 View::Indices(g) => match &self.groups[g].1 {
-                    None => write_records(w, &mesh.triangles, 12, |t, out| put_words(out, *t))?,
-                    Some(group) => write_records(w, group, 12, |&t, out| put_words(out, mesh.triangles[t as usize]))?,
+                    None => write_records(w, &mesh.triangles[..], 12, |t, out| put_words(out, t))?,
+                    Some(group) => {
+                        write_records(w, &group[..], 12, |t: u32, out| put_words(out, mesh.triangles[t as usize]))?
+                    }
                 },
                 View::Image(i) => w.write_all(self.images[i])?,
             }

@@ -162,16 +162,60 @@ pub(crate) fn put_words<const N: usize>(out: &mut [u8], words: [u32; N]) {
 /// The output file's buffer, in bytes.
 const WRITE_BUFFER: usize = 1 << 20;
 
+/// What [`write_records`] formats: items taken by index, from a slice or
+/// from a mesh's vertices (some of which are made by rule, not listed).
+pub(crate) trait Items: Sync {
+    type Item;
+    fn count(&self) -> usize;
+    fn item(&self, i: usize) -> Self::Item;
+    /// Items `range`, in order, to `f`: in a run, not looked up one by one
+    /// (a vertex at a time, the writers took 37 M more instructions at
+    /// level 6 on Suzanne).
+    fn each(&self, range: std::ops::Range<usize>, f: impl FnMut(Self::Item));
+}
+
+impl<T: Copy + Sync> Items for [T] {
+    type Item = T;
+    fn count(&self) -> usize {
+        self.len()
+    }
+    fn item(&self, i: usize) -> T {
+        self[i]
+    }
+    fn each(&self, range: std::ops::Range<usize>, f: impl FnMut(T)) {
+        self[range].iter().copied().for_each(f);
+    }
+}
+
+impl Items for crate::mesh::VertexList {
+    type Item = crate::mesh::Corner;
+    fn count(&self) -> usize {
+        self.len()
+    }
+    fn item(&self, i: usize) -> crate::mesh::Corner {
+        self.get(i as u32)
+    }
+    fn each(&self, range: std::ops::Range<usize>, mut f: impl FnMut(crate::mesh::Corner)) {
+        // The listed vertices in range, then the made ones.
+        let n = self.listed.len();
+        self.listed[range.start.min(n)..range.end.min(n)].iter().copied().for_each(&mut f);
+        let next = self.next;
+        for j in (range.start.max(n) - n) as u32..(range.end.max(n) - n) as u32 {
+            f(crate::mesh::Corner::new(next.position + j, next.uv + j, next.normal + j));
+        }
+    }
+}
+
 /// Items written as records of `size` bytes, `put(item, record)` filling
 /// every byte of each: blocks of records are formatted in parallel, and
 /// each is written while the next is formatted (serial, formatting and
 /// writing took 27-39 ms of the PLY writer's ~110 ms on the Blender peer
 /// job).
-pub(crate) fn write_records<T: Sync>(
+pub(crate) fn write_records<I: Items + ?Sized>(
     w: &mut (impl Write + Send),
-    items: &[T],
+    items: &I,
     size: usize,
-    put: impl Fn(&T, &mut [u8]) + Sync,
+    put: impl Fn(I::Item, &mut [u8]) + Sync,
 ) -> std::io::Result<()> {
     // Records per block: 2 MiB of them, at least the output's buffer
     // ([`WRITE_BUFFER`]), which a block then bypasses. Blocks of 2^16
@@ -182,7 +226,9 @@ pub(crate) fn write_records<T: Sync>(
     // Records per parallel task.
     const TASK: usize = 1 << 12;
     let mut buffers: [Vec<u8>; 2] = Default::default();
-    for block in items.chunks(block).map(Some).chain([None]) {
+    let count = items.count();
+    let blocks = (0..count).step_by(block).map(|first| Some(first..(first + block).min(count)));
+    for block in blocks.chain([None]) {
         let [next, ready] = &mut buffers;
         let (written, ()) = rayon::join(
             || w.write_all(ready),
@@ -194,8 +240,11 @@ pub(crate) fn write_records<T: Sync>(
                     None => next.clear(),
                     Some(block) => {
                         next.resize(block.len() * size, 0);
-                        next.par_chunks_mut(TASK * size).zip(block.par_chunks(TASK)).for_each(|(out, items)| {
-                            out.chunks_exact_mut(size).zip(items).for_each(|(record, item)| put(item, record))
+                        next.par_chunks_mut(TASK * size).enumerate().for_each(|(task, out)| {
+                            let first = block.start + task * TASK;
+                            let mut records = out.chunks_exact_mut(size);
+                            let n = records.len();
+                            items.each(first..first + n, |item| put(item, records.next().expect("a record each")));
                         });
                     }
                 }
@@ -407,6 +456,24 @@ pub fn extension(path: &Path) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn vertex_runs_are_the_vertices_listed_or_made() {
+        use crate::mesh::{Corner, VertexList};
+        let listed = (0..5).map(|p| Corner::new(p, p, 0)).collect();
+        let vertices = VertexList { listed, made: 6, next: Corner::new(5, 9, 1) };
+        let all: Vec<Corner> = vertices.iter().collect();
+        for (a, b) in [(0, 11), (0, 3), (2, 5), (3, 8), (5, 5), (5, 9), (7, 11), (11, 11)] {
+            let mut run = Vec::new();
+            vertices.each(a..b, |c| run.push(c));
+            assert_eq!(run, all[a..b], "{a}..{b}");
+        }
+        // Records of every vertex, across blocks and tasks, in order.
+        let mut out = Vec::new();
+        write_records(&mut out, &vertices, 4, |c, r| r.copy_from_slice(&c.uv.to_le_bytes())).unwrap();
+        let uvs: Vec<u32> = out.chunks_exact(4).map(|r| u32::from_le_bytes(r.try_into().unwrap())).collect();
+        assert_eq!(uvs, all.iter().map(|c| c.uv).collect::<Vec<_>>());
+    }
 
     #[test]
     fn a_sized_write_holds_what_was_written_whatever_the_size_said() {

@@ -19,9 +19,9 @@ use std::path::Path;
 use glam::{Vec2, Vec3};
 use serde::{Deserialize, Serialize, Serializer};
 
-use super::{put_words, weld, write_records, Document};
+use super::{put_words, weld, write_records, Document, Items};
 use crate::error::{Error, Result};
-use crate::mesh::{Corner, Mesh, NONE};
+use crate::mesh::{Corner, Mesh, VertexList, NONE};
 
 #[derive(Deserialize)]
 struct InVertex {
@@ -150,11 +150,11 @@ struct OutFace {
 }
 
 /// Elements serialised straight from the mesh, without a copy.
-struct Lazy<'a, T, F: Fn(&'a T) -> R, R>(&'a [T], F);
+struct Lazy<'a, I: Items + ?Sized, F: Fn(I::Item) -> R, R>(&'a I, F);
 
-impl<'a, T, F: Fn(&'a T) -> R, R: Serialize> Serialize for Lazy<'a, T, F, R> {
+impl<I: Items + ?Sized, F: Fn(I::Item) -> R, R: Serialize> Serialize for Lazy<'_, I, F, R> {
     fn serialize<S: Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
-        s.collect_seq(self.0.iter().map(&self.1))
+        s.collect_seq((0..self.0.count()).map(|i| (self.1)(self.0.item(i))))
     }
 }
 
@@ -184,7 +184,7 @@ fn out_vertex(mesh: &Mesh, c: &Corner) -> OutVertex {
 /// The elements through `serde_ply`.
 fn serialise(
     w: &mut impl std::io::Write,
-    vertices: &[Corner],
+    vertices: &VertexList,
     triangles: &[[u32; 3]],
     vertex: impl Fn(&Corner) -> OutVertex,
     ascii: bool,
@@ -195,8 +195,8 @@ fn serialise(
         face: F,
     }
     let file = File {
-        vertex: Lazy(vertices, vertex),
-        face: Lazy(triangles, |t: &[u32; 3]| OutFace { vertex_indices: Indices(*t) }),
+        vertex: Lazy(vertices, |c: Corner| vertex(&c)),
+        face: Lazy(triangles, |t: [u32; 3]| OutFace { vertex_indices: Indices(t) }),
     };
     serde_ply::to_writer(&file, serde_options(ascii), w).map_err(std::io::Error::other)
 }
@@ -248,12 +248,12 @@ fn write_binary(
 ) -> std::io::Result<()> {
     w.write_all(binary_header(mesh).as_bytes())?;
     write_records(w, &mesh.vertices, VERTEX_BYTES, |c, out| {
-        let v = vertex(c);
+        let v = vertex(&c);
         put_words(out, [v.x, v.y, v.z, v.nx, v.ny, v.nz, v.s, v.t].map(f32::to_bits));
     })?;
-    write_records(w, &mesh.triangles, FACE_BYTES, |t, out| {
+    write_records(w, &mesh.triangles[..], FACE_BYTES, |t, out| {
         out[0] = 3;
-        put_words(&mut out[1..], *t);
+        put_words(&mut out[1..], t);
     })
 }
 
@@ -277,7 +277,7 @@ mod tests {
         let doc = parse(&format!("{HEADER}0 0 0 0 0\n1 0 0 1 0\n1 1 0 1 1\n0 1 0 0.5 1\n4 0 1 2 3\n")).unwrap();
         let mut mesh = doc.mesh;
         mesh.normals = vec![Vec3::new(0.0, 0.6, 0.8)];
-        mesh.vertices.iter_mut().for_each(|c| c.normal = 0);
+        mesh.vertices.listed_mut().iter_mut().for_each(|c| c.normal = 0);
         let mut ours = Vec::new();
         write_to(&mut ours, &mesh, false).unwrap();
         let mut theirs = Vec::new();
