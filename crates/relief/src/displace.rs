@@ -61,6 +61,27 @@ pub fn displace_in_place(refined: &mut Refined, map: &HeightMap, params: &Displa
     refined.positions = positions;
 }
 
+/// [`displace_in_place`], handing back the directions' buffer zeroed, for
+/// the output normals to be summed into ([`crate::normals::angle_weighted_onto`]):
+/// each interior direction is zeroed as it is read, rather than all of
+/// them again in a pass of their own (a 96 MB one at level 7 on Suzanne).
+pub fn displace_taking_directions(refined: &mut Refined, map: &HeightMap, params: &Displacement) -> Vec<Vec3> {
+    let mut positions = std::mem::take(&mut refined.positions);
+    let first = refined.interior_first;
+    let (listed, interior) = positions.split_at_mut(first.position as usize);
+    listed.par_iter_mut().enumerate().for_each(|(p, x)| *x += offset(refined, map, params, p));
+    let mut directions = std::mem::take(&mut refined.normals);
+    let (listed_directions, interior_directions) = directions.split_at_mut(first.normal as usize);
+    let uvs = &refined.uvs[first.uv as usize..];
+    interior.par_iter_mut().zip(uvs).zip(interior_directions).for_each(|((x, &uv), n)| {
+        *x += along(map, params, uv, *n);
+        *n = Vec3::ZERO;
+    });
+    listed_directions.fill(Vec3::ZERO);
+    refined.positions = positions;
+    directions
+}
+
 /// The displacement of a vertex with one UV and one normal.
 #[inline]
 fn along(map: &HeightMap, params: &Displacement, uv: glam::Vec2, normal: Vec3) -> Vec3 {
@@ -86,4 +107,34 @@ fn offset(refined: &Refined, map: &HeightMap, params: &Displacement, p: usize) -
         many => many.iter().copied().sum::<Vec3>().normalize_or_zero(),
     };
     d * (params.strength * (h - params.midlevel))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::edges::EdgeTable;
+    use crate::subdivide::{self, Settings};
+
+    #[test]
+    fn displacing_in_place_moves_as_displace_does_and_hands_back_zeros() {
+        // A plane whose base triangles refine to level 3: listed base and
+        // edge positions, and interior ones.
+        let mesh = crate::synthetic::plane_mesh(3);
+        let map = crate::synthetic::plane_map(32, crate::synthetic::noise_2d);
+        let edges = EdgeTable::new(&mesh);
+        let tree = crate::refine::uniform_tree(3, mesh.triangles.len(), u64::MAX).unwrap();
+        let settings = Settings { max_triangles: u64::MAX, ..Settings::default() };
+        let refined =
+            subdivide::subdivide_shared_with(&mesh, &edges, tree, &settings, &crate::progress::Silent).unwrap();
+        let params = Displacement { strength: 0.3, midlevel: 0.5, crease: Crease::Average };
+        let expected = displace(&refined, &map, &params);
+        let (mut plain, mut taking) = (refined.clone(), refined.clone());
+        displace_in_place(&mut plain, &map, &params);
+        let zeros = displace_taking_directions(&mut taking, &map, &params);
+        assert!(refined.interior_first.position > 0 && (refined.interior_first.position as usize) < expected.len());
+        assert_eq!(plain.positions, expected);
+        assert_eq!(taking.positions, expected);
+        assert_eq!(zeros.len(), refined.normals.len());
+        assert!(zeros.iter().all(|n| n.to_array().map(f32::to_bits) == [0; 3]), "positive zeros");
+    }
 }

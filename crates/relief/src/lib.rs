@@ -372,7 +372,14 @@ pub fn displace_field(
     let params =
         displace::Displacement { strength: options.strength, midlevel: options.midlevel, crease: options.crease };
     progress.stage("displace", 0);
+    // With angle-weighted normals, the displacement hands back the
+    // directions' buffer zeroed, for the normals to sum into.
+    let mut zeros = None;
     let positions = match field {
+        Field::Height(map) if options.normals == Normals::Angle => {
+            zeros = Some(displace::displace_taking_directions(&mut refined, map, &params));
+            std::mem::take(&mut refined.positions)
+        }
         Field::Height(map) => {
             displace::displace_in_place(&mut refined, map, &params);
             std::mem::take(&mut refined.positions)
@@ -382,10 +389,13 @@ pub fn displace_field(
     clock.lap("displace");
     progress.stage("normals", 0);
     let normals = match options.normals {
-        Normals::Angle => {
-            let buffer = std::mem::take(&mut refined.normals);
-            normals::angle_weighted_into(&positions, refined.vertex_table(), &refined.triangles, buffer)
-        }
+        Normals::Angle => match zeros {
+            Some(zeros) => normals::angle_weighted_onto(&positions, refined.vertex_table(), &refined.triangles, zeros),
+            None => {
+                let buffer = std::mem::take(&mut refined.normals);
+                normals::angle_weighted_into(&positions, refined.vertex_table(), &refined.triangles, buffer)
+            }
+        },
         Normals::Analytic => normals::analytic(&base, &refined, map, options.strength),
     };
     clock.lap("normals");

@@ -301,7 +301,18 @@ pub fn angle_weighted_into(
     mut buffer: Vec<Vec3>,
 ) -> Vec<Vec3> {
     buffer.par_iter_mut().for_each(|s| *s = Vec3::ZERO);
-    accumulate(triangles.len(), buffer, |first, out, slots| {
+    angle_weighted_onto(positions, vertices, triangles, buffer)
+}
+
+/// [`angle_weighted_into`] a buffer of zeros, one per normal slot (the
+/// pipeline's comes from [`crate::displace::displace_taking_directions`]).
+pub fn angle_weighted_onto(
+    positions: &[Vec3],
+    vertices: Vertices,
+    triangles: &[[u32; 3]],
+    zeros: Vec<Vec3>,
+) -> Vec<Vec3> {
+    accumulate(triangles.len(), zeros, |first, out, slots| {
         let (groups, rest) = out.as_chunks_mut::<4>();
         let mut t = first;
         // Each corner read once, for its term's position and its slot.
