@@ -51,21 +51,22 @@ pub fn displace(refined: &Refined, map: &HeightMap, params: &Displacement) -> Ve
 /// instructions; level 6 on 2 threads, 11 interleaved runs: displace
 /// 26 -> 16 ms, median, 18 -> 14 ms fastest).
 pub fn displace_in_place(refined: &mut Refined, map: &HeightMap, params: &Displacement) {
-    let mut positions = std::mem::take(&mut refined.positions);
-    let first = refined.interior_first;
-    let (listed, interior) = positions.split_at_mut(first.position as usize);
-    listed.par_iter_mut().enumerate().for_each(|(p, x)| *x += offset(refined, map, params, p));
-    let uvs = &refined.uvs[first.uv as usize..];
-    let normals = &refined.normals[first.normal as usize..];
-    interior.par_iter_mut().zip(uvs).zip(normals).for_each(|((x, &uv), &n)| *x += along(map, params, uv, n));
-    refined.positions = positions;
+    move_in_place::<false>(refined, map, params);
 }
 
 /// [`displace_in_place`], handing back the directions' buffer zeroed, for
-/// the output normals to be summed into ([`crate::normals::angle_weighted_onto`]):
-/// each interior direction is zeroed as it is read, rather than all of
-/// them again in a pass of their own (a 96 MB one at level 7 on Suzanne).
+/// the output normals to be summed into
+/// ([`crate::normals::angle_weighted_onto`]): each interior direction is
+/// zeroed as it is read, rather than all of them again in a pass of their
+/// own (a 96 MB one at level 7 on Suzanne).
 pub fn displace_taking_directions(refined: &mut Refined, map: &HeightMap, params: &Displacement) -> Vec<Vec3> {
+    move_in_place::<true>(refined, map, params);
+    std::mem::take(&mut refined.normals)
+}
+
+/// Both of the above: `ZERO` the directions once read (a constant, so
+/// that the loop does not test it).
+fn move_in_place<const ZERO: bool>(refined: &mut Refined, map: &HeightMap, params: &Displacement) {
     let mut positions = std::mem::take(&mut refined.positions);
     let first = refined.interior_first;
     let (listed, interior) = positions.split_at_mut(first.position as usize);
@@ -75,11 +76,15 @@ pub fn displace_taking_directions(refined: &mut Refined, map: &HeightMap, params
     let uvs = &refined.uvs[first.uv as usize..];
     interior.par_iter_mut().zip(uvs).zip(interior_directions).for_each(|((x, &uv), n)| {
         *x += along(map, params, uv, *n);
-        *n = Vec3::ZERO;
+        if ZERO {
+            *n = Vec3::ZERO;
+        }
     });
-    listed_directions.fill(Vec3::ZERO);
+    if ZERO {
+        listed_directions.fill(Vec3::ZERO);
+    }
     refined.positions = positions;
-    directions
+    refined.normals = directions;
 }
 
 /// The displacement of a vertex with one UV and one normal.
