@@ -239,6 +239,7 @@ impl VertexList {
         self.listed.len() + self.made as usize
     }
 
+    /// True when there is no vertex.
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
