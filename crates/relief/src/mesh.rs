@@ -225,7 +225,9 @@ impl Mesh {
 /// position, UV slot and normal slot each, in order): listed, they were 12
 /// bytes a vertex of fresh pages (96 MB at level 7 on Suzanne) written at
 /// the end of the pipeline, for the writers to read back. Readers and
-/// [`Mesh::from_corners`] list every vertex.
+/// [`Mesh::from_corners`] list every vertex. Edit through
+/// [`VertexList::listed_mut`]: a corner pushed on `listed` while `made` is
+/// not 0 would renumber the made ones.
 #[derive(Clone, Debug, Default)]
 pub struct VertexList {
     pub listed: Vec<Corner>,
