@@ -37,6 +37,13 @@ impl Corner {
     pub const fn new(position: u32, uv: u32, normal: u32) -> Self {
         Corner { position, uv, normal }
     }
+
+    /// This corner with `j` added to each index: the `j`th vertex made by
+    /// rule after it ([`Vertices`]).
+    #[inline]
+    pub const fn ahead(self, j: u32) -> Self {
+        Corner::new(self.position + j, self.uv + j, self.normal + j)
+    }
 }
 
 /// A triangle mesh with shared positions and per-corner UVs and normals.
@@ -263,6 +270,17 @@ impl VertexList {
         (0..self.len() as u32).map(move |v| table.get(v))
     }
 
+    /// Vertices `range`, in order, to `f`: the listed ones in range, then
+    /// the made ones, without a test for each (a vertex at a time, the
+    /// writers took 37 M more instructions at level 6 on Suzanne).
+    pub fn each(&self, range: std::ops::Range<usize>, mut f: impl FnMut(Corner)) {
+        let n = self.listed.len();
+        self.listed[range.start.min(n)..range.end.min(n)].iter().copied().for_each(&mut f);
+        for j in (range.start.max(n) - n) as u32..(range.end.max(n) - n) as u32 {
+            f(self.next.ahead(j));
+        }
+    }
+
     /// Every vertex as a list, to change: the vertices made by rule are
     /// listed first.
     pub fn listed_mut(&mut self) -> &mut Vec<Corner> {
@@ -312,10 +330,7 @@ impl<'a> Vertices<'a> {
     pub fn get(&self, v: u32) -> Corner {
         match self.listed.get(v as usize) {
             Some(&c) => c,
-            None => {
-                let j = v - self.listed.len() as u32;
-                Corner::new(self.next.position + j, self.next.uv + j, self.next.normal + j)
-            }
+            None => self.next.ahead(v - self.listed.len() as u32),
         }
     }
 

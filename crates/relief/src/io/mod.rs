@@ -168,9 +168,7 @@ pub(crate) trait Items: Sync {
     type Item;
     fn count(&self) -> usize;
     fn item(&self, i: usize) -> Self::Item;
-    /// Items `range`, in order, to `f`: in a run, not looked up one by one
-    /// (a vertex at a time, the writers took 37 M more instructions at
-    /// level 6 on Suzanne).
+    /// Items `range`, in order, to `f`: in a run, not looked up one by one.
     fn each(&self, range: std::ops::Range<usize>, f: impl FnMut(Self::Item));
 }
 
@@ -195,14 +193,8 @@ impl Items for crate::mesh::VertexList {
     fn item(&self, i: usize) -> crate::mesh::Corner {
         self.get(i as u32)
     }
-    fn each(&self, range: std::ops::Range<usize>, mut f: impl FnMut(crate::mesh::Corner)) {
-        // The listed vertices in range, then the made ones.
-        let n = self.listed.len();
-        self.listed[range.start.min(n)..range.end.min(n)].iter().copied().for_each(&mut f);
-        let next = self.next;
-        for j in (range.start.max(n) - n) as u32..(range.end.max(n) - n) as u32 {
-            f(crate::mesh::Corner::new(next.position + j, next.uv + j, next.normal + j));
-        }
+    fn each(&self, range: std::ops::Range<usize>, f: impl FnMut(crate::mesh::Corner)) {
+        crate::mesh::VertexList::each(self, range, f);
     }
 }
 
