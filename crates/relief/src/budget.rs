@@ -274,8 +274,11 @@ fn next_probe(seen: &[(f32, u64)], aim: f64, hi: f32, over: Option<f32>) -> Opti
 /// The triangles `tree` draws with its own vertices alone: its corners,
 /// interior vertices and side points (a probe's count).
 fn drawn_alone(tree: &Tree) -> u64 {
-    let keys = subdivide::keys_with_sides(tree, tree.side_points.each_ref().map(|p| p.iter().copied()));
-    subdivide::count_leaves(tree, |m| keys.contains(m))
+    // Refinement splits or cuts a leaf side at most once, so a side's
+    // points are distinct (only the repair check, which splits cut
+    // leaves, registers a point twice).
+    let on_sides: usize = tree.side_points.iter().map(Vec::len).sum();
+    subdivide::drawn_triangles(3 + tree.interior.len() + on_sides, tree.interior.len())
 }
 
 /// Narrows the bracket between `hi` (fits) and `lo` (does not, or not yet

@@ -55,6 +55,11 @@ impl VertexKeys {
         self.set.contains(k)
     }
 
+    /// How many vertices the tree sees.
+    pub fn count(&self) -> usize {
+        self.set.len()
+    }
+
     /// The keys, for registering new interior vertices.
     pub(crate) fn set_mut(&mut self) -> &mut KeySet {
         &mut self.set

@@ -609,38 +609,32 @@ fn side_distance(side: crate::edges::SignedEdge, canonical: u32) -> u32 {
     }
 }
 
-/// How many triangles [`subdivide`] will make, without making them: a leaf
-/// with `V` vertices on its sides becomes `V - 2` triangles.
+/// How many triangles [`subdivide`] will make, without making them.
 pub fn count_triangles(edges: &EdgeTable, trees: &[Tree]) -> u64 {
     let points = edge_points(edges, trees);
     trees
         .par_iter()
         .enumerate()
         .map(|(t, tree)| {
-            let keys = vertex_keys(edges, &points, t, tree);
-            count_leaves(tree, |m| keys.contains(m))
+            let on_sides: usize = edges.sides[t].iter().map(|side| points[side.id()].len()).sum();
+            drawn_triangles(3 + tree.interior.len() + on_sides, tree.interior.len())
         })
         .sum()
 }
 
-/// [`count_triangles`] of one tree, `has` telling its vertices.
-pub(crate) fn count_leaves(tree: &Tree, has: impl Fn(Key) -> bool) -> u64 {
-    let mut chain = Vec::new();
-    let mut total = 0u64;
-    for leaf in &tree.leaves {
-        if bare(leaf, &has) {
-            total += 1;
-            continue;
-        }
-        let mut v = 0;
-        for k in 0..3 {
-            chain.clear();
-            side_chain(leaf[k], leaf[(k + 1) % 3], &has, &mut chain);
-            v += chain.len() - 1;
-        }
-        total += v as u64 - 2;
-    }
-    total
+/// How many triangles a base triangle is drawn as, from how many vertices
+/// it sees (its corners, interior vertices and the points on its sides,
+/// each once) and how many of them are interior: `vertices + interior - 2`.
+///
+/// Why no walk over the leaves is needed: the drawing is a triangulation
+/// of the base triangle whose vertices are exactly those (the repair draws
+/// each leaf by diagonals between the vertices on its sides, adding none),
+/// and Euler's formula gives a triangulated disk with `V` vertices, `B` of
+/// them on its boundary, `2V - B - 2` triangles. Walking the leaves'
+/// sides, as the count did before, took 18 ms of every budget run on the
+/// Blender peer job, and 4 ms of every probe.
+pub(crate) fn drawn_triangles(vertices: usize, interior: usize) -> u64 {
+    (vertices + interior) as u64 - 2
 }
 
 /// The vertices on the base edges, edge by edge in flat arrays: edge `e`'s

@@ -38,10 +38,10 @@ pub fn verify(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTe
 
 /// [`verify`], returning how many triangles the repair will make of the
 /// trees: what [`subdivide::count_triangles`] counts, from the vertex keys
-/// the check keeps rather than keys built anew.
+/// the check keeps.
 pub fn verify_counting(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree], test: &ErrorTest, repair: Repair) -> u64 {
     let keys = verify_with(mesh, edges, trees, test, repair, &crate::progress::Silent);
-    trees.par_iter().zip(&keys).map(|(tree, keys)| subdivide::count_leaves(tree, |m| keys.contains(m))).sum()
+    trees.iter().zip(&keys).map(|(tree, keys)| subdivide::drawn_triangles(keys.count(), tree.interior.len())).sum()
 }
 
 /// [`verify`], reporting each pass's checked base triangles to `progress`;
@@ -162,4 +162,35 @@ fn level_of(leaf: &[Key; 3]) -> u32 {
     let ((a0, b0), (a1, b1)) = (lattice::coords(leaf[0]), lattice::coords(leaf[1]));
     let h = a0.abs_diff(a1).max(b0.abs_diff(b1)).max(1);
     lattice::MAX_LEVEL - h.ilog2()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::refine::{self, Criterion};
+    use crate::{synthetic, Options};
+
+    #[test]
+    fn the_checks_count_is_the_triangles_subdivision_makes() {
+        // A noise plane refined in the error mode: cut leaves, leaves the
+        // check splits (some of them cut, whose cut points it registers
+        // again) and repaired leaves beside bare ones.
+        let mesh = synthetic::plane_mesh(3);
+        let map = synthetic::plane_map(64, synthetic::noise_2d);
+        for repair in [Repair::Balanced, Repair::Seed] {
+            let options = Options { strength: 0.05, tolerance: Some(1e-3), repair, ..Options::default() };
+            let (base, _) = crate::prepare(&mesh, &options).unwrap();
+            let texel = crate::derivative::texel_size(&base, &map).unwrap();
+            let test = crate::error_test(&base, &map, &options, texel);
+            let edges = EdgeTable::new(&base);
+            let mut trees = refine::refine(&base, &Criterion::Error(&test), u64::MAX).unwrap();
+            let unchecked = trees.clone();
+            let count = verify_counting(&base, &edges, &mut trees, &test, repair);
+            assert_ne!(trees, unchecked, "{repair:?}: the check split nothing");
+            assert_eq!(count, subdivide::count_triangles(&edges, &trees), "{repair:?}");
+            let settings = subdivide::Settings { repair, max_triangles: u64::MAX, ..Default::default() };
+            let made = subdivide::subdivide(&base, &edges, trees, &settings).unwrap().triangles.len();
+            assert_eq!(count, made as u64, "{repair:?}");
+        }
+    }
 }
