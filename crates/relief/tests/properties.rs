@@ -4,7 +4,8 @@
 //! options through the whole pipeline. It never panics; it either fails
 //! with an error or returns a mesh with no NaN; with no T-junction where
 //! the input had none; and, where the input was closed and consistently
-//! wound, watertight.
+//! wound, watertight. The triangle counts the budget's search relies on
+//! are what subdivision makes.
 
 use glam::{Vec2, Vec3};
 use proptest::prelude::*;
@@ -121,5 +122,32 @@ proptest! {
             }
             Err(e) => prop_assert!(!e.to_string().is_empty()),
         }
+    }
+
+    #[test]
+    fn counted_triangles_are_the_triangles_subdivision_makes(
+        jitter in prop::collection::vec(-1.0f32..1.0, 18),
+        uv_offset in (-10.0f32..10.0, -10.0f32..10.0),
+        uv_scale in 0.05f32..2.0,
+        seed in any::<u64>(),
+        seed_repair in any::<bool>(),
+        tolerance in 1e-4f32..1e-2,
+    ) {
+        use relief::{edges::EdgeTable, refine, subdivide, verify};
+        let mesh = octahedron(1.0, &jitter, Vec2::new(uv_offset.0, uv_offset.1), uv_scale);
+        let m = map(seed, 16, Wrap::Repeat);
+        let o = Options { max_level: 6, ..options(0, 0, seed_repair, tolerance) };
+        let (base, _) = relief::prepare(&mesh, &o).unwrap();
+        let texel = relief::derivative::texel_size(&base, &m).unwrap();
+        let test = relief::error_test(&base, &m, &o, texel);
+        let edges = EdgeTable::new(&base);
+        let Ok(mut trees) = refine::refine(&base, &refine::Criterion::Error(&test), 200_000) else {
+            return Ok(());
+        };
+        let count = verify::verify_counting(&base, &edges, &mut trees, &test, o.repair);
+        prop_assert_eq!(count, subdivide::count_triangles(&edges, &trees));
+        let settings = subdivide::Settings { repair: o.repair, max_triangles: u64::MAX, ..Default::default() };
+        let made = subdivide::subdivide(&base, &edges, trees, &settings).unwrap().triangles.len() as u64;
+        prop_assert_eq!(count, made);
     }
 }
