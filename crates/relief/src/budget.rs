@@ -275,8 +275,9 @@ fn next_probe(seen: &[(f32, u64)], aim: f64, hi: f32, over: Option<f32>) -> Opti
 /// interior vertices and side points (a probe's count).
 fn drawn_alone(tree: &Tree) -> u64 {
     // Refinement splits or cuts a leaf side at most once, so a side's
-    // points are distinct (only the repair check, which splits cut
-    // leaves, registers a point twice).
+    // points are distinct (only the balance and the repair check, which
+    // may split a cut leaf, register its cut points twice; probes run
+    // neither).
     let on_sides: usize = tree.side_points.iter().map(Vec::len).sum();
     subdivide::drawn_triangles(3 + tree.interior.len() + on_sides, tree.interior.len())
 }
