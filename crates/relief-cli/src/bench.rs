@@ -421,6 +421,73 @@ pub fn speed(triangles: u64, runs: usize, uniform: bool) -> Result<()> {
     Ok(())
 }
 
+/// `relief bench pipeline`: `run` (one displacement of a job read once)
+/// made `runs` times in this process, each timed from the loaded inputs to
+/// the output mesh in memory, as `relief displace --report`'s stages less
+/// reading and writing; `warm` says whether the process keeps freed memory
+/// ([`relief::memory::keep_freed`], set by the caller). Prints each run in
+/// order (the first, alone in a fresh process's pages, apart), the median
+/// and the fastest, as text or as one JSON object.
+pub fn pipeline(
+    label: &str,
+    runs: usize,
+    warm: bool,
+    json: bool,
+    mut run: impl FnMut() -> Result<relief::Displaced>,
+) -> Result<()> {
+    let mut seconds = Vec::new();
+    let mut stages = Vec::new();
+    let mut triangles = 0;
+    for _ in 0..runs.max(1) {
+        let started = std::time::Instant::now();
+        // The output mesh is dropped here, before the next run, as a host
+        // drops the mesh it replaces.
+        let done = run()?;
+        seconds.push(started.elapsed().as_secs_f64());
+        triangles = done.mesh.triangles.len();
+        stages.push(done.stages);
+    }
+    let mut sorted = seconds.clone();
+    sorted.sort_by(f64::total_cmp);
+    let (median, fastest) = (sorted[sorted.len() / 2], sorted[0]);
+    if json {
+        let stages: Vec<serde_json::Value> = stages
+            .iter()
+            .map(|s| s.iter().map(|s| (s.name.to_string(), serde_json::json!(s.seconds))).collect())
+            .collect();
+        let report = serde_json::json!({
+            "job": label,
+            "triangles": triangles,
+            "threads": rayon::current_num_threads(),
+            "warm": warm,
+            "seconds": seconds,
+            "stages": stages,
+            "peak_resident_bytes": peak_resident_bytes(),
+        });
+        say!("{report}");
+        return Ok(());
+    }
+    let rate = |s: f64| triangles as f64 / s / 1e6;
+    let each: Vec<String> = seconds.iter().map(|s| format!("{s:.3}")).collect();
+    say!(
+        "{label} -> {triangles} triangles, {} runs in one process ({}, {} threads): {} s",
+        seconds.len(),
+        if warm { "warm: freed memory kept for the next run" } else { "freed memory returned" },
+        rayon::current_num_threads(),
+        each.join(", ")
+    );
+    say!(
+        "median {median:.3} s ({:.2} M triangles/s), fastest {fastest:.3} s ({:.2} M triangles/s)",
+        rate(median),
+        rate(fastest)
+    );
+    let middle = seconds.iter().position(|&s| s == median).unwrap_or(0);
+    let line: Vec<String> =
+        stages[middle].iter().filter(|s| s.seconds >= 0.0005).map(|s| format!("{} {:.3}", s.name, s.seconds)).collect();
+    say!("stages of the median run (s): {}", line.join(", "));
+    Ok(())
+}
+
 /// The process's peak resident set size, where `/proc` tells it.
 fn peak_resident_bytes() -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;

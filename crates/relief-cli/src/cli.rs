@@ -137,10 +137,30 @@ enum BenchCommand {
         #[arg(long)]
         uniform: bool,
     },
+    /// The pipeline's speed on your own job: reads MESH and the map once, then
+    /// displaces them R times in this process (writing nothing) and prints
+    /// each run's seconds and stages.
+    Pipeline {
+        #[command(flatten)]
+        job: JobArgs,
+        /// Timed runs, in one process.
+        #[arg(long, default_value_t = 5, value_name = "R")]
+        runs: usize,
+        /// Keep the memory a run frees for the next, as a long-lived host does
+        /// (Blender, an editor): runs after the first then write pages the
+        /// process has, not fresh ones the system must back.
+        #[arg(long)]
+        warm: bool,
+        /// Print the runs as JSON.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
+/// A displacement job's inputs and settings: `displace`'s, and what
+/// `bench pipeline` times.
 #[derive(Args, Debug)]
-struct DisplaceArgs {
+struct JobArgs {
     /// Input mesh with UVs: .obj, .ply, .gltf or .glb.
     mesh: PathBuf,
     /// Height map: PNG (8/16-bit), JPEG, TIFF (8/16-bit, 32-bit float) or OpenEXR;
@@ -151,17 +171,23 @@ struct DisplaceArgs {
     /// like Blender's vertex group; a UDIM set when the map is one.
     #[arg(long, value_name = "MASK")]
     mask: Option<PathBuf>,
-    /// Output mesh: .obj, .ply (binary), .gltf (+ .bin) or .glb, told by the extension.
-    #[arg(short, long, value_name = "OUT")]
-    output: PathBuf,
     /// glTF input: which TEXCOORD_n places the map.
     #[arg(long, default_value_t = 0, value_name = "N")]
     uv_set: u32,
+    #[command(flatten)]
+    settings: Settings,
+}
+
+#[derive(Args, Debug)]
+struct DisplaceArgs {
+    #[command(flatten)]
+    job: JobArgs,
+    /// Output mesh: .obj, .ply (binary), .gltf (+ .bin) or .glb, told by the extension.
+    #[arg(short, long, value_name = "OUT")]
+    output: PathBuf,
     /// PLY output: ASCII instead of binary.
     #[arg(long)]
     ascii: bool,
-    #[command(flatten)]
-    settings: Settings,
     /// Write a JSON report of the run (counts, seconds per stage, settings).
     #[arg(long, value_name = "REPORT.json")]
     report: Option<PathBuf>,
@@ -417,6 +443,9 @@ pub fn run() -> Result<()> {
         Some(Command::Bench(BenchCommand::Speed { triangles, runs, uniform })) => {
             crate::bench::speed(triangles, runs, uniform)
         }
+        Some(Command::Bench(BenchCommand::Pipeline { job, runs, warm, json })) => {
+            bench_pipeline(&job, runs, warm, json)
+        }
         Some(Command::Check { mesh, json }) => check(&mesh, json),
         Some(Command::Render { mesh, output, wireframe, view }) => render(&mesh, &output, &view.view(wireframe)),
         Some(Command::Convert { input, output, uv_set, ascii }) => convert(&input, &output, uv_set, ascii),
@@ -435,13 +464,15 @@ fn example() -> Result<()> {
     let output = root.join("../out/spot_bricks.obj");
     std::fs::create_dir_all(output.parent().unwrap()).context("cannot create the out/ folder")?;
     let args = DisplaceArgs {
-        mesh: root.join("spot_quadrangulated.obj"),
-        map: root.join("bricks.png"),
-        mask: None,
+        job: JobArgs {
+            mesh: root.join("spot_quadrangulated.obj"),
+            map: root.join("bricks.png"),
+            mask: None,
+            uv_set: 0,
+            settings: Settings::parse_example(),
+        },
         output: output.clone(),
-        uv_set: 0,
         ascii: false,
-        settings: Settings::parse_example(),
         report: None,
         preview: None,
         view: ViewArgs { size: (1024, 768), view: (30.0, 20.0) },
@@ -469,36 +500,26 @@ impl Settings {
 }
 
 fn displace(args: &DisplaceArgs) -> Result<()> {
-    check_output(&args.output, &[&args.mesh, &args.map])?;
+    let job = &args.job;
+    check_output(&args.output, &[&job.mesh, &job.map])?;
     relief::io::check_writable(&args.output)?;
     if let Some(dir) = &args.preview {
         if !dir.is_dir() {
             bail!("{}: the preview folder does not exist", dir.display());
         }
     }
-    let options = Options { levels: args.preview.is_some(), ..args.settings.options() };
+    let options = Options { levels: args.preview.is_some(), ..job.settings.options() };
     options.validate()?;
     let started = Instant::now();
-    let document = relief::io::read(&args.mesh, &relief::io::ReadOptions { uv_set: args.uv_set })?;
-    if !args.quiet {
-        document.notes.iter().for_each(|n| eprintln!("note: {}: {n}", args.mesh.display()));
-    }
-    let load_mesh = started.elapsed().as_secs_f64();
-    let (map, tiles) = load_maps(args)?;
-    let load_map = started.elapsed().as_secs_f64() - load_mesh;
-    let mesh = match &tiles {
-        Some(tiles) => {
-            std::borrow::Cow::Owned(tiles.to_atlas(&document.mesh).map_err(|e| with_mesh_name(e, &args.mesh))?)
-        }
-        None => std::borrow::Cow::Borrowed(&document.mesh),
-    };
+    let Loaded { document, map, tiles, load_mesh, load_map } = load_job(job, args.quiet)?;
+    let mesh = atlas_mesh(job, &document, &tiles)?;
     let bars = (!args.quiet).then(crate::progress::Bars::new);
     let sink: &dyn relief::progress::Progress = match &bars {
         Some(bars) => bars,
         None => &relief::progress::Silent,
     };
     let mut done =
-        relief::displace_field(&mesh, map.field(), &options, sink).map_err(|e| with_mesh_name(e, &args.mesh))?;
+        relief::displace_field(&mesh, map.field(), &options, sink).map_err(|e| with_mesh_name(e, &job.mesh))?;
     if let Some(tiles) = &tiles {
         done.mesh = tiles.from_atlas(std::mem::take(&mut done.mesh));
     }
@@ -525,9 +546,9 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
     }
     let total = started.elapsed().as_secs_f64();
     let report = serde_json::json!({
-        "input": args.mesh.display().to_string(),
-        "map": args.map.display().to_string(),
-        "mask": args.mask.as_ref().map(|m| m.display().to_string()),
+        "input": job.mesh.display().to_string(),
+        "map": job.map.display().to_string(),
+        "mask": job.mask.as_ref().map(|m| m.display().to_string()),
         "output": args.output.display().to_string(),
         "input_triangles": done.input_triangles,
         "degenerate_triangles_removed": done.degenerate_removed,
@@ -545,7 +566,7 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
         "budget_probes": done.budget_probes,
         "seconds": total,
         "stages": stages.iter().map(|(n, s)| (n.to_string(), serde_json::json!(s))).collect::<serde_json::Map<_, _>>(),
-        "settings": args.settings.json(),
+        "settings": job.settings.json(),
     });
     if let Some(path) = &args.report {
         let text = serde_json::to_string_pretty(&report)? + "\n";
@@ -555,6 +576,58 @@ fn displace(args: &DisplaceArgs) -> Result<()> {
         print_summary(&done, unchanged, &stages, total)?;
     }
     Ok(())
+}
+
+/// `relief bench pipeline`: the job read once, displaced `runs` times.
+fn bench_pipeline(job: &JobArgs, runs: usize, warm: bool, json: bool) -> Result<()> {
+    let options = job.settings.options();
+    options.validate()?;
+    if warm {
+        relief::memory::keep_freed();
+    }
+    let Loaded { document, map, tiles, .. } = load_job(job, json)?;
+    let mesh = atlas_mesh(job, &document, &tiles)?;
+    let name = |p: &Path| p.file_name().map_or_else(|| p.display().to_string(), |n| n.to_string_lossy().into_owned());
+    let label = format!("{} + {}", name(&job.mesh), name(&job.map));
+    let run = || relief::displace_field(&mesh, map.field(), &options, &relief::progress::Silent);
+    crate::bench::pipeline(&label, runs, warm, json, || run().map_err(|e| with_mesh_name(e, &job.mesh)))
+}
+
+/// A job's inputs, read, and the seconds their reading took.
+struct Loaded {
+    document: relief::io::Document,
+    map: Maps,
+    tiles: Option<relief::udim::Tiles>,
+    load_mesh: f64,
+    load_map: f64,
+}
+
+/// Reads a job's mesh (printing its notes unless `quiet`) and maps.
+fn load_job(job: &JobArgs, quiet: bool) -> Result<Loaded> {
+    let started = Instant::now();
+    let document = relief::io::read(&job.mesh, &relief::io::ReadOptions { uv_set: job.uv_set })?;
+    if !quiet {
+        document.notes.iter().for_each(|n| eprintln!("note: {}: {n}", job.mesh.display()));
+    }
+    let load_mesh = started.elapsed().as_secs_f64();
+    let (map, tiles) = load_maps(job)?;
+    let load_map = started.elapsed().as_secs_f64() - load_mesh;
+    Ok(Loaded { document, map, tiles, load_mesh, load_map })
+}
+
+/// The mesh the pipeline displaces: the document's, or its UDIM tiles
+/// moved into the atlas.
+fn atlas_mesh<'a>(
+    job: &JobArgs,
+    document: &'a relief::io::Document,
+    tiles: &Option<relief::udim::Tiles>,
+) -> Result<std::borrow::Cow<'a, relief::Mesh>> {
+    Ok(match tiles {
+        Some(tiles) => {
+            std::borrow::Cow::Owned(tiles.to_atlas(&document.mesh).map_err(|e| with_mesh_name(e, &job.mesh))?)
+        }
+        None => std::borrow::Cow::Borrowed(&document.mesh),
+    })
 }
 
 /// The displacement's maps: a height map or a vector map's channels.
@@ -579,7 +652,7 @@ impl Maps {
 
 /// The map (a UDIM set's atlas and layout, when it is one), with the mask
 /// applied.
-fn load_maps(args: &DisplaceArgs) -> Result<(Maps, Option<relief::udim::Tiles>)> {
+fn load_maps(args: &JobArgs) -> Result<(Maps, Option<relief::udim::Tiles>)> {
     let (wrap, nan) = (args.settings.wrap.wrap(), args.settings.nan);
     let load = |path: &Path| -> Result<(HeightMap, Option<relief::udim::Tiles>)> {
         Ok(match relief::udim::is_pattern(path) {

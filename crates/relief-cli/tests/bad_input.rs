@@ -31,6 +31,22 @@ fn plane() -> (std::path::PathBuf, std::path::PathBuf) {
 }
 
 #[test]
+fn bench_pipeline_names_bad_inputs_and_settings() {
+    let (mesh, map) = plane();
+    let (mesh, map) = (mesh.to_str().unwrap(), map.to_str().unwrap());
+    for (args, needles) in [
+        (vec!["no/such/mesh.obj", "--map", map], vec!["no/such/mesh.obj", "No such file"]),
+        (vec![mesh, "--map", "no/such/map.png"], vec!["no/such/map.png", "No such file"]),
+        (vec![mesh, "--map", map, "--tolerance", "-1"], vec!["tolerance"]),
+    ] {
+        let out = relief(["bench", "pipeline"].into_iter().chain(args.iter().copied()).chain(["--runs", "1"]));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && !stderr.contains("panicked"), "{args:?}: {stderr}");
+        assert!(needles.iter().all(|n| stderr.contains(n)), "{args:?}: {stderr}");
+    }
+}
+
+#[test]
 fn missing_files_are_named() {
     let (mesh, map) = plane();
     fails(Path::new("no/such/mesh.obj"), &map, &[], &["no/such/mesh.obj", "No such file"]);

@@ -156,6 +156,40 @@ fn bench_speed_times_the_error_mode_and_uniform_subdivision() {
 }
 
 #[test]
+fn bench_pipeline_times_a_users_job_as_displace_makes_it() {
+    // Bob with the gravel map: what `displace` writes, `bench pipeline`
+    // makes in each of its runs, cold or warm (keeping freed memory
+    // changes no result).
+    let dir = tempfile::tempdir().unwrap();
+    let (mesh, map) = (data("bob/bob_tri.obj"), data("gravel.png"));
+    let (mesh, map) = (mesh.to_str().unwrap(), map.to_str().unwrap());
+    let settings = ["--strength", "0.01", "--tolerance", "5e-4"];
+    let (out, report) = (dir.path().join("bob.ply"), dir.path().join("report.json"));
+    let (out, report) = (out.to_str().unwrap(), report.to_str().unwrap());
+    let args = ["displace", mesh, "--map", map, "-o", out, "--report", report, "-q"];
+    relief_ok(args.iter().chain(&settings));
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(report).unwrap()).unwrap();
+    let written = report["output_triangles"].as_u64().unwrap();
+    for warm in [None, Some("--warm")] {
+        let args = ["bench", "pipeline", mesh, "--map", map, "--runs", "2", "--json"];
+        let out = relief_ok(args.iter().chain(&settings).copied().chain(warm));
+        let runs: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(runs["triangles"].as_u64(), Some(written), "{warm:?}");
+        assert_eq!(runs["warm"].as_bool(), Some(warm.is_some()));
+        let seconds = runs["seconds"].as_array().unwrap();
+        assert!(seconds.len() == 2 && seconds.iter().all(|s| s.as_f64().unwrap() > 0.0), "{runs}");
+        for stages in runs["stages"].as_array().unwrap() {
+            assert!(stages["refine"].as_f64().is_some() && stages["subdivide"].as_f64().is_some(), "{stages}");
+        }
+    }
+    // The text form names the job, its count and the median.
+    let out = relief_ok(["bench", "pipeline", mesh, "--map", map, "--runs", "1"].iter().chain(&settings));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains(&format!("bob_tri.obj + gravel.png -> {written} triangles")), "{text}");
+    assert!(text.contains("median ") && text.contains("stages of the median run"), "{text}");
+}
+
+#[test]
 fn real_meshes_come_out_sound() {
     let dir = tempfile::tempdir().unwrap();
     // Spot (quads, no normals: crease angle) and Bob (triangles, normals, groups).

@@ -19,14 +19,46 @@
 //! changes, 104 without the ones inside subdivision). Other allocators
 //! and systems return memory their own way; there this does nothing.
 
+/// Set by [`keep_freed`]: [`release`] then returns nothing.
+static KEEP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
 /// Returns the allocator's free memory to the system (glibc's
-/// `malloc_trim`, which also releases free pages inside its heaps).
+/// `malloc_trim`, which also releases free pages inside its heaps), unless
+/// the process keeps it ([`keep_freed`]).
 pub fn release() {
+    if KEEP.load(std::sync::atomic::Ordering::Relaxed) {
+        return;
+    }
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     // SAFETY: malloc_trim only walks the allocator's own free lists; it
     // takes no pointers and is safe to call from any thread at any time.
     unsafe {
         libc::malloc_trim(0);
+    }
+}
+
+/// Keeps the memory the pipeline frees for the process's next run, for a
+/// host that runs it again and again (an editor re-displacing as a slider
+/// moves, a batch over many assets, a benchmark of warm runs): the GNU C
+/// library is told to serve even large blocks from its heaps rather than
+/// fresh mappings (`M_MMAP_MAX` 0), and to return none of their free
+/// memory to the system (`M_TRIM_THRESHOLD` at its largest), and
+/// [`release`] stops returning it. A later run then writes pages the
+/// process already has instead of having the system back fresh ones, each
+/// zeroed and faulted in (uniform level 6 on the Blender peer job: the
+/// subdivide stage ~80 -> ~40 ms, from 30 K to ~6 K page faults a run).
+/// The price is a peak as large as the largest run's, kept until the
+/// process ends. Call it before the first run; it cannot be undone. Other
+/// allocators and systems keep or return memory their own way: there it
+/// only stops [`release`].
+pub fn keep_freed() {
+    KEEP.store(true, std::sync::atomic::Ordering::Relaxed);
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    // SAFETY: mallopt only sets the allocator's parameters; glibc takes
+    // its own lock for it and accepts calls at any time.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_MAX, 0);
+        libc::mallopt(libc::M_TRIM_THRESHOLD, libc::c_int::MAX);
     }
 }
 
