@@ -45,8 +45,10 @@ pub fn release() {
 /// memory to the system (`M_TRIM_THRESHOLD` at its largest), and
 /// [`release`] stops returning it. A later run then writes pages the
 /// process already has instead of having the system back fresh ones, each
-/// zeroed and faulted in (uniform level 6 on the Blender peer job: the
-/// subdivide stage ~80 -> ~40 ms, from 30 K to ~6 K page faults a run).
+/// zeroed and faulted in (uniform level 6 on the Blender peer job,
+/// `relief bench pipeline --runs 7 [--warm]`, medians of runs 2 to 7 in
+/// three pairs of processes: the subdivide stage 80-91 -> 40-49 ms, the
+/// page faults ~29 K -> ~150 a run).
 /// The price is a peak as large as the largest run's, kept until the
 /// process ends. Call it before the first run; it cannot be undone. Other
 /// allocators and systems keep or return memory their own way: there it
