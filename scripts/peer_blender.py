@@ -4,7 +4,10 @@ modifiers on a mesh with a 16-bit height map, then a binary PLY export.
     python scripts/peer_blender.py MESH.obj MAP.png LEVELS STRENGTH OUT.ply RUNS
 
 Prints one JSON line: the triangle count, the modifier evaluation's seconds
-(each run), and the whole script's seconds from its first line.
+(each run), the seconds Blender then takes to make the result's vertex
+normals (which it makes only when asked, as its PLY export does; Relief's
+pipeline makes its output's), and the whole script's seconds from its
+first line.
 Run by scripts/peer_blender.sh.
 """
 
@@ -37,7 +40,7 @@ displace.texture_coords = "UV"
 displace.strength = float(strength)
 displace.mid_level = 0.5
 
-seconds = []
+seconds, normal_seconds = [], []
 triangles = 0
 for _ in range(int(runs)):
     obj.data.update()  # invalidate the evaluated mesh
@@ -47,8 +50,13 @@ for _ in range(int(runs)):
     result = evaluated.to_mesh()
     result.calc_loop_triangles()
     seconds.append(time.perf_counter() - t0)
+    t1 = time.perf_counter()
+    # One normal read makes them all (they are computed on first use).
+    _ = result.vertex_normals[0].vector
+    normal_seconds.append(time.perf_counter() - t1)
     triangles = len(result.loop_triangles)
     evaluated.to_mesh_clear()
 
 bpy.ops.wm.ply_export(filepath=out_path, ascii_format=False, apply_modifiers=True, export_uv=True, export_normals=True)
-print(json.dumps({"triangles": triangles, "evaluate_seconds": seconds, "whole_seconds": time.perf_counter() - started}))
+print(json.dumps({"triangles": triangles, "evaluate_seconds": seconds, "normal_seconds": normal_seconds,
+                  "whole_seconds": time.perf_counter() - started}))

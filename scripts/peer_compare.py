@@ -10,8 +10,13 @@ and in the seed's derivative mode at a tolerance found the same way; then
 in uniform subdivision at levels 5 and 6 (991 232 and 3 964 928
 triangles: no level gives Blender's count, so triangles per second).
 Prints medians and ratios: in-process (Blender's modifier evaluation
-against Relief's pipeline stages, from --report) and whole process (start
-to the written file).
+against Relief's pipeline, cold from a fresh process's --report stages,
+and warm as Blender's evaluations are timed: runs in one process that
+keeps freed memory, `relief bench pipeline --warm`, reduced by Blender's
+statistic for the job; Blender's evaluation makes no normals of its
+result until asked, where Relief's pipeline makes its output's, so
+Blender is also timed with its result's vertex normals) and whole
+process (start to the written file).
 
 Then a larger job: Blender one level finer (~5.9M triangles) against
 Relief's uniform levels 6 and 7, which bracket its count, per triangle.
@@ -73,6 +78,17 @@ def relief_run(flags, threads=None):
             "subdivision_seconds": subdivision}
 
 
+def relief_warm(flags, evaluations, pick):
+    """Relief's pipeline as Blender's modifiers are timed: `evaluations`
+    runs in one process that keeps freed memory for the next (`relief bench
+    pipeline --warm`), reduced by `pick` (Blender's statistic for the job:
+    the median of three, or the faster of two)."""
+    args = [relief, "bench", "pipeline", mesh, "--map", height, "--strength", strength] + flags
+    args += ["--runs", str(evaluations), "--warm", "--json"]
+    report = json.loads(subprocess.run(args, check=True, capture_output=True, text=True).stdout)
+    return pick(report["seconds"])
+
+
 def subdivision_peers(runs):
     """Per library of scripts/peer_subdivide.py: triangles and the median
     of `runs` in-process runs."""
@@ -104,21 +120,28 @@ modes = {
     # The seed's own split test (largest derivative times area).
     "derivative": derivative + ["--tolerance", tolerance_for(target, 0.02, derivative)],
 }
-b_eval, b_proc = [], []
+b_eval, b_norm, b_proc = [], [], []
 r_pipe = {m: [] for m in modes}
+r_warm = {m: [] for m in modes}
 r_proc = {m: [] for m in modes}
 r_tris = {}
 uniform = ["--refine", "uniform", "--max-level", level]
 uniform6 = ["--refine", "uniform", "--max-level", str(int(level) + 1)]
 peers, u_sub, u_pipe, u_proc, u1_sub, u1_pipe, u6_pipe, u6_proc = {}, [], [], [], [], [], [], []
+u_warm, u6_warm = [], []
 for _ in range(runs):
-    b_eval.append(statistics.median(blender(3)["evaluate_seconds"]))
+    timed = blender(3)
+    b_eval.append(statistics.median(timed["evaluate_seconds"]))
+    b_norm.append(statistics.median(map(sum, zip(timed["evaluate_seconds"], timed["normal_seconds"]))))
     b_proc.append(blender(0)["process_seconds"])
     for m, flags in modes.items():
         r = relief_run(flags)
         r_pipe[m].append(r["pipeline_seconds"])
         r_proc[m].append(r["process_seconds"])
         r_tris[m] = r["triangles"]
+        r_warm[m].append(relief_warm(flags, 3, statistics.median))
+    u_warm.append(relief_warm(uniform, 3, statistics.median))
+    u6_warm.append(relief_warm(uniform6, 3, statistics.median))
     for name, (n, seconds) in subdivision_peers(3).items():
         peers.setdefault(name, (n, []))[1].append(seconds)
     r = relief_run(uniform)
@@ -139,22 +162,29 @@ version = subprocess.run([python, "-c", "import bpy; print(bpy.app.version_strin
 print(f"date: {time.strftime('%Y-%m-%d')}, machine: {os.cpu_count()} cores ({platform.machine()}), Blender {version.stdout.strip()}")
 print(f"job: Suzanne (968 triangles) + 16-bit DEM map, strength {strength}, Blender Subdivision Surface level {level} + Displace "
       f"-> {target} triangles")
-print(f"Blender: modifiers {med(b_eval):.3f} s in process ({target / med(b_eval) / 1e6:.2f} M tris/s), "
-      f"whole process to binary PLY {med(b_proc):.3f} s")
+print(f"Blender: modifiers {med(b_eval):.3f} s in process ({target / med(b_eval) / 1e6:.2f} M tris/s; the median of "
+      f"three evaluations in one process), with the result's vertex normals (which Relief's pipeline makes) "
+      f"{med(b_norm):.3f} s ({target / med(b_norm) / 1e6:.2f} M tris/s); whole process to binary PLY {med(b_proc):.3f} s")
+print("Relief's pipeline: cold, a fresh process's (--report's stages less reading and writing); warm, as Blender's "
+      "modifiers are timed (bench pipeline --warm: the median of three runs in one process)")
 for m, flags in modes.items():
     n = r_tris[m]
-    print(f"Relief {' '.join(flags)} -> {n} triangles ({100 * n / target:.1f}%): pipeline {med(r_pipe[m]):.3f} s "
+    print(f"Relief {' '.join(flags)} -> {n} triangles ({100 * n / target:.1f}%): pipeline cold {med(r_pipe[m]):.3f} s "
           f"({n / med(r_pipe[m]) / 1e6:.2f} M tris/s, {med(b_eval) / med(r_pipe[m]):.2f}x Blender's modifiers), "
+          f"warm {med(r_warm[m]):.3f} s ({med(b_eval) / med(r_warm[m]):.2f}x; {med(b_norm) / med(r_warm[m]):.2f}x with "
+          f"Blender's normals), "
           f"whole process {med(r_proc[m]):.3f} s ({med(b_proc) / med(r_proc[m]):.2f}x Blender's)")
 # Uniform subdivision makes 4^level triangles per triangle, Blender's
 # Catmull-Clark 1.5x as many at its level: no level matches its count, so
 # these compare triangles per second (the job one level finer is above
 # 2M triangles).
-b_rate, b_proc_rate = target / med(b_eval), target / med(b_proc)
-for flags, n, pipe, proc in [(uniform, u_tris, u_pipe, u_proc), (uniform6, u6_tris, u6_pipe, u6_proc)]:
-    rate, proc_rate = n / med(pipe), n / med(proc)
-    print(f"Relief {' '.join(flags)} -> {n} triangles: pipeline {med(pipe):.3f} s ({rate / 1e6:.2f} M tris/s, "
-          f"{rate / b_rate:.2f}x Blender's modifiers per triangle), whole process {med(proc):.3f} s "
+b_rate, b_norm_rate, b_proc_rate = target / med(b_eval), target / med(b_norm), target / med(b_proc)
+for flags, n, pipe, warm, proc in [(uniform, u_tris, u_pipe, u_warm, u_proc),
+                                   (uniform6, u6_tris, u6_pipe, u6_warm, u6_proc)]:
+    rate, warm_rate, proc_rate = n / med(pipe), n / med(warm), n / med(proc)
+    print(f"Relief {' '.join(flags)} -> {n} triangles: pipeline cold {med(pipe):.3f} s ({rate / 1e6:.2f} M tris/s, "
+          f"{rate / b_rate:.2f}x Blender's modifiers per triangle), warm {med(warm):.3f} s ({warm_rate / 1e6:.2f} M tris/s, "
+          f"{warm_rate / b_rate:.2f}x; {warm_rate / b_norm_rate:.2f}x with Blender's normals), whole process {med(proc):.3f} s "
           f"({proc_rate / 1e6:.2f} M tris/s, {proc_rate / b_proc_rate:.2f}x Blender's whole process per triangle)")
 print(f"(medians of {runs} runs, interleaved)")
 
@@ -165,24 +195,31 @@ print(f"(medians of {runs} runs, interleaved)")
 large = str(int(level) + 1)
 uniform7 = ["--refine", "uniform", "--max-level", str(int(level) + 2)]
 large_runs = {tuple(uniform6): [], tuple(uniform7): []}
+large_warm = {flags: [] for flags in large_runs}
 large_tris = {}
 for _ in range(3):
     for flags in large_runs:
         r = relief_run(list(flags))
         large_runs[flags].append(r["pipeline_seconds"])
         large_tris[flags] = r["triangles"]
+        large_warm[flags].append(relief_warm(list(flags), 2, min))
 # Blender's after Relief's: right after Blender's level-6 run, Relief's
 # level 6 took 0.245 s against 0.186 s in the main loop, most likely
 # because this virtual machine hands freed memory back to its host and
 # the next process's fresh pages must be backed again.
 big = blender(2, large)
 big_tris, big_eval = big["triangles"], min(big["evaluate_seconds"])
+big_norm = min(map(sum, zip(big["evaluate_seconds"], big["normal_seconds"])))
 print(f"Blender level {large}: {big_tris} triangles, modifiers {big_eval:.3f} s in process "
-      f"({big_tris / big_eval / 1e6:.2f} M tris/s; the faster of two warm evaluations)")
+      f"({big_tris / big_eval / 1e6:.2f} M tris/s; the faster of two warm evaluations), with the result's vertex "
+      f"normals {big_norm:.3f} s ({big_tris / big_norm / 1e6:.2f} M tris/s)")
 for flags, seconds in large_runs.items():
     n, rate = large_tris[flags], large_tris[flags] / med(seconds)
-    print(f"Relief {' '.join(flags)} -> {n} triangles: pipeline {med(seconds):.3f} s ({rate / 1e6:.2f} M tris/s, "
-          f"{rate / (big_tris / big_eval):.2f}x Blender's level-{large} modifiers per triangle)")
+    warm = med(large_warm[flags])
+    print(f"Relief {' '.join(flags)} -> {n} triangles: pipeline cold {med(seconds):.3f} s ({rate / 1e6:.2f} M tris/s, "
+          f"{rate / (big_tris / big_eval):.2f}x Blender's level-{large} modifiers per triangle), warm (the faster of "
+          f"two runs in one process, as Blender's) {warm:.3f} s ({n / warm / 1e6:.2f} M tris/s, "
+          f"{n / warm / (big_tris / big_eval):.2f}x; {n / warm / (big_tris / big_norm):.2f}x with Blender's normals)")
 print(f"subdivision alone, Suzanne {level} times 1-to-4, in process:")
 for name, (n, seconds) in peers.items():
     print(f"  {name}: {n} triangles in {med(seconds):.3f} s ({n / med(seconds) / 1e6:.2f} M tris/s)")
