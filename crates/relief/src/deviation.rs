@@ -20,6 +20,7 @@
 
 use glam::{Vec2, Vec3, Vec4};
 
+use crate::finite::{bounds, greater, lesser};
 use crate::height_map::{HeightMap, Wrap};
 use crate::key_map::EMPTY;
 use crate::lattice::Key;
@@ -71,7 +72,7 @@ impl MinMaxPyramid {
         let mut out = self.range_inside(x0, y0);
         let mut add = |x, y| {
             let r = self.range_inside(x, y);
-            out = (out.0.min(r.0), out.1.max(r.1));
+            out = (lesser(out.0, r.0), greater(out.1, r.1));
         };
         if let Some(x1) = x1 {
             add(x1, y0);
@@ -98,8 +99,8 @@ impl MinMaxPyramid {
             let texels = &self.levels[0].min;
             let (r0, r1) = (y0 * self.levels[0].width, y1 * self.levels[0].width);
             let v = [texels[r0 + x0], texels[r0 + x1], texels[r1 + x0], texels[r1 + x1]];
-            let min = v.iter().fold(f32::INFINITY, |m, &x| m.min(x));
-            return (min, v.iter().fold(f32::NEG_INFINITY, |m, &x| m.max(x)));
+            let min = lesser(lesser(v[0], v[1]), lesser(v[2], v[3]));
+            return (min, greater(greater(v[0], v[1]), greater(v[2], v[3])));
         }
         let top = self.levels.len() - 1;
         let mut k = if span > 1 { (span.ilog2() as usize).min(top) } else { 0 };
@@ -110,8 +111,8 @@ impl MinMaxPyramid {
         // The 2x2 cells, a cell twice where the rectangle covers one.
         let (rows, cx) = ([(y0 >> k) * level.width, (y1 >> k) * level.width], [x0 >> k, x1 >> k]);
         let cells = [rows[0] + cx[0], rows[0] + cx[1], rows[1] + cx[0], rows[1] + cx[1]];
-        let min = cells.iter().fold(f32::INFINITY, |m, &c| m.min(level.min[c]));
-        let max = cells.iter().fold(f32::NEG_INFINITY, |m, &c| m.max(level.max[c]));
+        let min = cells.iter().fold(f32::INFINITY, |m, &c| lesser(m, level.min[c]));
+        let max = cells.iter().fold(f32::NEG_INFINITY, |m, &c| greater(m, level.max[c]));
         (min, max)
     }
 }
@@ -197,8 +198,7 @@ impl<'a> Deviation<'a> {
 
     /// The range of heights over the triangle's texels (one texel of margin).
     pub fn height_range(&self, p: [Vec2; 3]) -> (f32, f32) {
-        let lo = p[0].min(p[1]).min(p[2]);
-        let hi = p[0].max(p[1]).max(p[2]);
+        let (lo, hi) = bounds(p);
         let i = ((lo.x - 0.5).floor() as i64, (hi.x - 0.5).floor() as i64 + 1);
         let j = ((lo.y - 0.5).floor() as i64, (hi.y - 0.5).floor() as i64 + 1);
         self.pyramid.range(self.map.wrap, i, j)
@@ -242,10 +242,13 @@ impl<'a> Deviation<'a> {
             if steps <= 1 {
                 continue;
             }
-            edges = edges.max(match memo.as_deref_mut() {
-                Some(memo) => memo.side_or(a.0, b.0, stop, || self.side_error(a, b, steps, stop)),
-                None => self.side_error(a, b, steps, stop).worst,
-            });
+            edges = greater(
+                edges,
+                match memo.as_deref_mut() {
+                    Some(memo) => memo.side_or(a.0, b.0, stop, || self.side_error(a, b, steps, stop)),
+                    None => self.side_error(a, b, steps, stop).worst,
+                },
+            );
             if edges > stop {
                 return edges;
             }
@@ -254,7 +257,7 @@ impl<'a> Deviation<'a> {
         if let Some(memo) = memo {
             memo.interior = peak;
         }
-        e.max(edges)
+        greater(e, edges)
     }
 
     /// Whether [`Deviation::map_error`] of triangle `p` has nothing to
@@ -262,7 +265,7 @@ impl<'a> Deviation<'a> {
     /// in its bounding box (with a margin over the rounding of the scan's
     /// row spans). Such a scan finds 0.
     pub fn samples_nothing(&self, p: [Vec2; 3]) -> bool {
-        let (lo, hi) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
+        let (lo, hi) = bounds(p);
         // Sides under half a texel fit in a box half a texel wide: most
         // triangles that have samples fail here, without a square root.
         if (hi - lo).max_element() > 0.5 {
@@ -361,8 +364,8 @@ impl<'a> Deviation<'a> {
     /// The largest difference at texel centres inside the triangle, and
     /// where it was found.
     fn interior_error(&self, p: [Vec2; 3], h: [f32; 3], stop: f32) -> (f32, Option<Peak>) {
-        let ymin = p[0].y.min(p[1].y).min(p[2].y);
-        let ymax = p[0].y.max(p[1].y).max(p[2].y);
+        let ymin = lesser(lesser(p[0].y, p[1].y), p[2].y);
+        let ymax = greater(greater(p[0].y, p[1].y), p[2].y);
         let rows = texel_rows(ymin, ymax);
         // No row of texel centres crosses it: nothing to interpolate (and
         // no barycentric inverse, four divisions, to make).
@@ -628,11 +631,11 @@ fn row_span(p: [Vec2; 3], y: f32) -> Option<(f32, f32)> {
         let (a, b) = (p[k], p[(k + 1) % 3]);
         if (a.y - y) * (b.y - y) <= 0.0 && a.y != b.y {
             let x = a.x + (y - a.y) / (b.y - a.y) * (b.x - a.x);
-            lo = lo.min(x);
-            hi = hi.max(x);
+            lo = lesser(lo, x);
+            hi = greater(hi, x);
         } else if a.y == y {
-            lo = lo.min(a.x);
-            hi = hi.max(a.x);
+            lo = lesser(lo, a.x);
+            hi = greater(hi, a.x);
         }
     }
     (lo <= hi).then_some((lo, hi))

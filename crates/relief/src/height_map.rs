@@ -15,6 +15,7 @@ use std::path::Path;
 use glam::{Vec2, Vec4};
 
 use crate::error::{Error, Result};
+use crate::finite::{bounds, greater, lesser};
 
 /// How UVs outside [0, 1] and the texels beyond the border are found.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -276,7 +277,8 @@ impl HeightMap {
     /// applies, with a hundredth of a texel to spare for the rounding of
     /// points between them.
     pub fn holds_inside(&self, a: Vec2, b: Vec2) -> bool {
-        let (lo, hi) = (a.min(b), a.max(b));
+        let lo = Vec2::new(lesser(a.x, b.x), lesser(a.y, b.y));
+        let hi = Vec2::new(greater(a.x, b.x), greater(a.y, b.y));
         let top = self.size() - Vec2::splat(0.51);
         lo.cmpge(Vec2::splat(0.51)).all() && hi.cmplt(top).all()
     }
@@ -289,7 +291,7 @@ impl HeightMap {
             return p;
         }
         let size = self.size();
-        let lo = p[0].min(p[1]).min(p[2]);
+        let lo = bounds(p).0;
         // Already on the map (UVs in [0, 1)): no division. `lo / size`
         // stays below 1 there, so the general path gives zero too.
         if lo.cmpge(Vec2::ZERO).all() && lo.cmplt(size).all() {

@@ -50,6 +50,7 @@ pub mod deviation;
 pub mod displace;
 pub mod edges;
 pub mod error;
+mod finite;
 pub mod height_map;
 pub mod io;
 mod jobs;

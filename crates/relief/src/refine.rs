@@ -42,6 +42,7 @@ use rayon::prelude::*;
 use crate::derivative::DerivativeMap;
 use crate::deviation::{Deviation, HeightCache, Peak, ScanMemo};
 use crate::error::{Error, Result};
+use crate::finite::{bounds, greater, lesser};
 use crate::jobs::{self, Pool};
 use crate::key_map::KeySet;
 use crate::keys::{Pass, VertexKeys};
@@ -111,7 +112,7 @@ impl<'a> SplitTest<'a> {
     /// True when a texel the triangle touches exceeds `threshold`.
     fn any_above(&self, p: [Vec2; 3], threshold: f32) -> bool {
         let (w, h) = (self.map.width as i64, self.map.height as i64);
-        let (lo, hi) = (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2]));
+        let (lo, hi) = bounds(p);
         let (j0, j1) = (lo.y.floor() as i64, hi.y.floor() as i64);
         // Inside one texel (common among the leaves of jobs finer than
         // their map): that texel alone.
@@ -124,8 +125,8 @@ impl<'a> SplitTest<'a> {
         // of the box's texels is above, none the triangle touches is (they
         // are among them); else the scan below tells.
         if j1 - j0 <= 1 && i1 - i0 <= 1 {
-            let box_max =
-                self.map.get(i0, j0).max(self.map.get(i1, j0)).max(self.map.get(i0, j1)).max(self.map.get(i1, j1));
+            let (a, b) = (greater(self.map.get(i0, j0), self.map.get(i1, j0)), self.map.get(i0, j1));
+            let box_max = greater(greater(a, b), self.map.get(i1, j1));
             if box_max <= threshold {
                 return false;
             }
@@ -170,8 +171,8 @@ fn four_to_the(level: u32) -> f64 {
 fn slab_extent(p: [Vec2; 3], y0: f32, y1: f32) -> Option<(f32, f32)> {
     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
     let mut extend = |x: f32| {
-        lo = lo.min(x);
-        hi = hi.max(x);
+        lo = lesser(lo, x);
+        hi = greater(hi, x);
     };
     for k in 0..3 {
         let (a, b) = (p[k], p[(k + 1) % 3]);
@@ -336,7 +337,7 @@ impl ErrorTest<'_> {
         // cuts and split in four on the Blender peer job (callgrind
         // `--threads 1` 9.19 -> 8.94 G).
         if let Some(fixes) = fixes {
-            let largest = fixes.iter().fold(0.0f32, |a, f| a.max(f.abs() * strength));
+            let largest = fixes.iter().fold(0.0f32, |a, f| greater(a, f.abs() * strength));
             if e - largest > self.tolerance {
                 return None;
             }
@@ -389,7 +390,7 @@ impl ErrorTest<'_> {
             // that pass).
             let mut gate = 0.0f32;
             if let Some(fixes) = fixes {
-                let fix = (0..3).filter(|&s| cut[s]).fold(0.0f32, |a, s| a.max(fixes[s].abs() * strength));
+                let fix = (0..3).filter(|&s| cut[s]).fold(0.0f32, |a, s| greater(a, fixes[s].abs() * strength));
                 gate = e - fix;
                 if gate > self.tolerance {
                     continue;
@@ -399,7 +400,7 @@ impl ErrorTest<'_> {
                     true => (p.delta - cut_lift(cut, off, fixes, p.weights)).abs() * strength,
                     false => 0.0,
                 };
-                gate = peaks.iter().fold(gate, |g, p| g.max(stray(p)));
+                gate = peaks.iter().fold(gate, |g, p| greater(g, stray(p)));
                 if gate > self.tolerance {
                     continue;
                 }
@@ -415,7 +416,7 @@ impl ErrorTest<'_> {
                     let mut memos = Memos { scans: &mut *scans, heights: &mut *heights };
                     memo.put(piece, self.estimate_until(t, piece, self.tolerance, Some(&mut memos)))
                 });
-                worst = worst.max(e);
+                worst = greater(worst, e);
                 if worst > self.tolerance {
                     break;
                 }
@@ -457,7 +458,7 @@ impl ErrorTest<'_> {
         let shrink = four_to_the(node.level) as f32;
         let uv = deviation.into_tile(node.uv);
         let (min, max) = deviation.height_range(uv);
-        let lift = (max - self.midlevel).abs().max((min - self.midlevel).abs()) * deviation.strength();
+        let lift = greater((max - self.midlevel).abs(), (min - self.midlevel).abs()) * deviation.strength();
         // Terms that do not depend on the scan: the base's bulge and the
         // bending of displacement along turning normals.
         let curvature = (self.curvature[t] + lift * self.spread[t]) / shrink;
@@ -486,13 +487,13 @@ impl ErrorTest<'_> {
         // Every difference the scan can find is between a texel of the
         // range and an interpolation of the corner heights, so the range's
         // ends against the corners' bound it more tightly.
-        let (lo, hi) = (h[0].min(h[1]).min(h[2]), h[0].max(h[1]).max(h[2]));
-        let tight = (max - lo).max(hi - min).max(0.0) * deviation.strength() + curvature;
+        let (lo, hi) = (lesser(lesser(h[0], h[1]), h[2]), greater(greater(h[0], h[1]), h[2]));
+        let tight = greater(greater(max - lo, hi - min), 0.0) * deviation.strength() + curvature;
         if passes(tight) {
             return tight;
         }
         let scans = memos.map(|m| &mut *m.scans);
-        (deviation.map_error(uv, h, limit - curvature, scans) + curvature).min(tight)
+        lesser(deviation.map_error(uv, h, limit - curvature, scans) + curvature, tight)
     }
 }
 
@@ -524,9 +525,9 @@ fn cut_lift(cut: [bool; 3], off: Option<usize>, fixes: [f32; 3], w: [f32; 3]) ->
                 let diagonal = w[(s + 2) % 3];
                 // Not `clamp`: weights a rounding below 0 would make its
                 // bounds cross.
-                (apex - diagonal).max(0.0).min(end)
+                lesser(greater(apex - diagonal, 0.0), end)
             }
-            _ => near.min(far),
+            _ => lesser(near, far),
         };
         lift += 2.0 * hat * fixes[s];
     }
@@ -896,7 +897,7 @@ fn error_tree(
         let d = replay.next(node, test).unwrap_or_else(|| test.decide_recorded(t, node, &mut siblings));
         replay.made(node, d);
         if d.split != Split::Four {
-            worst = worst.max(d.estimate);
+            worst = greater(worst, d.estimate);
         }
         d.split
     });

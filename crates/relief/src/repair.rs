@@ -21,6 +21,7 @@
 
 use glam::Vec3;
 
+use crate::finite::{greater, lesser};
 use crate::lattice::{self, Key};
 
 /// Which repair makes the triangles of a leaf with split sides.
@@ -188,7 +189,7 @@ fn triangulate_widest(sides: [&[Key]; 3], position: impl Fn(Key) -> Vec3, out: &
             let j = i + span;
             best[i][j] = f32::NEG_INFINITY;
             for k in i + 1..j {
-                let score = best[i][k].min(best[k][j]).min(min_angle([p[i], p[k], p[j]]));
+                let score = lesser(lesser(best[i][k], best[k][j]), min_angle([p[i], p[k], p[j]]));
                 if score > best[i][j] {
                     (best[i][j], apex[i][j]) = (score, k);
                 }
@@ -221,7 +222,7 @@ pub(crate) fn min_angle(p: [Vec3; 3]) -> f32 {
     let l = [a.length_squared(), b.length_squared(), (b - a).length_squared()];
     // The two longest sides' product is the largest of the three pairwise
     // products (rounding is monotonic, so exactly so), without a sort.
-    let longest = (l[1] * l[2]).max(l[0] * l[2]).max(l[0] * l[1]);
+    let longest = greater(greater(l[1] * l[2], l[0] * l[2]), l[0] * l[1]);
     if longest > 0.0 {
         a.cross(b).length_squared() / longest
     } else {

@@ -1,0 +1,60 @@
+//! `min` and `max` of finite numbers, for the hot paths.
+//!
+//! Input: `f32`s and points known to be finite (the callers say why).
+//! Output: their lesser or greater, as one `minss` or `maxss` (x86) makes
+//! it. Invariant: for finite operands, the result is `f32::min`'s or
+//! `f32::max`'s; `f32::min` must also pass over a NaN, which costs a
+//! compare and a blend after each `minss`: in the error mode's estimates
+//! these were 2.8% of the Blender peer job's instructions (callgrind
+//! `--threads 1` 5.746 -> 5.583 G, the same output bytes on 14 jobs).
+
+use glam::Vec2;
+
+/// The lesser of `a` and `b`, for finite values only: texel-space points
+/// (UVs are checked finite when read), the map's heights (checked finite
+/// when loaded), positions, and the differences and bounds made of them.
+#[inline(always)]
+pub(crate) fn lesser(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The greater of `a` and `b`, as `maxss` makes it (see [`lesser`]).
+#[inline(always)]
+pub(crate) fn greater(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The corner-wise least and greatest of three points (see [`lesser`]).
+#[inline(always)]
+pub(crate) fn bounds(p: [Vec2; 3]) -> (Vec2, Vec2) {
+    let lo = Vec2::new(lesser(lesser(p[0].x, p[1].x), p[2].x), lesser(lesser(p[0].y, p[1].y), p[2].y));
+    let hi = Vec2::new(greater(greater(p[0].x, p[1].x), p[2].x), greater(greater(p[0].y, p[1].y), p[2].y));
+    (lo, hi)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn finite_values_get_the_librarys_min_and_max() {
+        let values = [-3.5f32, -1.0, -0.0, 0.0, 1e-30, 0.25, 7.0, 1e30, f32::MAX, f32::INFINITY, f32::NEG_INFINITY];
+        for &a in &values {
+            for &b in &values {
+                assert!(lesser(a, b) == a.min(b) && greater(a, b) == a.max(b), "{a} {b}");
+            }
+        }
+        let p = [Vec2::new(2.5, -1.0), Vec2::new(-0.5, 4.0), Vec2::new(1.0, 0.0)];
+        let (lo, hi) = bounds(p);
+        assert_eq!((lo, hi), (p[0].min(p[1]).min(p[2]), p[0].max(p[1]).max(p[2])));
+        assert_eq!((lo, hi), (Vec2::new(-0.5, -1.0), Vec2::new(2.5, 4.0)));
+    }
+}
