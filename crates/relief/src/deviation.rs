@@ -616,7 +616,7 @@ const SCALAR_STEPS: u32 = 3;
 /// (as u32: their conversions to f32 are one instruction). It samples at
 /// steps `1..steps`.
 fn side_steps(a: Vec2, b: Vec2) -> u32 {
-    ((b - a).length() * 2.0).ceil().min(1e6) as u32
+    lesser(((b - a).length() * 2.0).ceil(), 1e6) as u32
 }
 
 /// The rows (or columns) of texel centres from `lo` to `hi`.
