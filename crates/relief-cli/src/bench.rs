@@ -425,9 +425,9 @@ pub fn speed(triangles: u64, runs: usize, uniform: bool) -> Result<()> {
 /// made `runs` times in this process, each timed from the loaded inputs to
 /// the output mesh in memory, as `relief displace --report`'s stages less
 /// reading and writing; `warm` says whether the process keeps freed memory
-/// ([`relief::memory::keep_freed`], set by the caller). Prints each run in
-/// order (the first, alone in a fresh process's pages, apart), the median
-/// and the fastest, as text or as one JSON object.
+/// ([`relief::memory::keep_freed`], set by the caller). Prints every run's
+/// seconds in order (the first always in fresh pages), the median and the
+/// fastest, as text or as one JSON object.
 pub fn pipeline(
     label: &str,
     runs: usize,

@@ -1,5 +1,6 @@
-//! Giving freed memory back to the system between stages, and taking the
-//! output's fresh memory in bulk.
+//! Giving freed memory back to the system between stages, taking the
+//! output's fresh memory in bulk, and, for hosts that run the pipeline
+//! again and again, keeping freed memory for the next run ([`keep_freed`]).
 //!
 //! Fresh pages fault in one by one as they are first written, at ~2.5-4
 //! us each on these machines (a virtual machine); asked for in one call
