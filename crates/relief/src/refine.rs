@@ -465,7 +465,7 @@ impl ErrorTest<'_> {
         let bound = (max - min) * deviation.strength() + curvature;
         // A bound decides only a pass: over the tolerance, the scan says
         // by how much (cuts are tried within a range of it).
-        let passes = |bound: f32| bound <= self.tolerance.min(limit) && limit < f32::INFINITY;
+        let passes = |bound: f32| bound <= lesser(self.tolerance, limit) && limit < f32::INFINITY;
         if passes(bound) {
             return bound;
         }
