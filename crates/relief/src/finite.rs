@@ -4,9 +4,10 @@
 //! Output: their lesser or greater, as one `minss` or `maxss` (x86) makes
 //! it. Invariant: for finite operands, the result is `f32::min`'s or
 //! `f32::max`'s; `f32::min` must also pass over a NaN, which costs a
-//! compare and a blend after each `minss`: in the error mode's estimates
-//! these were 2.8% of the Blender peer job's instructions (callgrind
-//! `--threads 1` 5.746 -> 5.583 G, the same output bytes on 14 jobs).
+//! compare and a blend after each `minss`: in the error mode's estimates,
+//! cut trials and repair these were 3.4% of the Blender peer job's
+//! instructions (callgrind `--threads 1` 5.746 -> 5.553 G, the same output
+//! bytes on 14 jobs).
 
 use glam::Vec2;
 
