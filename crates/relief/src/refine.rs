@@ -62,16 +62,28 @@ pub struct Tree {
     pub side_points: [Vec<u32>; 3],
     /// Per leaf (aligned with `leaves`), how it was last found within the
     /// tolerance: the sides drawn with their midpoints, as bits (0 for a
-    /// whole leaf, the cut sides for a [`Split::Cut`]), or [`UNTESTED`].
-    /// A leaf still drawn so needs no second look in the repair check.
+    /// whole leaf, the cut sides for a [`Split::Cut`]), [`LONG`] or
+    /// [`UNTESTED`]. A leaf still drawn so needs no second look in the
+    /// repair check.
     pub tested: Vec<u8>,
     /// The error mode's largest estimated deviation over the leaves (0 in
     /// the derivative mode).
     pub max_error: f32,
+    /// Whether `tested` says how the repair draws every leaf: the marks the
+    /// repair check leaves (see [`crate::verify`]), where each leaf's bits
+    /// are exactly its sides holding their midpoint and nothing more, or
+    /// [`LONG`]. Subdivision then draws those leaves without looking up
+    /// their sides' vertices.
+    pub drawn: bool,
 }
 
 /// [`Tree::tested`] of a leaf never tested as it is drawn.
 pub const UNTESTED: u8 = u8::MAX;
+
+/// [`Tree::tested`] of a leaf found within the tolerance with a side
+/// holding more vertices than its midpoint (drawn as no cut is), which the
+/// repair check looks at again whenever its sides change.
+pub const LONG: u8 = 0x80;
 
 /// The seed's split test over a derivative map.
 pub struct SplitTest<'a> {
@@ -1058,6 +1070,7 @@ impl Scratch {
             side_points: t.side_points.clone(),
             tested: roomy(&t.tested),
             max_error: 0.0,
+            drawn: false,
         }
     }
 }

@@ -54,7 +54,7 @@ use crate::keys::VertexKeys;
 use crate::lattice::{self, Key};
 use crate::mesh::{Corner, Mesh, VertexList, Vertices};
 use crate::midpoint::{self, Frame, MidpointRule};
-use crate::refine::Tree;
+use crate::refine::{Tree, LONG};
 use crate::repair::{self, Repair};
 
 /// A refined, undisplaced mesh whose attribute slots are grouped by
@@ -1020,7 +1020,8 @@ impl TrianglePart {
             l += n;
         }
         self.triangles.clear();
-        triangulate_leaves(&tree.leaves, local, settings.repair, &mut self.triangles);
+        let marks = tree.drawn.then_some(&tree.tested[..]);
+        triangulate_leaves(&tree.leaves, marks, local, settings.repair, &mut self.triangles);
         self.keep_vertices(&mut local.verts, first_interior);
     }
 
@@ -1312,19 +1313,38 @@ impl Local {
     }
 }
 
-/// Every leaf triangulated over the vertices on its sides.
-fn triangulate_leaves(leaves: &[[Key; 3]], local: &Local, repair: Repair, out: &mut Vec<[u32; 3]>) {
+/// Every leaf triangulated over the vertices on its sides: found from the
+/// repair check's `marks` ([`Tree::drawn`]) where they tell them, else by
+/// looking its sides' points up. The marks tell all but a few in a
+/// thousand leaves (those with a side holding more than its midpoint), and
+/// their look-ups were 2.6% of the error peer job's instructions
+/// (callgrind `--threads 1` 5.553 -> 5.406 G, the same bytes).
+fn triangulate_leaves(
+    leaves: &[[Key; 3]],
+    marks: Option<&[u8]>,
+    local: &Local,
+    repair: Repair,
+    out: &mut Vec<[u32; 3]>,
+) {
     let mut keys: Vec<[Key; 3]> = Vec::new();
     let mut chains = Chains::default();
     let flat = repair::Flat::new(std::array::from_fn(|k| local.verts[k].frame.position));
     let has = |m: Key| local.index.contains(m);
-    for leaf in leaves {
-        if bare(leaf, &has) {
+    for (l, leaf) in leaves.iter().enumerate() {
+        // A mark's bits are the sides holding their midpoint alone.
+        let mark = marks.map(|m| m[l]).filter(|&m| m & LONG == 0);
+        if mark.map_or_else(|| bare(leaf, &has), |m| m == 0) {
             out.push(leaf.map(|k| local.get(k).id));
             continue;
         }
         keys.clear();
-        repair_leaf(leaf, &has, &flat, repair, &mut chains, &mut keys);
+        match mark {
+            Some(sides) => {
+                chains.with_midpoints(leaf, sides);
+                chains.repair(&flat, repair, &mut keys);
+            }
+            None => repair_leaf(leaf, &has, &flat, repair, &mut chains, &mut keys),
+        }
         out.extend(keys.iter().map(|t| t.map(|k| local.get(k).id)));
     }
 }
@@ -1362,6 +1382,20 @@ impl Chains {
         for (k, chain) in self.0.iter_mut().enumerate() {
             chain.clear();
             side_chain(leaf[k], leaf[(k + 1) % 3], has, chain);
+        }
+    }
+
+    /// The chains of `leaf` whose sides flagged in `sides` (bit `k` for
+    /// side `k`) hold their midpoint and nothing more, the others nothing.
+    fn with_midpoints(&mut self, leaf: &[Key; 3], sides: u8) {
+        for (k, chain) in self.0.iter_mut().enumerate() {
+            let (a, b) = (leaf[k], leaf[(k + 1) % 3]);
+            chain.clear();
+            chain.push(a);
+            if sides & (1 << k) != 0 {
+                chain.push(lattice::midpoint(a, b).expect("a marked side has a midpoint"));
+            }
+            chain.push(b);
         }
     }
 

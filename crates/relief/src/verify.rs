@@ -2,7 +2,8 @@
 //!
 //! Input: the error test, the edge table and the balanced trees. Output:
 //! the trees, refined until every triangle the repair will make — not just
-//! every leaf — is within the tolerance.
+//! every leaf — is within the tolerance, each leaf marked with how the
+//! repair draws it ([`Tree::drawn`]).
 //!
 //! Why: a leaf next to finer neighbours is not drawn as one flat triangle;
 //! the repair cuts it at the neighbours' vertices, and the cut pieces
@@ -27,7 +28,7 @@ use crate::jobs;
 use crate::keys::{Pass, VertexKeys};
 use crate::lattice::{self, Key};
 use crate::mesh::Mesh;
-use crate::refine::{ErrorTest, Node, Tree, UNTESTED};
+use crate::refine::{ErrorTest, Node, Tree, LONG, UNTESTED};
 use crate::repair::{Flat, Repair};
 use crate::subdivide::{self, Chains};
 
@@ -95,6 +96,10 @@ pub fn verify_with(
             })
             .collect();
         if !changed.contains(&true) {
+            // Every leaf was looked at since its sides last changed (each
+            // kind of pass starts by looking at every leaf), so its mark
+            // is how it is drawn.
+            trees.iter_mut().for_each(|t| t.drawn = true);
             return keys;
         }
         dirty.clone_from(&changed);
@@ -139,7 +144,9 @@ fn verify_tree(
         // its parent did.
         let split =
             level < max_level && pieces.iter().any(|p| too_far(&Node { keys: *p, uv: p.map(&texel), level, child: 0 }));
-        (!split).then(|| drawn.unwrap_or(tested))
+        // Marked as drawn, for subdivision (with a side holding more than
+        // its midpoint, `LONG`: no drawing the pieces were tested as).
+        (!split).then(|| drawn.unwrap_or(LONG))
     })
 }
 
@@ -189,8 +196,18 @@ mod tests {
             assert_ne!(trees, unchecked, "{repair:?}: the check split nothing");
             assert_eq!(count, subdivide::count_triangles(&edges, &trees), "{repair:?}");
             let settings = subdivide::Settings { repair, max_triangles: u64::MAX, ..Default::default() };
-            let made = subdivide::subdivide(&base, &edges, trees, &settings).unwrap().triangles.len();
-            assert_eq!(count, made as u64, "{repair:?}");
+            // Drawn from the check's marks, as from the sides' points.
+            assert!(trees.iter().all(|t| t.drawn), "{repair:?}");
+            let marks = trees.iter().flat_map(|t| &t.tested);
+            // Leaves drawn with midpoints, and with longer sides (looked up).
+            let (cut, long) =
+                marks.fold((0, 0), |(c, l), &b| (c + (b != 0 && b != LONG) as usize, l + (b == LONG) as usize));
+            assert!(cut > 100 && long > 5, "{repair:?}: {cut} cut, {long} long");
+            let unmarked: Vec<Tree> = trees.iter().map(|t| Tree { drawn: false, ..t.clone() }).collect();
+            let looked_up = subdivide::subdivide(&base, &edges, unmarked, &settings).unwrap();
+            let marked = subdivide::subdivide(&base, &edges, trees, &settings).unwrap();
+            assert!(marked == looked_up, "{repair:?}: the marks drew otherwise");
+            assert_eq!(count, marked.triangles.len() as u64, "{repair:?}");
         }
     }
 }
