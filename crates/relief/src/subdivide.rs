@@ -1318,7 +1318,7 @@ impl Local {
 /// looking its sides' points up. The marks tell all but a few in a
 /// thousand leaves (those with a side holding more than its midpoint), and
 /// their look-ups were 2.6% of the error peer job's instructions
-/// (callgrind `--threads 1` 5.553 -> 5.406 G, the same bytes).
+/// (callgrind `--threads 1` 5.553 -> 5.411 G, the same bytes).
 fn triangulate_leaves(
     leaves: &[[Key; 3]],
     marks: Option<&[u8]>,
