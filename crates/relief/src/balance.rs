@@ -62,6 +62,10 @@ pub fn balance_from(
         if !changed.contains(&true) {
             return (changed_any, points);
         }
+        // A split changes its leaves and its neighbours' sides: no mark
+        // the repair check left says how a leaf is drawn any more (the
+        // check sets them again when it ends).
+        trees.iter_mut().for_each(|t| t.drawn = false);
         dirty.iter_mut().for_each(|d| *d = false);
         points = subdivide::add_new_points(edges, trees, points, &changed, keys, &mut dirty);
         changed_any.iter_mut().zip(changed.iter().zip(&dirty)).for_each(|(a, (c, d))| *a |= c | d);
@@ -140,7 +144,10 @@ mod tests {
             .unwrap()
             .swap_remove(0);
         let before: usize = trees.iter().map(|t| t.leaves.len()).sum();
+        // Marks a check left (as if) say nothing once a balance splits.
+        trees.iter_mut().for_each(|t| t.drawn = true);
         balance(&mesh, &edges, &mut trees);
         assert!(trees.iter().map(|t| t.leaves.len()).sum::<usize>() > before);
+        assert!(trees.iter().all(|t| !t.drawn), "marks kept after a split");
     }
 }
