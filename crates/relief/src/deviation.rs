@@ -20,7 +20,7 @@
 
 use glam::{Vec2, Vec3, Vec4};
 
-use crate::finite::{bounds, greater, lesser};
+use crate::finite::{bounds, greater, lesser, whole};
 use crate::height_map::{HeightMap, Wrap};
 use crate::key_map::EMPTY;
 use crate::lattice::Key;
@@ -199,8 +199,8 @@ impl<'a> Deviation<'a> {
     /// The range of heights over the triangle's texels (one texel of margin).
     pub fn height_range(&self, p: [Vec2; 3]) -> (f32, f32) {
         let (lo, hi) = bounds(p);
-        let i = ((lo.x - 0.5).floor() as i64, (hi.x - 0.5).floor() as i64 + 1);
-        let j = ((lo.y - 0.5).floor() as i64, (hi.y - 0.5).floor() as i64 + 1);
+        let i = (whole((lo.x - 0.5).floor()), whole((hi.x - 0.5).floor()) + 1);
+        let j = (whole((lo.y - 0.5).floor()), whole((hi.y - 0.5).floor()) + 1);
         self.pyramid.range(self.map.wrap, i, j)
     }
 
@@ -383,9 +383,9 @@ impl<'a> Deviation<'a> {
             };
             // One wrap per row; along it the column index steps and wraps.
             let row = self.map.row(j);
-            let first = (x0 - 0.5).ceil() as i64;
+            let first = whole((x0 - 0.5).ceil());
             let mut column = self.map.wrap.index(first, self.map.width);
-            for i in first..=(x1 - 0.5).floor() as i64 {
+            for i in first..=whole((x1 - 0.5).floor()) {
                 let c = Vec2::new(i as f32 + 0.5, y);
                 let w = bary.weights(c);
                 let lerp = w[0] * h[0] + w[1] * h[1] + w[2] * h[2];
@@ -616,12 +616,12 @@ const SCALAR_STEPS: u32 = 3;
 /// (as u32: their conversions to f32 are one instruction). It samples at
 /// steps `1..steps`.
 fn side_steps(a: Vec2, b: Vec2) -> u32 {
-    lesser(((b - a).length() * 2.0).ceil(), 1e6) as u32
+    whole(lesser(((b - a).length() * 2.0).ceil(), 1e6)) as u32
 }
 
 /// The rows (or columns) of texel centres from `lo` to `hi`.
 fn texel_rows(lo: f32, hi: f32) -> std::ops::RangeInclusive<i64> {
-    (lo - 0.5).ceil() as i64..=(hi - 0.5).floor() as i64
+    whole((lo - 0.5).ceil())..=whole((hi - 0.5).floor())
 }
 
 /// The x extent of triangle `p` on the line `y`.

@@ -15,7 +15,7 @@ use std::path::Path;
 use glam::{Vec2, Vec4};
 
 use crate::error::{Error, Result};
-use crate::finite::{bounds, greater, lesser};
+use crate::finite::{bounds, greater, lesser, whole, whole_f64};
 
 /// How UVs outside [0, 1] and the texels beyond the border are found.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -158,7 +158,7 @@ impl HeightMap {
         // wrap nor clamp changes an index: no index mapped (every output
         // vertex is displaced by a sample), as in `blend_inside`.
         if x0 >= 0.0 && y0 >= 0.0 && x0 < w - 1.0 && y0 < h - 1.0 {
-            return self.blend_cell(x0 as i32, y0 as i32, (fx, fy));
+            return self.blend_cell(whole_f64(x0) as i32, whole_f64(y0) as i32, (fx, fy));
         }
         // Tiling UVs: the same cell of the map, found by a floating-point
         // floor rather than the integer division of `Wrap::index` (13% of
@@ -171,7 +171,7 @@ impl HeightMap {
         if self.wrap == Wrap::Repeat && x0.abs() < EXACT && y0.abs() < EXACT {
             let (xi, yi) = (x0 - w * (x0 / w).floor(), y0 - h * (y0 / h).floor());
             if xi >= 0.0 && yi >= 0.0 && xi < w - 1.0 && yi < h - 1.0 {
-                return self.blend_cell(xi as i32, yi as i32, (fx, fy));
+                return self.blend_cell(whole_f64(xi) as i32, whole_f64(yi) as i32, (fx, fy));
             }
         }
         let (i0, i1) = self.wrap.pair(x0 as i64, self.width);
@@ -214,9 +214,10 @@ impl HeightMap {
     /// The blend at texel offsets `0 <= x < W - 1`, `0 <= y < H - 1`.
     #[inline(always)]
     fn blend_inside(&self, x: f32, y: f32) -> f32 {
-        // Truncated through i32, exact here: Rust's saturating casts make
-        // one to usize (and back to f32) a dozen instructions, to i32 a few.
-        let (i, j) = (x as i32, y as i32);
+        // Truncated, exact here: Rust's saturating casts make one to usize
+        // (and back to f32) a dozen instructions, to i32 a few, and
+        // `finite::whole` one.
+        let (i, j) = (whole(x) as i32, whole(y) as i32);
         self.blend_cell(i, j, (x - i as f32, y - j as f32))
     }
 

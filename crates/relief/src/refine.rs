@@ -42,7 +42,7 @@ use rayon::prelude::*;
 use crate::derivative::DerivativeMap;
 use crate::deviation::{Deviation, HeightCache, Peak, ScanMemo};
 use crate::error::{Error, Result};
-use crate::finite::{bounds, greater, lesser};
+use crate::finite::{bounds, greater, lesser, whole};
 use crate::jobs::{self, Pool};
 use crate::key_map::KeySet;
 use crate::keys::{Pass, VertexKeys};
@@ -125,11 +125,12 @@ impl<'a> SplitTest<'a> {
     fn any_above(&self, p: [Vec2; 3], threshold: f32) -> bool {
         let (w, h) = (self.map.width as i64, self.map.height as i64);
         let (lo, hi) = bounds(p);
-        let (j0, j1) = (lo.y.floor() as i64, hi.y.floor() as i64);
+        // Texel-space points of finite UVs: `whole` converts them.
+        let (j0, j1) = (whole(lo.y.floor()), whole(hi.y.floor()));
         // Inside one texel (common among the leaves of jobs finer than
         // their map): that texel alone.
-        let i0 = lo.x.floor() as i64;
-        let i1 = hi.x.floor() as i64;
+        let i0 = whole(lo.x.floor());
+        let i1 = whole(hi.x.floor());
         if j0 == j1 && i0 == i1 {
             return self.map.get(i0, j0) > threshold;
         }
@@ -151,7 +152,7 @@ impl<'a> SplitTest<'a> {
             let Some((x0, x1)) = slab_extent(p, j as f32, (j + 1) as f32) else {
                 continue;
             };
-            let (i0, i1) = (x0.floor() as i64, x1.floor() as i64);
+            let (i0, i1) = (whole(x0.floor()), whole(x1.floor()));
             if i1 - i0 + 1 >= w {
                 if self.row_max[self.map.wrap.index(j, self.map.height)] > threshold {
                     return true;
