@@ -87,7 +87,10 @@ impl MinMaxPyramid {
     }
 
     /// (min, max) over an in-range rectangle, from at most 2x2 cells.
-    #[inline]
+    /// Always inlined: an estimate asks for one, and the call was ~1% of
+    /// the error mode's instructions (callgrind `--threads 1`, peer job:
+    /// 5.220 -> 5.185 G, the same bytes).
+    #[inline(always)]
     fn range_inside(&self, (x0, x1): (usize, usize), (y0, y1): (usize, usize)) -> (f32, f32) {
         // The first level whose cells cover the span in two is at the
         // span's binary logarithm or one above.
