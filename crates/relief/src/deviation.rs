@@ -221,7 +221,10 @@ impl<'a> Deviation<'a> {
     }
 
     /// [`Deviation::heights`] of a node of one tree, its corners' lattice
-    /// `keys` finding them in the tree's `cache`.
+    /// `keys` finding them in the tree's `cache`. Always inlined, as its
+    /// callers are the estimates and the cut trials (callgrind `--threads
+    /// 1`, peer job: 5.185 -> 5.122 G, the same bytes).
+    #[inline(always)]
     pub fn heights_cached(&self, keys: [Key; 3], p: [Vec2; 3], cache: &mut HeightCache) -> [f32; 3] {
         let mut height = |k: Key, q: Vec2| cache.get_or(k, q, |q| self.height(q));
         [height(keys[0], p[0]), height(keys[1], p[1]), height(keys[2], p[2])]
