@@ -115,6 +115,12 @@ impl<V: Copy + Default> KeyMap<V> {
         }
     }
 
+    // Rare (the table doubles): kept out of `insert`, which is then small
+    // enough to inline where vertices are registered (with the registering
+    // itself inlined, callgrind `--threads 1` on the peer job 5.122 ->
+    // 5.066 G, the same bytes).
+    #[cold]
+    #[inline(never)]
     fn grow(&mut self) {
         self.rehash(2 * self.slots.len());
     }

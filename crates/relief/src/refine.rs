@@ -1184,6 +1184,7 @@ impl Tree {
     }
 
     /// Records the new vertex `m` splitting edge `a`-`b`.
+    #[inline(always)]
     pub(crate) fn register(&mut self, seen: &mut KeySet, m: Key, a: Key, b: Key) {
         match lattice::side_of(m) {
             Some((side, t)) => self.side_points[side].push(t),
