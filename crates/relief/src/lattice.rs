@@ -33,11 +33,21 @@ pub const fn coords(k: Key) -> (u32, u32) {
 pub const CORNERS: [Key; 3] = [key(0, 0), key(N, 0), key(0, N)];
 
 /// The midpoint of `p`-`q`, if it is a lattice point.
+///
+/// Both coordinates are summed by one addition of the keys: a coordinate
+/// is at most `N = 2^15`, so two distinct lattice points' sum below `2^16`
+/// in each half (both at `N` only at one corner, the equal points handled
+/// first), and nothing carries from one half into the other. The balance,
+/// the repair check and subdivision ask this for every leaf side
+/// (callgrind `--threads 1` on the Blender peer job: 5.066 -> 4.964 G,
+/// the same bytes).
 #[inline]
 pub fn midpoint(p: Key, q: Key) -> Option<Key> {
-    let ((a0, b0), (a1, b1)) = (coords(p), coords(q));
-    let (a, b) = (a0 + a1, b0 + b1);
-    (a % 2 == 0 && b % 2 == 0).then(|| key(a / 2, b / 2))
+    if p == q {
+        return Some(p);
+    }
+    let sum = p + q;
+    (sum & 0x0001_0001 == 0).then_some((sum >> 1) & 0x7fff_7fff)
 }
 
 /// The side a key lies on and its distance from that side's first corner,
@@ -88,5 +98,25 @@ mod tests {
     fn midpoints_exist_only_on_the_lattice() {
         assert_eq!(midpoint(key(0, 0), key(N, 0)), Some(key(N / 2, 0)));
         assert_eq!(midpoint(key(0, 0), key(1, 0)), None);
+        // Against the coordinates' own sums, over points of the whole
+        // lattice (its corners and sides included) and equal points.
+        let by_coords = |p: Key, q: Key| {
+            let ((a0, b0), (a1, b1)) = (coords(p), coords(q));
+            let (a, b) = (a0 + a1, b0 + b1);
+            (a % 2 == 0 && b % 2 == 0).then(|| key(a / 2, b / 2))
+        };
+        let mut points = vec![CORNERS[0], CORNERS[1], CORNERS[2], key(N / 2, N / 2), key(N - 1, 1)];
+        let mut x = 12345u32;
+        for _ in 0..2000 {
+            x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            let a = (x >> 8) % (N + 1);
+            x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            points.push(key(a, (x >> 8) % (N - a + 1)));
+        }
+        for &p in &points {
+            for &q in points.iter().step_by(7) {
+                assert_eq!(midpoint(p, q), by_coords(p, q), "{:?} {:?}", coords(p), coords(q));
+            }
+        }
     }
 }
