@@ -569,15 +569,16 @@ impl ScanMemo {
 /// G, refine 0.441 -> 0.424 s on 1 thread (medians of 9 interleaved runs),
 /// the same output bytes.
 pub struct HeightCache {
-    /// `SLOTS` entries.
-    slots: Vec<Slot>,
+    /// A fixed array, so that a slot's index (a hash's top bits) needs no
+    /// bounds check (callgrind `--threads 1`, peer job: 4.964 -> 4.943 G).
+    slots: Box<[Slot; SLOTS]>,
 }
 
 impl Default for HeightCache {
     /// Every slot empty: made with the worker's scratch, so that a look-up
     /// on the hot path needs no test for a table not made yet.
     fn default() -> Self {
-        HeightCache { slots: vec![Slot([EMPTY, 0, 0, 0]); SLOTS] }
+        HeightCache { slots: Box::new([Slot([EMPTY, 0, 0, 0]); SLOTS]) }
     }
 }
 
