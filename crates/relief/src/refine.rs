@@ -419,15 +419,16 @@ impl ErrorTest<'_> {
                 }
             }
             pieces.clear();
-            node.cut_with(cut, &points, second, pieces);
-            if pieces.iter().any(|p| memo.get(p).is_some_and(|e| e > self.tolerance)) {
+            let sets = node.cut_with(cut, &points, second, pieces);
+            let sets = &sets[..pieces.len()];
+            if sets.iter().any(|&set| memo.get(set).is_some_and(|e| e > self.tolerance)) {
                 continue;
             }
             let mut worst = 0.0f32;
-            for piece in pieces.iter() {
-                let e = memo.get(piece).unwrap_or_else(|| {
+            for (piece, &set) in pieces.iter().zip(sets) {
+                let e = memo.get(set).unwrap_or_else(|| {
                     let mut memos = Memos { scans: &mut *scans, heights: &mut *heights };
-                    memo.put(piece, self.estimate_until(t, piece, self.tolerance, Some(&mut memos)))
+                    memo.put(set, self.estimate_until(t, piece, self.tolerance, Some(&mut memos)))
                 });
                 worst = greater(worst, e);
                 if worst > self.tolerance {
@@ -617,38 +618,40 @@ impl Siblings {
     }
 }
 
-/// The estimates of one decision's cut pieces, by their corner keys.
-#[derive(Default)]
+/// The estimates of one decision's cut pieces, by the set of the node's
+/// six points (corners and side midpoints) each piece is made of, as bits
+/// ([`Node::cut_with`]): one slot per set, found without a search (a list
+/// searched by sorted corner keys was 2% of the Blender peer job's
+/// instructions). A slot answers only when written in the current
+/// decision, so a decision starts empty without clearing the table.
 struct Memo {
-    entries: [([Key; 3], f32); 16],
-    len: usize,
+    entries: [(u32, f32); 64],
+    decision: u32,
+}
+
+impl Default for Memo {
+    fn default() -> Self {
+        Memo { entries: [(0, 0.0); 64], decision: 1 }
+    }
 }
 
 impl Memo {
+    /// Forgets every estimate, for the next decision.
     fn clear(&mut self) {
-        self.len = 0;
-    }
-
-    /// The corner keys in order, by three compare-and-swaps rather than a
-    /// call to the library's sort (callgrind, Blender peer job: 6.408 ->
-    /// 6.399 G, a small step).
-    fn key(node: &Node) -> [Key; 3] {
-        let [a, b, c] = node.keys;
-        let (a, b) = (a.min(b), a.max(b));
-        let (b, c) = (b.min(c), b.max(c));
-        [a.min(b), a.max(b), c]
-    }
-
-    fn get(&self, node: &Node) -> Option<f32> {
-        let k = Memo::key(node);
-        self.entries[..self.len].iter().find(|e| e.0 == k).map(|e| e.1)
-    }
-
-    fn put(&mut self, node: &Node, e: f32) -> f32 {
-        if self.len < self.entries.len() {
-            self.entries[self.len] = (Memo::key(node), e);
-            self.len += 1;
+        self.decision = self.decision.wrapping_add(1);
+        // After 2^32 decisions, stale slots could look current.
+        if self.decision == 0 {
+            *self = Memo::default();
         }
+    }
+
+    fn get(&self, set: u8) -> Option<f32> {
+        let (decision, e) = self.entries[set as usize & 63];
+        (decision == self.decision).then_some(e)
+    }
+
+    fn put(&mut self, set: u8, e: f32) -> f32 {
+        self.entries[set as usize & 63] = (self.decision, e);
         e
     }
 }
@@ -715,8 +718,16 @@ impl Node {
     }
 
     /// [`Node::cut`] with a two-side cut's diagonal given by `second` (as
-    /// [`Flat::second_diagonal`] answers for this node).
-    fn cut_with(&self, sides: [bool; 3], points: &CutPoints, second: impl FnOnce(usize) -> bool, out: &mut Vec<Node>) {
+    /// [`Flat::second_diagonal`] answers for this node); returns each
+    /// piece's points among the node's six as a set of bits (a piece's
+    /// name among one decision's candidates: see [`Memo`]).
+    fn cut_with(
+        &self,
+        sides: [bool; 3],
+        points: &CutPoints,
+        second: impl FnOnce(usize) -> bool,
+        out: &mut Vec<Node>,
+    ) -> [u8; 4] {
         let mut triangles = [[0; 3]; 4];
         let n = repair::red_green_with(sides, second, &mut triangles);
         out.extend(triangles[..n].iter().map(|t| Node {
@@ -725,6 +736,7 @@ impl Node {
             level: self.level,
             child: 0,
         }));
+        triangles.map(|t| t.iter().fold(0, |set, &i| set | 1 << i))
     }
 }
 
