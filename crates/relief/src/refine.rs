@@ -645,6 +645,8 @@ impl Memo {
         }
     }
 
+    // A set of six bits is below 64 already; the mask tells the compiler,
+    // so the look-up needs no bounds check.
     fn get(&self, set: u8) -> Option<f32> {
         let (decision, e) = self.entries[set as usize & 63];
         (decision == self.decision).then_some(e)
@@ -720,7 +722,8 @@ impl Node {
     /// [`Node::cut`] with a two-side cut's diagonal given by `second` (as
     /// [`Flat::second_diagonal`] answers for this node); returns each
     /// piece's points among the node's six as a set of bits (a piece's
-    /// name among one decision's candidates: see [`Memo`]).
+    /// name among one decision's candidates: see [`Memo`]), the first as
+    /// many as it appended to `out` meaningful.
     fn cut_with(
         &self,
         sides: [bool; 3],
