@@ -83,12 +83,12 @@ pub fn refine(mesh: &Mesh, edges: &EdgeTable, test: &mut ErrorTest, target: u64,
     let mut runs = 0;
     // Each run replays the decisions of the last fitting one (made at a
     // larger tolerance) where they stand.
-    let mut run = |test: &mut ErrorTest, tolerance: f32, previous: Option<&Record>| -> Result<Run> {
+    let mut run = |test: &mut ErrorTest, tolerance: f32, previous: Option<&Record>, built| -> Result<Run> {
         runs += 1;
-        run_at(mesh, edges, test, target, repair, tolerance, previous)
+        run_at(mesh, edges, test, target, repair, (tolerance, previous, built))
     };
     // Nothing splits at the worst root's deviation: the coarsest answer.
-    let mut hi = run(test, f32::MAX, None)?;
+    let mut hi = run(test, f32::MAX, None, Vec::new())?;
     if !hi.fits(target) {
         // Refinement stopped at the budget only when the base mesh alone
         // has more triangles, which is then the count.
@@ -100,7 +100,7 @@ pub fn refine(mesh: &Mesh, edges: &EdgeTable, test: &mut ErrorTest, target: u64,
     }
     let mut lo = None;
     if floor > 0.0 {
-        let r = run(test, floor, hi.record.as_ref())?;
+        let r = run(test, floor, hi.record.as_ref(), Vec::new())?;
         if r.fits(target) {
             return Ok(finish(r, runs, 0));
         }
@@ -112,23 +112,28 @@ pub fn refine(mesh: &Mesh, edges: &EdgeTable, test: &mut ErrorTest, target: u64,
         None => probe(mesh, test, target, &hi)?,
         Some(_) => Probed::default(),
     };
-    let found = search(hi, lo, target, &probed, &mut |tolerance, previous| run(test, tolerance, previous))?;
-    Ok(finish(found, runs, probed.probes))
+    let probes = probed.probes;
+    let found =
+        search(hi, lo, target, probed, &mut |tolerance, previous, built| run(test, tolerance, previous, built))?;
+    Ok(finish(found, runs, probes))
 }
 
-/// One error-mode run at `tolerance`, replaying `previous`, with its
-/// repair check and count.
+/// A run's tolerance, the record it replays and the trees it takes as
+/// they are ([`refine::refine_replaying`]).
+type RunAt<'a> = (f32, Option<&'a Record>, Vec<Option<Tree>>);
+
+/// One error-mode run at a tolerance, replaying a record, with its repair
+/// check and count.
 fn run_at(
     mesh: &Mesh,
     edges: &EdgeTable,
     test: &mut ErrorTest,
     target: u64,
     repair: Repair,
-    tolerance: f32,
-    previous: Option<&Record>,
+    (tolerance, previous, built): RunAt,
 ) -> Result<Run> {
     test.tolerance = tolerance;
-    let (mut trees, record) = match refine::refine_replaying(mesh, test, target, previous) {
+    let (mut trees, record) = match refine::refine_replaying(mesh, test, target, previous, built) {
         Ok(done) => done,
         Err(Error::TooManyTriangles { .. }) => {
             return Ok(Run { tolerance, count: None, trees: Vec::new(), record: None });
@@ -165,9 +170,10 @@ const MAX_PROBES: usize = 8;
 #[derive(Default)]
 struct Probed {
     first: Option<f32>,
-    /// The probe's decisions at `first`, for the whole mesh: the first
-    /// run replays the sampled trees rather than decide them again.
+    /// The probe's decisions at `first`, for the whole mesh, and its trees:
+    /// the first run takes the sampled trees rather than decide them again.
     record: Option<Record>,
+    built: Vec<Option<Tree>>,
     /// `k` of a count growing as `tolerance^-k`, from the two probes
     /// nearest their aim.
     growth: Option<f64>,
@@ -182,9 +188,10 @@ struct Probed {
 /// neighbours' points, nor the balance's and the check's splits). It
 /// takes the place of the full runs far from the budget that the search
 /// made before (on the Blender peer job, runs at 59% and 94% of it). The
-/// first run replays the sampled trees of the probe nearest the aim, made
+/// first run takes the sampled trees of the probe nearest the aim, made
 /// at its tolerance, rather than decide them again (the same trees:
-/// budget peer job 0.834 -> 0.797 s, medians of 8 interleaved runs).
+/// budget peer job 0.834 -> 0.797 s, medians of 8 interleaved runs, when
+/// it replayed them).
 fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Result<Probed> {
     let triangles = mesh.triangles.len();
     let Some(count) = unrefined.count.filter(|_| triangles >= PROBE_MIN) else {
@@ -206,13 +213,15 @@ fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Res
         return Ok(Probed::default());
     };
     let mut probes = 0;
-    // The probe nearest the aim: its distance, tolerance and record.
+    // The probe nearest the aim: its distance, tolerance and record, and
+    // its trees.
     let mut nearest: Option<(f64, f32, usize)> = None;
+    let mut nearest_trees = Vec::new();
     while probes < MAX_PROBES {
         probes += 1;
         test.tolerance = t;
         let previous = under.map(|u| &records[u.1]);
-        let c = match refine::refine_replaying_of(mesh, test, target, previous, &sample) {
+        let c = match refine::refine_replaying_of(mesh, test, target, previous, &sample, Vec::new()) {
             Ok((trees, record)) => {
                 let c = (trees.iter().map(drawn_alone).sum::<u64>() as f64 * scale).round() as u64;
                 seen.push((t, c));
@@ -221,6 +230,7 @@ fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Res
                 let id = records.len() - 1;
                 if nearest.is_none_or(|n| d < n.0) {
                     nearest = Some((d, t, id));
+                    nearest_trees = trees;
                 }
                 if c as f64 <= aim {
                     under = Some((t, id));
@@ -245,11 +255,15 @@ fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Res
         t = next;
     }
     let growth = growth(&seen, aim);
-    let (first, record) = match nearest {
-        Some((_, t, id)) => (Some(t), Some(records.swap_remove(id).spread(&sample, triangles))),
-        None => (None, None),
+    let (first, record, built) = match nearest {
+        Some((_, t, id)) => (
+            Some(t),
+            Some(records.swap_remove(id).spread(&sample, triangles)),
+            refine::spread_trees(nearest_trees, &sample, triangles),
+        ),
+        None => (None, None, Vec::new()),
     };
-    Ok(Probed { first, record, growth, probes })
+    Ok(Probed { first, record, built, growth, probes })
 }
 
 /// The next probe's tolerance, inside the bracket of `hi` (under the
@@ -301,10 +315,11 @@ fn search(
     mut hi: Run,
     mut lo: Option<Run>,
     target: u64,
-    probed: &Probed,
-    run: &mut impl FnMut(f32, Option<&Record>) -> Result<Run>,
+    probed: Probed,
+    run: &mut impl FnMut(f32, Option<&Record>, Vec<Option<Tree>>) -> Result<Run>,
 ) -> Result<Run> {
-    let mut first = probed.first.map(|t| (t, probed.record.as_ref()));
+    let Probed { first, record: first_record, built, growth, .. } = probed;
+    let mut first = first.map(|t| (t, built));
     let goal = goal(target);
     // Every run's tolerance and count, for the secant.
     let mut seen: Vec<(f32, u64)> =
@@ -316,16 +331,16 @@ fn search(
             _ => break,
         }
         let inside = |t: f32| t < hi.tolerance && lo.as_ref().is_none_or(|l| t > l.tolerance);
-        let (guess, record) = match (first.take(), secant(&seen, goal)) {
-            (Some((t, record)), _) if inside(t) => (t, record.or(hi.record.as_ref())),
-            (_, Some(t)) if stalls == 0 && inside(t) => (t, hi.record.as_ref()),
-            _ => (next_tolerance(&hi, lo.as_ref(), goal, stalls >= 2, probed.growth), hi.record.as_ref()),
+        let (guess, record, built) = match (first.take(), secant(&seen, goal)) {
+            (Some((t, built)), _) if inside(t) => (t, first_record.as_ref().or(hi.record.as_ref()), built),
+            (_, Some(t)) if stalls == 0 && inside(t) => (t, hi.record.as_ref(), Vec::new()),
+            _ => (next_tolerance(&hi, lo.as_ref(), goal, stalls >= 2, growth), hi.record.as_ref(), Vec::new()),
         };
         if !inside(guess) {
             break;
         }
         let nearest = seen.iter().map(|p| distance(p.1, goal)).fold(f64::INFINITY, f64::min);
-        let r = run(guess, record)?;
+        let r = run(guess, record, built)?;
         stalls = match r.count {
             Some(c) if distance(c, goal) * 2.0 <= nearest => 0,
             _ => (stalls + 1) % 3,
