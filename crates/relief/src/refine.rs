@@ -820,7 +820,7 @@ pub fn uniform_tree(level: u32, count: usize, max_triangles: u64) -> Result<Tree
 /// tolerance no larger replays them ([`refine_replaying`]).
 pub struct Record {
     tolerance: f32,
-    trees: Vec<Vec<Decided>>,
+    trees: Vec<Decisions>,
     /// How many of the run's decisions came from the record it replayed.
     pub replayed: usize,
 }
@@ -831,7 +831,7 @@ impl Record {
     /// whole mesh at its tolerance replays the sample's trees whole and
     /// decides the rest.
     pub fn spread(self, sample: &[u32], triangles: usize) -> Record {
-        let mut trees = vec![Vec::new(); triangles];
+        let mut trees = vec![Decisions::default(); triangles];
         for (&t, decided) in sample.iter().zip(self.trees) {
             trees[t as usize] = decided;
         }
@@ -912,7 +912,7 @@ pub fn refine_replaying_of(
     let budget = Budget::new(max_triangles);
     let scale = Vec2::new(test.deviation.width() as f32, test.deviation.height_texels() as f32);
     let pool = Pool::<Scratch>::new();
-    let (trees, decisions): (Vec<Tree>, Vec<(Vec<Decided>, usize)>) = triangles
+    let (trees, decisions): (Vec<Tree>, Vec<(Decisions, usize)>) = triangles
         .par_iter()
         .zip(built)
         .enumerate()
@@ -920,10 +920,10 @@ pub fn refine_replaying_of(
         .map_init(
             || pool.lend(),
             |scratch, (i, (&t, built))| {
-                let recorded = previous.map(|r| &r.trees[i][..]);
+                let recorded = previous.map(|r| &r.trees[i]);
                 if let (Some(tree), Some(decided)) = (built, recorded) {
                     budget.take(tree.leaves.len() as u64)?;
-                    return Ok((tree, (decided.to_vec(), decided.len())));
+                    return Ok((tree, (decided.clone(), decided.len())));
                 }
                 let t = t as usize;
                 let uv = mesh.corners(t).map(|k| mesh.uvs[k.uv as usize] * scale);
@@ -968,9 +968,9 @@ fn error_tree(
 
 /// Walking one base triangle's recorded decisions alongside its new run.
 struct Replay<'a> {
-    recorded: &'a [Decided],
+    recorded: &'a Decisions,
     /// The next recorded node.
-    cursor: usize,
+    cursor: Cursor,
     /// While inside a subtree the record does not hold: its root's level.
     new_below: Option<u32>,
     /// The recorded decision of the node being decided, if it has one.
@@ -978,14 +978,16 @@ struct Replay<'a> {
     /// This run's decisions (if `record`), and how many came from the
     /// record.
     record: bool,
-    decisions: Vec<Decided>,
+    decisions: Decisions,
     replayed: usize,
 }
 
 impl<'a> Replay<'a> {
-    fn new(recorded: Option<&'a [Decided]>, record: bool) -> Self {
-        let recorded = recorded.unwrap_or_default();
-        Replay { recorded, cursor: 0, new_below: None, current: None, record, decisions: Vec::new(), replayed: 0 }
+    fn new(recorded: Option<&'a Decisions>, record: bool) -> Self {
+        static NONE: Decisions = Decisions { tags: Vec::new(), values: Vec::new() };
+        let recorded = recorded.unwrap_or(&NONE);
+        let decisions = Decisions::default();
+        Replay { recorded, cursor: Cursor::default(), new_below: None, current: None, record, decisions, replayed: 0 }
     }
 
     /// The decision for `node` at `test`'s tolerance, if its recorded one
@@ -996,8 +998,8 @@ impl<'a> Replay<'a> {
             return None;
         }
         self.new_below = None;
-        let r = *self.recorded.get(self.cursor)?;
-        (self.cursor, self.current) = (self.cursor + 1, Some(r));
+        let r = self.recorded.read(&mut self.cursor)?;
+        self.current = Some(r);
         let tolerance = test.tolerance;
         let stands = match r.split {
             Split::Four => Some(r),
@@ -1066,6 +1068,76 @@ struct Decided {
     /// node's peaks (each a scan's complete value). Nothing else of the
     /// cut depends on the tolerance.
     need: f32,
+}
+
+/// One base triangle's decisions in the order they were made, packed: a
+/// tag each (its split) and only the values a replay checks it by — none
+/// for a split in four, which always stands; one for a leaf kept whole,
+/// its estimate, which is also its node's and its need; three for a cut.
+/// About 5 bytes a decision instead of a [`Decided`]'s 16: the budget's
+/// full runs record every decision (1.37 M on the Blender peer job), and
+/// their records' pages were a quarter of the budget mode's page faults.
+#[derive(Clone, Debug, Default, PartialEq)]
+struct Decisions {
+    tags: Vec<u8>,
+    values: Vec<f32>,
+}
+
+/// A [`Decisions`] tag: a split in four; a leaf kept whole is 0, a cut its
+/// sides' bits.
+const FOUR: u8 = 0x80;
+
+/// Where a replay is in a [`Decisions`]: the next tag and value.
+#[derive(Clone, Copy, Default)]
+struct Cursor {
+    tag: usize,
+    value: usize,
+}
+
+impl Decisions {
+    fn len(&self) -> usize {
+        self.tags.len()
+    }
+
+    fn push(&mut self, d: Decided) {
+        match d.split {
+            Split::Four => self.tags.push(FOUR),
+            Split::Keep => {
+                self.tags.push(0);
+                self.values.push(d.estimate);
+            }
+            Split::Cut(sides) => {
+                self.tags.push(side_bits(sides));
+                self.values.extend([d.estimate, d.node, d.need]);
+            }
+        }
+    }
+
+    /// The decision at `at`, moving `at` past it; `None` after the last.
+    fn read(&self, at: &mut Cursor) -> Option<Decided> {
+        let &tag = self.tags.get(at.tag)?;
+        at.tag += 1;
+        let v = |k: usize| self.values[at.value + k];
+        let d = match tag {
+            // A split in four's values are never read: it stands whatever
+            // the tolerance, and leaves nothing.
+            FOUR => return Some(Decided { split: Split::Four, estimate: 0.0, node: 0.0, need: 0.0 }),
+            0 => Decided { split: Split::Keep, estimate: v(0), node: v(0), need: v(0) },
+            bits => Decided {
+                split: Split::Cut(std::array::from_fn(|s| bits & 1 << s != 0)),
+                estimate: v(0),
+                node: v(1),
+                need: v(2),
+            },
+        };
+        at.value += if tag == 0 { 1 } else { 3 };
+        Some(d)
+    }
+}
+
+/// A cut's sides as bits, side `s` at bit `s` (a [`Tree::tested`] mark).
+fn side_bits(sides: [bool; 3]) -> u8 {
+    (0..3).filter(|&s| sides[s]).map(|s| 1u8 << s).sum()
 }
 
 /// [`build_tree`] with bisected leaves.
@@ -1139,7 +1211,7 @@ pub fn build_tree_in(
         if decision != Split::Four {
             let mut bits = 0;
             if let Split::Cut(sides) = decision {
-                bits = (0..3).filter(|&s| sides[s]).map(|s| 1u8 << s).sum();
+                bits = side_bits(sides);
                 for side in (0..3).filter(|&s| sides[s]) {
                     let (a, b) = (node.keys[side], node.keys[(side + 1) % 3]);
                     let m = lattice::midpoint(a, b).expect("levels stay above the lattice's resolution");
@@ -1388,7 +1460,7 @@ mod tests {
         test.tolerance = 2e-4;
         let sample: Vec<u32> = (0..mesh.triangles.len() as u32).step_by(8).collect();
         let (sampled, record) = refine_replaying_of(&mesh, &test, u64::MAX, None, &sample, Vec::new()).unwrap();
-        let decided: usize = record.trees.iter().map(Vec::len).sum();
+        let decided: usize = record.trees.iter().map(Decisions::len).sum();
         let record = record.spread(&sample, mesh.triangles.len());
         let fresh = refine_replaying(&mesh, &test, u64::MAX, None, Vec::new()).unwrap();
         let built = spread_trees(sampled.clone(), &sample, mesh.triangles.len());
@@ -1406,6 +1478,27 @@ mod tests {
         let built = spread_trees(sampled, &sample, mesh.triangles.len());
         let (trees, _) = refine_replaying(&mesh, &test, u64::MAX, Some(&record), built).unwrap();
         assert_eq!(trees, refine(&mesh, &Criterion::Error(&test), u64::MAX).unwrap());
+    }
+
+    #[test]
+    fn packed_decisions_read_back_as_made() {
+        // A split in four's values are not kept (never read).
+        let d = |split, estimate, node, need| Decided { split, estimate, node, need };
+        let made = [
+            d(Split::Four, 0.0, 0.0, 0.0),
+            d(Split::Keep, 0.25, 0.25, 0.25),
+            d(Split::Cut([true, false, true]), 0.5, 1.5, 0.75),
+            d(Split::Cut([false, true, false]), 0.125, 0.375, 0.25),
+            d(Split::Four, 0.0, 0.0, 0.0),
+            d(Split::Keep, 1e-6, 1e-6, 1e-6),
+        ];
+        let mut packed = Decisions::default();
+        made.iter().for_each(|&m| packed.push(m));
+        assert_eq!(packed.len(), made.len());
+        let mut at = Cursor::default();
+        let read: Vec<Decided> = std::iter::from_fn(|| packed.read(&mut at)).collect();
+        assert_eq!(read, made);
+        assert_eq!(packed.values.len(), 1 + 3 + 3 + 1);
     }
 
     #[test]
