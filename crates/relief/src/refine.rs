@@ -1075,8 +1075,9 @@ struct Decided {
 /// for a split in four, which always stands; one for a leaf kept whole,
 /// its estimate, which is also its node's and its need; three for a cut.
 /// About 5 bytes a decision instead of a [`Decided`]'s 16: the budget's
-/// full runs record every decision (1.37 M on the Blender peer job), and
-/// their records' pages were a quarter of the budget mode's page faults.
+/// full runs record every decision (1.37 M on the Blender peer job), each
+/// page faulted in (budget peer job: ~20.2 K -> ~16.4 K page faults, the
+/// error mode's ~13.6 K).
 #[derive(Clone, Debug, Default, PartialEq)]
 struct Decisions {
     tags: Vec<u8>,
