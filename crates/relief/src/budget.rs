@@ -165,6 +165,18 @@ const PROBE_CLOSE: f64 = 0.03;
 /// Probes at most.
 const MAX_PROBES: usize = 8;
 
+/// A probe stops once its sample's leaves are this many times its share
+/// of the aim: it is over the aim (a sample draws more triangles than it
+/// has leaves), and cannot be replayed. The first probe, extrapolated
+/// from the unrefined run, landed at up to 9.5 times the aim on rough
+/// maps, costing most of a full run for a count the next probe's
+/// bisection of the bracket does not use. Suzanne on four maps, 28
+/// budgets (`scripts/budget_runs.sh`'s, callgrind `--threads 1`):
+/// 166.76 -> 165.40 G in all, up to -11.5% for one budget, +3.4% for one
+/// whose path changed; the same runs, 110 -> 111 probes; the Blender peer
+/// job's path and bytes unchanged.
+const PROBE_CAP: f64 = 2.0;
+
 /// What the probes found for the search: the tolerance its first full
 /// run is made at, and how the count grew with the tolerance there.
 #[derive(Default)]
@@ -200,6 +212,9 @@ fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Res
     let sample: Vec<u32> = (0..triangles as u32).step_by(STRIDE).collect();
     let scale = triangles as f64 / sample.len() as f64;
     let aim = AIM * goal(target);
+    // A probe far over the aim is stopped, its count unknown: its leaves
+    // alone exceed the cap (a sample draws more triangles than leaves).
+    let cap = ((PROBE_CAP * aim / scale).ceil() as u64).min(target);
     let mut seen = vec![(unrefined.tolerance, count)];
     // The bracket: the probe under the aim with the smallest tolerance
     // (with its record, which probes at smaller tolerances replay), and
@@ -221,7 +236,7 @@ fn probe(mesh: &Mesh, test: &mut ErrorTest, target: u64, unrefined: &Run) -> Res
         probes += 1;
         test.tolerance = t;
         let previous = under.map(|u| &records[u.1]);
-        let c = match refine::refine_replaying_of(mesh, test, target, previous, &sample, Vec::new()) {
+        let c = match refine::refine_replaying_of(mesh, test, cap, previous, &sample, Vec::new()) {
             Ok((trees, record)) => {
                 let c = (trees.iter().map(drawn_alone).sum::<u64>() as f64 * scale).round() as u64;
                 seen.push((t, c));
