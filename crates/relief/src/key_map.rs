@@ -65,7 +65,7 @@ impl<V: Copy + Default> KeyMap<V> {
         let mask = self.slots.len() - 1;
         let mut i = self.home(k);
         loop {
-            let key = self.slots[i].0;
+            let key = self.slot(i).0;
             if key == k || key == EMPTY {
                 return i;
             }
@@ -73,17 +73,32 @@ impl<V: Copy + Default> KeyMap<V> {
         }
     }
 
+    /// Slot `i` of a probe, without a bounds check: the look-ups are most
+    /// of subdivision's and the check's work, and every index they make
+    /// is in range (see the SAFETY note). Callgrind `--threads 1`, the
+    /// Blender peer job: error mode 4.896 -> 4.830 G, budget 5.366 ->
+    /// 5.296 G, derivative 2.203 -> 2.136 G, the same bytes on 14 jobs
+    /// (the insert's too gave 0.1% more: left checked).
+    #[inline(always)]
+    fn slot(&self, i: usize) -> (Key, V) {
+        debug_assert!(i < self.slots.len());
+        // SAFETY: `i` is a home slot, the product's top `32 - shift` bits,
+        // so below `2^(32 - shift) = slots.len()`, or the last probe's
+        // plus one masked by `slots.len() - 1` (a power of two): in range.
+        unsafe { *self.slots.get_unchecked(i) }
+    }
+
     /// The value of `k`, if present.
     #[inline]
     pub fn get(&self, k: Key) -> Option<V> {
-        let (key, value) = self.slots[self.find(k)];
+        let (key, value) = self.slot(self.find(k));
         (key == k).then_some(value)
     }
 
     /// Whether `k` is present.
     #[inline]
     pub fn contains(&self, k: Key) -> bool {
-        self.slots[self.find(k)].0 == k
+        self.slot(self.find(k)).0 == k
     }
 
     /// Sets `k`'s value; true if `k` was not present.
