@@ -182,9 +182,10 @@ const PROBE_CAP: f64 = 2.0;
 #[derive(Default)]
 struct Probed {
     first: Option<f32>,
-    /// The probe's decisions at `first`, for the whole mesh, and its trees:
-    /// the first run takes the sampled trees rather than decide them again.
+    /// The probe's decisions at `first`, for the whole mesh.
     record: Option<Record>,
+    /// Its trees, per base triangle (`None` off the sample): the first run
+    /// takes them rather than decide them again.
     built: Vec<Option<Tree>>,
     /// `k` of a count growing as `tolerance^-k`, from the two probes
     /// nearest their aim.
