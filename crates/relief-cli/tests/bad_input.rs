@@ -78,6 +78,26 @@ fn malformed_obj_names_the_file_and_line() {
 }
 
 #[test]
+fn uvs_too_far_for_the_maps_texels_are_refused_in_every_mode() {
+    // A UV of 1e16 never finished refining: single-precision texel
+    // coordinates there are ~10^12 texels apart.
+    let dir = tempfile::tempdir().unwrap();
+    let map = plane().1;
+    let head = "v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt 1 0\n";
+    for (name, vt) in [("far_u.obj", "vt 1e16 0"), ("far_v.obj", "vt 0.5 -3e7")] {
+        let mesh = write(dir.path(), name, &format!("{head}{vt}\nf 1/1 2/2 3/3\n"));
+        for mode in ["error", "derivative", "uniform"] {
+            fails(&mesh, &map, &["--refine", mode], &[name, "texture coordinate 3", "too far"]);
+        }
+    }
+    // A triangle tiling the map a hundred times is fine.
+    let mesh = write(dir.path(), "tiled.obj", &format!("{head}vt 0 100\nf 1/1 2/2 3/3\n"));
+    let out = dir.path().join("tiled.ply");
+    let run = run_displace(&mesh, &map, &out, &["--max-level", "3"]);
+    assert!(run.status.success() && out.exists(), "{}", String::from_utf8_lossy(&run.stderr));
+}
+
+#[test]
 fn a_mesh_without_uvs_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let mesh = write(dir.path(), "no_uv.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n");

@@ -266,6 +266,12 @@ impl<'a> Deviation<'a> {
         greater(e, edges)
     }
 
+    /// Whether triangle `p` covers more texels than a scan visits
+    /// ([`MAX_SCAN_TEXELS`]).
+    pub fn too_large_to_scan(p: [Vec2; 3]) -> bool {
+        (p[1] - p[0]).perp_dot(p[2] - p[0]).abs() * 0.5 > MAX_SCAN_TEXELS
+    }
+
     /// Whether [`Deviation::map_error`] of triangle `p` has nothing to
     /// sample: no side reaches a half-texel step, and no texel centre lies
     /// in its bounding box (with a margin over the rounding of the scan's
@@ -622,6 +628,13 @@ const SCALAR_STEPS: u32 = 3;
 /// How many steps a side scan takes from `a` to `b`: one per half texel
 /// (as u32: their conversions to f32 are one instruction). It samples at
 /// steps `1..steps`.
+/// Texels a node's scan visits at most (a 2048 x 2048 map's): a node over
+/// more — a triangle tiling the map thousands of times — is estimated by
+/// its bounds instead, and split until its children are small enough to
+/// scan. Scanned whole, such a triangle's nodes took minutes each when the
+/// map held no difference to stop the scan early.
+pub const MAX_SCAN_TEXELS: f32 = (1u32 << 22) as f32;
+
 fn side_steps(a: Vec2, b: Vec2) -> u32 {
     whole(lesser(((b - a).length() * 2.0).ceil(), 1e6)) as u32
 }

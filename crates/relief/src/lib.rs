@@ -323,6 +323,7 @@ pub fn displace_field(
     let map = field.primary();
     let mut clock = Clock::new(progress);
     let (base, degenerate_removed) = prepare(mesh, options)?;
+    base.check_map_reach("mesh", map.width, map.height)?;
     clock.lap("prepare");
     let texel_size = derivative::texel_size(&base, map)
         .ok_or_else(|| Error::mesh("mesh", "the UVs cover no area, so the map cannot be placed"))?;

@@ -138,6 +138,36 @@ impl Mesh {
         Ok(())
     }
 
+    /// Checks that a map of `width` x `height` texels can be placed at
+    /// every used texture coordinate: single-precision texel coordinates
+    /// are exact to half a texel only up to [`MAX_TEXELS_FROM_ORIGIN`]
+    /// texels from the map's origin. Beyond, points of a triangle run
+    /// together, and a triangle spanning that many texels took hours to
+    /// refine (`vt 1e16 0` never ended).
+    pub fn check_map_reach(&self, what: &str, width: usize, height: usize) -> Result<()> {
+        let size = Vec2::new(width as f32, height as f32);
+        let far = self.corner_triangles().flatten().find(|c| {
+            let texels = self.uvs[c.uv as usize].abs() * size;
+            texels.max_element() >= MAX_TEXELS_FROM_ORIGIN
+        });
+        match far {
+            None => Ok(()),
+            Some(c) => {
+                let uv = self.uvs[c.uv as usize];
+                let message = format!(
+                    "texture coordinate {} ({}, {}) lies too far from the map's 0..1 square: over {} texels \
+                     from its origin ({width}x{height} texels), where single-precision coordinates cannot \
+                     tell texels apart (move the UVs nearer 0..1)",
+                    c.uv + 1,
+                    uv.x,
+                    uv.y,
+                    MAX_TEXELS_FROM_ORIGIN
+                );
+                Err(Error::mesh(what, message))
+            }
+        }
+    }
+
     fn check_triangle(&self, what: &str, t: usize, tri: &[Corner; 3]) -> Result<()> {
         for c in tri {
             if c.position as usize >= self.positions.len() {
@@ -395,6 +425,11 @@ pub fn index_corners(positions: usize, triangles: &[[Corner; 3]]) -> (Vec<Corner
     let ids = triangles.iter().map(|t| [id(t[0]), id(t[1]), id(t[2])]).collect();
     (vertices, ids)
 }
+
+/// Texels from the map's origin within which single-precision texel
+/// coordinates are exact to half a texel (2^22): a 4096-texel map tiled
+/// up to 1024 times, a 512-texel one up to 8192.
+pub const MAX_TEXELS_FROM_ORIGIN: f32 = (1u32 << 22) as f32;
 
 fn check_finite(what: &str, kind: &str, values: impl Iterator<Item = [f32; 3]>) -> Result<()> {
     for (i, v) in values.enumerate() {

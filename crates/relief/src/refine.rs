@@ -506,6 +506,14 @@ impl ErrorTest<'_> {
         if passes(tight) {
             return tight;
         }
+        // Too many texels to scan: the bound, which splits the node (or,
+        // at the deepest level, is its estimate).
+        if Deviation::too_large_to_scan(uv) {
+            if let Some(memos) = memos {
+                memos.scans.forget_interior();
+            }
+            return tight;
+        }
         let scans = memos.map(|m| &mut *m.scans);
         lesser(deviation.map_error(uv, h, limit - curvature, scans) + curvature, tight)
     }
@@ -1386,6 +1394,26 @@ mod tests {
         assert_eq!(tree.leaves.len(), 1);
         assert_eq!((&tree.leaves, &tree.tested), (&vec![node.keys], &vec![1]));
         assert_eq!(tree.side_points[0], vec![lattice::N / 2]);
+    }
+
+    #[test]
+    fn nodes_too_large_to_scan_are_bounded_and_split() {
+        // A triangle tiling a noise map 200 times each way: 5.1 M texels,
+        // over the scan's cap. Its estimate bounds what the scan finds
+        // (within the scan's rounding), unscanned, and it splits.
+        let w = 16usize;
+        let texels = (0..w * w).map(|k| ((k * 7919 + k / w * 104_729) % 97) as f32 / 97.0).collect();
+        let map = HeightMap::new(w, w, texels, Wrap::Repeat).unwrap();
+        let test = error_test(&map, 0.05);
+        let uv = [Vec2::ZERO, Vec2::new(3200.0, 0.0), Vec2::new(0.0, 3200.0)];
+        assert!(Deviation::too_large_to_scan(uv) && !Deviation::too_large_to_scan(uv.map(|p| p * 0.9)));
+        let node = Node::root(uv);
+        let tiled = test.deviation.into_tile(uv);
+        let d = &test.deviation;
+        let scanned = d.map_error(tiled, d.heights(tiled), f32::INFINITY, None);
+        let estimate = test.estimate(0, &node, false);
+        assert!(scanned > 0.5 && estimate >= scanned * (1.0 - 1e-6), "{estimate} against the scan's {scanned}");
+        assert_eq!(test.decide(0, &node, &mut Siblings::default()).0, Split::Four);
     }
 
     #[test]
