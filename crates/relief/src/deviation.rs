@@ -266,6 +266,28 @@ impl<'a> Deviation<'a> {
         greater(e, edges)
     }
 
+    /// What [`Deviation::map_error`] of triangle `p` would sample.
+    pub fn scan_size(&self, p: [Vec2; 3]) -> ScanSize {
+        let (lo, hi) = bounds(p);
+        let extent = hi - lo;
+        // Sides under half a texel fit in a box half a texel wide: most
+        // triangles that have samples are found here, without a square
+        // root.
+        if extent.max_element() > 0.5 {
+            // A triangle's box holds twice its area: over the cap, the box
+            // is over 2048 texels a side (one test for most).
+            let large = extent.max_element() > 2048.0 && extent.x * extent.y * 0.5 > MAX_SCAN_TEXELS;
+            return match large && Self::too_large_to_scan(p) {
+                true => ScanSize::TooMany,
+                false => ScanSize::Texels,
+            };
+        }
+        match self.samples_nothing_within((lo, hi), p) {
+            true => ScanSize::Nothing,
+            false => ScanSize::Texels,
+        }
+    }
+
     /// Whether triangle `p` covers more texels than a scan visits
     /// ([`MAX_SCAN_TEXELS`]).
     pub fn too_large_to_scan(p: [Vec2; 3]) -> bool {
@@ -277,12 +299,12 @@ impl<'a> Deviation<'a> {
     /// in its bounding box (with a margin over the rounding of the scan's
     /// row spans). Such a scan finds 0.
     pub fn samples_nothing(&self, p: [Vec2; 3]) -> bool {
-        let (lo, hi) = bounds(p);
-        // Sides under half a texel fit in a box half a texel wide: most
-        // triangles that have samples fail here, without a square root.
-        if (hi - lo).max_element() > 0.5 {
-            return false;
-        }
+        self.scan_size(p) == ScanSize::Nothing
+    }
+
+    /// [`Deviation::samples_nothing`] of a triangle `p` within half a
+    /// texel each way, whose bounds are `(lo, hi)`.
+    fn samples_nothing_within(&self, (lo, hi): (Vec2, Vec2), p: [Vec2; 3]) -> bool {
         let short = |k: usize| side_steps(p[k], p[(k + 1) % 3]) <= 1;
         if !(short(0) && short(1) && short(2)) {
             return false;
@@ -628,6 +650,16 @@ const SCALAR_STEPS: u32 = 3;
 /// How many steps a side scan takes from `a` to `b`: one per half texel
 /// (as u32: their conversions to f32 are one instruction). It samples at
 /// steps `1..steps`.
+/// What a node's scan would sample ([`Deviation::scan_size`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ScanSize {
+    /// No texel and no side step: the scan finds 0.
+    Nothing,
+    Texels,
+    /// Over [`MAX_SCAN_TEXELS`]: not scanned.
+    TooMany,
+}
+
 /// Texels a node's scan visits at most (a 2048 x 2048 map's): a node over
 /// more — a triangle tiling the map thousands of times — is estimated by
 /// its bounds instead, and split until its children are small enough to

@@ -40,7 +40,7 @@ use glam::Vec2;
 use rayon::prelude::*;
 
 use crate::derivative::DerivativeMap;
-use crate::deviation::{Deviation, HeightCache, Peak, ScanMemo};
+use crate::deviation::{Deviation, HeightCache, Peak, ScanMemo, ScanSize};
 use crate::error::{Error, Result};
 use crate::finite::{bounds, greater, lesser, whole};
 use crate::jobs::{self, Pool};
@@ -488,7 +488,8 @@ impl ErrorTest<'_> {
         // gained nothing (callgrind, Blender peer job: 10.37 -> 9.52 G).
         // The estimate is the curvature term; the corner bound below would
         // pass the same nodes, at a value above it.
-        if deviation.samples_nothing(uv) {
+        let size = deviation.scan_size(uv);
+        if size == ScanSize::Nothing {
             if let Some(memos) = memos {
                 memos.scans.forget_interior();
             }
@@ -508,7 +509,7 @@ impl ErrorTest<'_> {
         }
         // Too many texels to scan: the bound, which splits the node (or,
         // at the deepest level, is its estimate).
-        if Deviation::too_large_to_scan(uv) {
+        if size == ScanSize::TooMany {
             if let Some(memos) = memos {
                 memos.scans.forget_interior();
             }
