@@ -66,12 +66,23 @@ pub struct HeightMap {
     /// `width * height` heights, row `j` (from the bottom) at `j * width`.
     pub texels: Vec<f32>,
     pub wrap: Wrap,
+    /// `(width, height)` as floats, kept: converted at each sample, they
+    /// were ~1% of the error mode's instructions (the fields are public
+    /// but never changed after [`HeightMap::new`]).
+    size: Vec2,
 }
 
 impl HeightMap {
     /// A map from bottom-up rows; `None` when the sizes disagree or are 0.
     pub fn new(width: usize, height: usize, texels: Vec<f32>, wrap: Wrap) -> Option<Self> {
-        (width > 0 && height > 0 && texels.len() == width * height).then_some(HeightMap { width, height, texels, wrap })
+        let size = Vec2::new(width as f32, height as f32);
+        (width > 0 && height > 0 && texels.len() == width * height).then_some(HeightMap {
+            width,
+            height,
+            texels,
+            wrap,
+            size,
+        })
     }
 
     /// Reads an image file; the kind is told by its content, EXR by name.
@@ -265,13 +276,10 @@ impl HeightMap {
         bilinear(1.0, [r0[i0], r0[i1]], [r1[i0], r1[i1]], f)
     }
 
-    /// The map's size in texels. Through u32: a cast from usize to f32 is
-    /// a branchy sequence, and this runs for every sample on the error
-    /// test's slow paths (maps are far narrower than 2^24 texels, past
-    /// which f32 texel coordinates would not hold a texel anyway).
+    /// The map's size in texels.
     #[inline]
     fn size(&self) -> Vec2 {
-        Vec2::new(self.width as u32 as f32, self.height as u32 as f32)
+        self.size
     }
 
     /// True when the segment `a`-`b` lies where [`HeightMap::sample_inside`]
@@ -319,7 +327,7 @@ impl HeightMap {
                 midlevel + mask.sample(uv) * (self.texels[k] - midlevel)
             })
             .collect();
-        HeightMap { width: w, height: h, texels, wrap: self.wrap }
+        HeightMap { width: w, height: h, texels, wrap: self.wrap, size: self.size }
     }
 
     fn check_finite(&self) -> std::result::Result<(), String> {
