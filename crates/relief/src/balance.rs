@@ -24,27 +24,14 @@ use crate::refine::Tree;
 use crate::repair::{self, Flat, Repair};
 use crate::subdivide::{self, Chains};
 
-/// Balances `trees` in place.
+/// Balances `trees` in place (the repair check balances as it checks:
+/// [`crate::verify`]).
 pub fn balance(mesh: &Mesh, edges: &EdgeTable, trees: &mut [Tree]) {
-    let points = subdivide::edge_points(edges, trees);
+    let mut points = subdivide::edge_points(edges, trees);
     let mut keys = subdivide::all_vertex_keys(edges, &points, trees);
-    balance_from(mesh, edges, trees, &mut keys, points, vec![true; trees.len()]);
-}
-
-/// Balances `trees`, starting with the base triangles flagged in `dirty`;
-/// `keys` are every triangle's [`subdivide::vertex_keys`] and `points` the
-/// edges' points, both kept up to date. Returns which base triangles
-/// changed or got new points on their sides, and the points. After the first round only the triangles whose
-/// sides got new points are looked at again.
-pub fn balance_from(
-    mesh: &Mesh,
-    edges: &EdgeTable,
-    trees: &mut [Tree],
-    keys: &mut [VertexKeys],
-    mut points: Vec<Vec<u32>>,
-    mut dirty: Vec<bool>,
-) -> (Vec<bool>, Vec<Vec<u32>>) {
-    let mut changed_any = vec![false; trees.len()];
+    // After the first round only the triangles whose sides got new points
+    // are looked at again.
+    let mut dirty = vec![true; trees.len()];
     loop {
         let changed: Vec<bool> = trees
             .par_iter_mut()
@@ -60,15 +47,13 @@ pub fn balance_from(
             })
             .collect();
         if !changed.contains(&true) {
-            return (changed_any, points);
+            return;
         }
         // A split changes its leaves and its neighbours' sides: no mark
-        // the repair check left says how a leaf is drawn any more (the
-        // check sets them again when it ends).
+        // a repair check left says how a leaf is drawn any more.
         trees.iter_mut().for_each(|t| t.drawn = false);
         dirty.iter_mut().for_each(|d| *d = false);
-        points = subdivide::add_new_points(edges, trees, points, &changed, keys, &mut dirty);
-        changed_any.iter_mut().zip(changed.iter().zip(&dirty)).for_each(|(a, (c, d))| *a |= c | d);
+        points = subdivide::add_new_points(edges, trees, points, &changed, &mut keys, &mut dirty);
     }
 }
 
@@ -117,6 +102,12 @@ fn needs_split(
     }
     pieces.clear();
     subdivide::repair_leaf(leaf, &|m| keys.contains(m), flat, Repair::Balanced, chains, pieces);
+    slivers(pieces, flat)
+}
+
+/// Whether a leaf's repaired `pieces` hold an angle under [`MIN_ANGLE`] on
+/// the flat base triangle.
+pub(crate) fn slivers(pieces: &[[Key; 3]], flat: &Flat) -> bool {
     pieces.iter().any(|p| repair::min_angle(p.map(|k| flat.position(k))) < min_angle_measure())
 }
 

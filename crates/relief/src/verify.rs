@@ -1,8 +1,9 @@
 //! Checking the repaired triangles against the tolerance (error mode).
 //!
-//! Input: the error test, the edge table and the balanced trees. Output:
-//! the trees, refined until every triangle the repair will make — not just
-//! every leaf — is within the tolerance, each leaf marked with how the
+//! Input: the error test, the edge table and the refined trees. Output:
+//! the trees, balanced when the repair balances ([`crate::balance`]'s
+//! invariant), and refined until every triangle the repair will make — not
+//! just every leaf — is within the tolerance, each leaf marked with how the
 //! repair draws it ([`Tree::drawn`]).
 //!
 //! Why: a leaf next to finer neighbours is not drawn as one flat triangle;
@@ -11,9 +12,12 @@
 //! the lines to it are not). Measured on the scorer's noise plane, leaving
 //! this unchecked let the true maximum reach 1.17x the tolerance.
 //!
-//! Rounds: balance (when the repair balances), then in parallel per base
-//! triangle re-triangulate each leaf as the repair will, and split it when a
-//! piece exceeds the tolerance; repeat until nothing splits. Each round
+//! Rounds: in parallel per base triangle, re-triangulate each leaf as the
+//! repair will, and split it when a piece exceeds the tolerance — or, with
+//! the balanced repair, when it would be a sliver (the balance, in the same
+//! look); merge the edges' new points; repeat until nothing splits. A leaf
+//! is looked at again whenever its sides change, so when nothing splits
+//! every leaf meets both tests as it is drawn. Each round
 //! looks only at the base triangles that split or whose sides got new
 //! points, and in them only at the leaves next to vertices added since
 //! ([`crate::keys`]); a leaf drawn exactly as refinement tested it (whole,
@@ -71,11 +75,6 @@ pub fn verify_with(
     // only ever grow (rebuilding them each round took a third of the check).
     let mut keys = subdivide::all_vertex_keys(edges, &points, trees);
     loop {
-        if repair == Repair::Balanced {
-            let (balanced, after) = balance::balance_from(mesh, edges, trees, &mut keys, points, dirty.clone());
-            dirty.iter_mut().zip(&balanced).for_each(|(d, b)| *d |= b);
-            points = after;
-        }
         progress.stage("repair check", dirty.iter().filter(|d| **d).count() as u64);
         let changed: Vec<bool> = trees
             .par_iter_mut()
@@ -89,8 +88,12 @@ pub fn verify_with(
                 let tri = &mesh.corners(t);
                 let uv: [Vec2; 3] = tri.map(|c| mesh.uvs[c.uv as usize] * scale);
                 let too_far = |n: &Node| test.estimate(t, n, true) > test.tolerance;
-                let changed =
-                    verify_tree(tree, keys, |k| texel_point(&uv, k), &test.flats[t], too_far, test.max_level, repair);
+                let texel = |k| texel_point(&uv, k);
+                let (flat, max_level) = (&test.flats[t], test.max_level);
+                let changed = match repair {
+                    Repair::Balanced => balance_and_check_tree(tree, keys, texel, flat, too_far, max_level),
+                    Repair::Seed => verify_tree(tree, keys, texel, flat, too_far, max_level, repair),
+                };
                 progress.advance(1);
                 changed
             })
@@ -148,6 +151,58 @@ fn verify_tree(
         // its midpoint, `LONG`: no drawing the pieces were tested as).
         (!split).then(|| drawn.unwrap_or(LONG))
     })
+}
+
+/// Passes over a tree's leaves until none splits, each leaf balanced and
+/// checked in one look (the balanced repair); true when any leaf split.
+///
+/// A leaf next to much finer ones that would repair into a sliver is split
+/// (as [`balance`] splits it); any other leaf not drawn as it was tested is
+/// split when a piece of its drawing is over the tolerance. One look, not
+/// the balance's rounds to the end and then the check's, each pass finding
+/// the sides' midpoints again (the first of each over every leaf): on the
+/// Blender peer job, callgrind `--threads 1`, 4.812 -> 4.467 G in all,
+/// with 10 triangles more of 1.42 M (the order of the splits differs, and
+/// so, now and then, where they end).
+fn balance_and_check_tree(
+    tree: &mut Tree,
+    keys: &mut VertexKeys,
+    texel: impl Fn(Key) -> Vec2,
+    flat: &Flat,
+    too_far: impl Fn(&Node) -> bool,
+    max_level: u32,
+) -> bool {
+    let (mut chains, mut pieces) = (Chains::default(), Vec::new());
+    let mut changed = false;
+    while tree.split_leaves(keys, Pass::Check, |leaf, tested, keys| {
+        let has = |m: Key| keys.contains(m);
+        // The sides holding their midpoint, and whether one holds more.
+        let (mut midpoints, mut crowded) = (0, false);
+        for k in 0..3 {
+            let (a, b) = (leaf[k], leaf[(k + 1) % 3]);
+            // Points on a side are dyadic: one without the midpoint is none.
+            let Some(m) = lattice::midpoint(a, b).filter(|&m| has(m)) else { continue };
+            midpoints |= 1 << k;
+            crowded |= lattice::midpoint(a, m).is_some_and(has) || lattice::midpoint(m, b).is_some_and(has);
+        }
+        // Drawn as it was tested: the common case, without chains.
+        if !crowded && midpoints == tested {
+            return Some(tested);
+        }
+        chains.find(leaf, &has);
+        pieces.clear();
+        chains.repair(flat, Repair::Balanced, &mut pieces);
+        if crowded && balance::slivers(&pieces, flat) {
+            return None;
+        }
+        let level = level_of(leaf);
+        let split =
+            level < max_level && pieces.iter().any(|p| too_far(&Node { keys: *p, uv: p.map(&texel), level, child: 0 }));
+        (!split).then_some(if crowded { LONG } else { midpoints })
+    }) {
+        changed = true;
+    }
+    changed
 }
 
 /// The sides of a leaf holding just their midpoint, as bits, when no side
