@@ -174,12 +174,21 @@ const WIDEST_MAX: usize = 16;
 /// on three collinear vertices have angle 0 and lose to any real choice;
 /// ties keep the first, so the result is deterministic.
 fn triangulate_widest(sides: [&[Key]; 3], position: impl Fn(Key) -> Vec3, out: &mut Vec<[Key; 3]>) {
-    let v: Vec<Key> = sides.iter().flat_map(|s| s[..s.len() - 1].iter().copied()).collect();
-    let n = v.len();
+    let n: usize = sides.iter().map(|s| s.len() - 1).sum();
     if n > WIDEST_MAX {
         return triangulate(sides, out);
     }
-    let p: Vec<Vec3> = v.iter().map(|&k| position(k)).collect();
+    // On the stack: a leaf's polygon is small, and three heap blocks a
+    // leaf cost more than the search on the Blender peer job's ~6-vertex
+    // polygons.
+    let mut v = [0; WIDEST_MAX];
+    for (slot, &k) in v.iter_mut().zip(sides.iter().flat_map(|s| &s[..s.len() - 1])) {
+        *slot = k;
+    }
+    let mut p = [Vec3::ZERO; WIDEST_MAX];
+    for (q, &k) in p.iter_mut().zip(&v[..n]) {
+        *q = position(k);
+    }
     // best[i][j]: widest smallest angle over v[i..=j] closed by chord i-j;
     // apex[i][j]: the vertex its triangle on that chord uses.
     let mut best = [[f32::INFINITY; WIDEST_MAX]; WIDEST_MAX];
@@ -196,12 +205,17 @@ fn triangulate_widest(sides: [&[Key]; 3], position: impl Fn(Key) -> Vec3, out: &
             }
         }
     }
-    let mut stack = vec![(0, n - 1)];
-    while let Some((i, j)) = stack.pop() {
+    // The chords still to draw: at most one a vertex.
+    let (mut stack, mut top) = ([(0, 0); WIDEST_MAX], 1);
+    stack[0] = (0, n - 1);
+    while top > 0 {
+        top -= 1;
+        let (i, j) = stack[top];
         if j - i >= 2 {
             let k = apex[i][j];
             out.push([v[i], v[k], v[j]]);
-            stack.extend([(k, j), (i, k)]);
+            (stack[top], stack[top + 1]) = ((k, j), (i, k));
+            top += 2;
         }
     }
 }
