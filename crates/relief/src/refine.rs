@@ -1358,6 +1358,12 @@ mod tests {
         assert!(test.splits(wrapped, 1.0));
     }
 
+    /// A `w` x `w` repeating map of hashed heights in 0..1.
+    fn noise_map(w: usize) -> HeightMap {
+        let texels = (0..w * w).map(|k| ((k * 7919 + k / w * 104_729) % 97) as f32 / 97.0).collect();
+        HeightMap::new(w, w, texels, Wrap::Repeat).unwrap()
+    }
+
     /// An error test over `map` on one flat base triangle.
     fn error_test(map: &HeightMap, tolerance: f32) -> ErrorTest<'_> {
         ErrorTest {
@@ -1402,9 +1408,7 @@ mod tests {
         // A triangle tiling a noise map 200 times each way: 5.1 M texels,
         // over the scan's cap. Its estimate bounds what the scan finds
         // (within the scan's rounding), unscanned, and it splits.
-        let w = 16usize;
-        let texels = (0..w * w).map(|k| ((k * 7919 + k / w * 104_729) % 97) as f32 / 97.0).collect();
-        let map = HeightMap::new(w, w, texels, Wrap::Repeat).unwrap();
+        let map = noise_map(16);
         let test = error_test(&map, 0.05);
         let uv = [Vec2::ZERO, Vec2::new(3200.0, 0.0), Vec2::new(0.0, 3200.0)];
         assert!(Deviation::too_large_to_scan(uv) && !Deviation::too_large_to_scan(uv.map(|p| p * 0.9)));
@@ -1422,9 +1426,7 @@ mod tests {
         // On a noisy map, a tree whose centre children start from their
         // siblings' scans is the tree made with every decision scanning
         // afresh, and the carry is used (the centre children scan less).
-        let w = 64usize;
-        let texels = (0..w * w).map(|k| ((k * 7919 + k / w * 104_729) % 97) as f32 / 97.0).collect();
-        let map = HeightMap::new(w, w, texels, Wrap::Repeat).unwrap();
+        let map = noise_map(64);
         let test = error_test(&map, 0.05);
         let uv = [Vec2::new(3.0, 2.0), Vec2::new(60.0, 9.0), Vec2::new(20.0, 61.0)];
         let mut siblings = Siblings::default();

@@ -87,12 +87,17 @@ pub fn verify_with(
                 }
                 let tri = &mesh.corners(t);
                 let uv: [Vec2; 3] = tri.map(|c| mesh.uvs[c.uv as usize] * scale);
-                let too_far = |n: &Node| test.estimate(t, n, true) > test.tolerance;
-                let texel = |k| texel_point(&uv, k);
-                let (flat, max_level) = (&test.flats[t], test.max_level);
+                // Whether a piece of a leaf's drawing is over the tolerance
+                // (never at the deepest level, where nothing splits).
+                let strays = |leaf: &[Key; 3], pieces: &[[Key; 3]]| {
+                    let level = level_of(leaf);
+                    let node = |p: &[Key; 3]| Node { keys: *p, uv: p.map(|k| texel_point(&uv, k)), level, child: 0 };
+                    level < test.max_level && pieces.iter().any(|p| test.estimate(t, &node(p), true) > test.tolerance)
+                };
+                let flat = &test.flats[t];
                 let changed = match repair {
-                    Repair::Balanced => balance_and_check_tree(tree, keys, texel, flat, too_far, max_level),
-                    Repair::Seed => verify_tree(tree, keys, texel, flat, too_far, max_level, repair),
+                    Repair::Balanced => balance_and_check_tree(tree, keys, flat, strays),
+                    Repair::Seed => verify_tree(tree, keys, flat, strays, repair),
                 };
                 progress.advance(1);
                 changed
@@ -116,15 +121,13 @@ fn texel_point(uv: &[Vec2; 3], k: Key) -> Vec2 {
     uv[0] * w[0] + uv[1] * w[1] + uv[2] * w[2]
 }
 
-/// One pass over a tree's leaves; true when any leaf split.
-#[allow(clippy::too_many_arguments)]
+/// One pass over a tree's leaves; true when any leaf split. `strays`
+/// says whether a leaf's drawing has a piece over the tolerance.
 fn verify_tree(
     tree: &mut Tree,
     keys: &mut VertexKeys,
-    texel: impl Fn(Key) -> Vec2,
     flat: &Flat,
-    too_far: impl Fn(&Node) -> bool,
-    max_level: u32,
+    strays: impl Fn(&[Key; 3], &[[Key; 3]]) -> bool,
     repair: Repair,
 ) -> bool {
     let (mut chains, mut pieces) = (Chains::default(), Vec::new());
@@ -134,7 +137,6 @@ fn verify_tree(
         if tested == 0 && subdivide::bare(leaf, &has) {
             return Some(0);
         }
-        let level = level_of(leaf);
         chains.find(leaf, &has);
         let drawn = midpoint_sides(&chains);
         if drawn == Some(tested) {
@@ -145,11 +147,9 @@ fn verify_tree(
         // Not only leaves the repair cuts: leaves that balancing made were
         // never tested, and a child can stray further from the map than
         // its parent did.
-        let split =
-            level < max_level && pieces.iter().any(|p| too_far(&Node { keys: *p, uv: p.map(&texel), level, child: 0 }));
         // Marked as drawn, for subdivision (with a side holding more than
         // its midpoint, `LONG`: no drawing the pieces were tested as).
-        (!split).then(|| drawn.unwrap_or(LONG))
+        (!strays(leaf, &pieces)).then(|| drawn.unwrap_or(LONG))
     })
 }
 
@@ -167,10 +167,8 @@ fn verify_tree(
 fn balance_and_check_tree(
     tree: &mut Tree,
     keys: &mut VertexKeys,
-    texel: impl Fn(Key) -> Vec2,
     flat: &Flat,
-    too_far: impl Fn(&Node) -> bool,
-    max_level: u32,
+    strays: impl Fn(&[Key; 3], &[[Key; 3]]) -> bool,
 ) -> bool {
     let (mut chains, mut pieces) = (Chains::default(), Vec::new());
     let mut changed = false;
@@ -195,10 +193,7 @@ fn balance_and_check_tree(
         if crowded && balance::slivers(&pieces, flat) {
             return None;
         }
-        let level = level_of(leaf);
-        let split =
-            level < max_level && pieces.iter().any(|p| too_far(&Node { keys: *p, uv: p.map(&texel), level, child: 0 }));
-        (!split).then_some(if crowded { LONG } else { midpoints })
+        (!strays(leaf, &pieces)).then_some(if crowded { LONG } else { midpoints })
     }) {
         changed = true;
     }
