@@ -92,6 +92,9 @@ fn needs_split(
     chains: &mut Chains,
     pieces: &mut Vec<[Key; 3]>,
 ) -> bool {
+    // Whether a side holds more than its midpoint, stopping at the first
+    // (the check's `side_midpoints`, which finds every side's midpoint,
+    // cost the derivative peer job 1.5% more instructions here).
     let has = |a: Key, b: Key| lattice::midpoint(a, b).filter(|&m| keys.contains(m));
     let crowded = (0..3).any(|k| {
         let (a, b) = (leaf[k], leaf[(k + 1) % 3]);

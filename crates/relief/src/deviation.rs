@@ -294,16 +294,11 @@ impl<'a> Deviation<'a> {
         (p[1] - p[0]).perp_dot(p[2] - p[0]).abs() * 0.5 > MAX_SCAN_TEXELS
     }
 
-    /// Whether [`Deviation::map_error`] of triangle `p` has nothing to
-    /// sample: no side reaches a half-texel step, and no texel centre lies
-    /// in its bounding box (with a margin over the rounding of the scan's
-    /// row spans). Such a scan finds 0.
-    pub fn samples_nothing(&self, p: [Vec2; 3]) -> bool {
-        self.scan_size(p) == ScanSize::Nothing
-    }
-
-    /// [`Deviation::samples_nothing`] of a triangle `p` within half a
-    /// texel each way, whose bounds are `(lo, hi)`.
+    /// Whether [`Deviation::map_error`] of a triangle `p` within half a
+    /// texel each way, whose bounds are `(lo, hi)`, has nothing to sample:
+    /// no side reaches a half-texel step, and no texel centre lies in its
+    /// bounding box (with a margin over the rounding of the scan's row
+    /// spans). Such a scan finds 0.
     fn samples_nothing_within(&self, (lo, hi): (Vec2, Vec2), p: [Vec2; 3]) -> bool {
         let short = |k: usize| side_steps(p[k], p[(k + 1) % 3]) <= 1;
         if !(short(0) && short(1) && short(2)) {
@@ -924,7 +919,7 @@ mod tests {
                 a = a.floor() + Vec2::splat(0.5);
             }
             let p = [a, a + Vec2::new(f(k + 1), f(k + 2)) * size, a + Vec2::new(-f(k + 3), f(k + 4)) * size];
-            if d.samples_nothing(p) {
+            if d.scan_size(p) == ScanSize::Nothing {
                 taken += 1;
                 let h = p.map(|q| d.height(q));
                 assert_eq!(d.map_error(p, h, f32::INFINITY, None), 0.0, "{p:?}");

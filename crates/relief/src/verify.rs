@@ -174,30 +174,40 @@ fn balance_and_check_tree(
     let mut changed = false;
     while tree.split_leaves(keys, Pass::Check, |leaf, tested, keys| {
         let has = |m: Key| keys.contains(m);
-        // The sides holding their midpoint, and whether one holds more.
-        let (mut midpoints, mut crowded) = (0, false);
-        for k in 0..3 {
-            let (a, b) = (leaf[k], leaf[(k + 1) % 3]);
-            // Points on a side are dyadic: one without the midpoint is none.
-            let Some(m) = lattice::midpoint(a, b).filter(|&m| has(m)) else { continue };
-            midpoints |= 1 << k;
-            crowded |= lattice::midpoint(a, m).is_some_and(has) || lattice::midpoint(m, b).is_some_and(has);
-        }
+        let midpoints = side_midpoints(leaf, has);
         // Drawn as it was tested: the common case, without chains.
-        if !crowded && midpoints == tested {
+        if midpoints == Some(tested) {
             return Some(tested);
         }
         chains.find(leaf, &has);
         pieces.clear();
         chains.repair(flat, Repair::Balanced, &mut pieces);
-        if crowded && balance::slivers(&pieces, flat) {
+        if midpoints.is_none() && balance::slivers(&pieces, flat) {
             return None;
         }
-        (!strays(leaf, &pieces)).then_some(if crowded { LONG } else { midpoints })
+        (!strays(leaf, &pieces)).then_some(midpoints.unwrap_or(LONG))
     }) {
         changed = true;
     }
     changed
+}
+
+/// The sides of `leaf` holding their midpoint, as bits, or `None` when a
+/// side holds more (the leaf is crowded: only then may it repair into a
+/// sliver); `has` says whether a key is a vertex.
+#[inline(always)]
+fn side_midpoints(leaf: &[Key; 3], has: impl Fn(Key) -> bool) -> Option<u8> {
+    let mut midpoints = 0;
+    for k in 0..3 {
+        let (a, b) = (leaf[k], leaf[(k + 1) % 3]);
+        // Points on a side are dyadic: one without the midpoint is none.
+        let Some(m) = lattice::midpoint(a, b).filter(|&m| has(m)) else { continue };
+        if lattice::midpoint(a, m).is_some_and(&has) || lattice::midpoint(m, b).is_some_and(&has) {
+            return None;
+        }
+        midpoints |= 1 << k;
+    }
+    Some(midpoints)
 }
 
 /// The sides of a leaf holding just their midpoint, as bits, when no side
