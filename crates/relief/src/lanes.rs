@@ -102,6 +102,12 @@ impl Lanes3 {
         Lanes3::gather(p.each_ref())
     }
 
+    /// Lane `i`'s point.
+    #[inline(always)]
+    pub fn lane(&self, i: usize) -> Vec3 {
+        Vec3::new(self.x[i], self.y[i], self.z[i])
+    }
+
     /// The lanes back into four points.
     pub fn to_points(self) -> [Vec3; 4] {
         let m = Mat4::from_cols(self.x, self.y, self.z, Vec4::ZERO).transpose();

@@ -81,22 +81,30 @@ fn angle4(y: Vec4, x: Vec4) -> Vec4 {
     Vec4::select(den.cmpeq(Vec4::ZERO), Vec4::ZERO, r)
 }
 
+/// The corner terms of four triangles: corner `k`'s angle-weighted
+/// normals (`normal * angle`) in `terms[k]`, a triangle per lane. Kept in
+/// lanes to their sums, which read them a coordinate at a time: turned
+/// back into points, four triangles' terms took 3 transposes and 36
+/// scalar stores.
+pub type Terms4 = [Lanes3; 3];
+
 /// [`face_normal_and_angles`] of four triangles, a lane each, as each
-/// corner's angle-weighted normal (`normal * angle`): the same bits, for
-/// about the price of one triangle. One triangle's chain of square root
-/// and divisions is long, and a loop over triangles overlapped little of
-/// the next one's: the function was 13% of the derivative peer job's CPU
-/// samples (`perf record`). Each lane does the scalar code's operations
-/// (glam's `Vec3` is not SIMD: component by component, in its order);
-/// triangles with a coordinate that is not finite, where `max` of a NaN
-/// would differ between the two, take the scalar code.
-pub fn corner_terms4(p: &[[Vec3; 3]; 4]) -> [[Vec3; 3]; 4] {
+/// corner's angle-weighted normal: the same bits, for about the price of
+/// one triangle. One triangle's chain of square root and divisions is
+/// long, and a loop over triangles overlapped little of the next one's:
+/// the function was 13% of the derivative peer job's CPU samples (`perf
+/// record`). Each lane does the scalar code's operations (glam's `Vec3`
+/// is not SIMD: component by component, in its order); triangles with a
+/// coordinate that is not finite, where `max` of a NaN would differ
+/// between the two, take the scalar code.
+pub fn corner_terms4(p: &[[Vec3; 3]; 4]) -> Terms4 {
     let (p0, p1, p2) = (Lanes3::corner(p, 0), Lanes3::corner(p, 1), Lanes3::corner(p, 2));
     if !(p0.is_finite() && p1.is_finite() && p2.is_finite()) {
-        return p.each_ref().map(|t| {
+        let terms = p.each_ref().map(|t| {
             let (n, angles) = face_normal_and_angles(*t);
             angles.map(|a| n * a)
         });
+        return std::array::from_fn(|k| Lanes3::corner(&terms, k));
     }
     lane_terms([p0, p1, p2])
 }
@@ -109,7 +117,7 @@ pub fn corner_terms4(p: &[[Vec3; 3]; 4]) -> [[Vec3; 3]; 4] {
 /// interleaved runs, 0.199 -> 0.124 s on 1 thread and 0.106 -> 0.080 s on
 /// 2 (the same bits).
 #[inline]
-pub fn corner_terms4_of(positions: &[Vec3], triangles: &[[Corner; 3]; 4]) -> [[Vec3; 3]; 4] {
+pub fn corner_terms4_of(positions: &[Vec3], triangles: &[[Corner; 3]; 4]) -> Terms4 {
     let position = |c: Corner| &positions[c.position as usize];
     // Element by element: `triangles.map(..)` was an outlined call here.
     let corner = |k: usize| {
@@ -130,14 +138,14 @@ pub fn corner_terms4_of(positions: &[Vec3], triangles: &[[Corner; 3]; 4]) -> [[V
 /// instructions; level 6 normals on 1 thread, fastest of 9 interleaved
 /// runs, 0.109 -> 0.099 s).
 #[inline(always)]
-fn lane_terms([p0, p1, p2]: [Lanes3; 3]) -> [[Vec3; 3]; 4] {
+fn lane_terms([p0, p1, p2]: [Lanes3; 3]) -> Terms4 {
     let (e1, e2) = (p1.sub(&p0), p2.sub(&p0));
     // Differences of finite coordinates may overflow but are never NaN,
     // and `abs` makes no -0: the vector `max` picks what the scalar one
     // does.
     let scale = e1.abs().max_element().max(e2.abs().max_element());
     let usable = scale.cmpgt(Vec4::ZERO) & scale.cmplt(Vec4::INFINITY);
-    let inverse = Vec4::from_array(scale.to_array().map(|s| if s > 0.0 { power_of_two_inverse(s) } else { 0.0 }));
+    let inverse = power_of_two_inverse4(scale);
     let q = [Lanes3::ZERO, e1.scale(inverse), e2.scale(inverse)];
     let cross = q[1].cross(&q[2]);
     let twice_area = cross.dot(&cross).map(f32::sqrt);
@@ -150,8 +158,36 @@ fn lane_terms([p0, p1, p2]: [Lanes3; 3]) -> [[Vec3; 3]; 4] {
     // The third angle as `angles3` makes it.
     let (a0, a1) = (corner(0), corner(1));
     let angles = [a0, a1, (Vec4::splat(std::f32::consts::PI) - a0 - a1).max(Vec4::ZERO)];
-    let terms: [[Vec3; 4]; 3] = angles.map(|angle| normal.scale(Vec4::select(usable, angle, Vec4::ZERO)).to_points());
-    std::array::from_fn(|lane| [terms[0][lane], terms[1][lane], terms[2][lane]])
+    angles.map(|angle| normal.scale(Vec4::select(usable, angle, Vec4::ZERO)))
+}
+
+/// [`power_of_two_inverse`] lane by lane, and 0 where `scale` is 0 (the
+/// lanes are positive or 0, and not NaN): its bit operations on the
+/// vector. Lane by lane through an array, it was 5% of the normals'
+/// instructions (callgrind, Suzanne uniform level 6).
+#[inline(always)]
+fn power_of_two_inverse4(scale: Vec4) -> Vec4 {
+    let by_lane = || Vec4::from_array(scale.to_array().map(|s| if s > 0.0 { power_of_two_inverse(s) } else { 0.0 }));
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::*;
+        // SAFETY: SSE2 is part of x86-64 itself: every CPU this code runs
+        // on has these instructions (no memory is touched).
+        let (exponent, small) = unsafe {
+            let exponent = _mm_srli_epi32::<23>(_mm_castps_si128(scale.into()));
+            (exponent, _mm_movemask_epi8(_mm_cmplt_epi32(exponent, _mm_set1_epi32(254))))
+        };
+        // Exponents of 254 and 255 (2^127 and up, infinity), where the
+        // scalar code divides: rare, so lane by lane.
+        if small != 0xFFFF {
+            return by_lane();
+        }
+        // SAFETY: as above.
+        let inverse = unsafe { _mm_castsi128_ps(_mm_slli_epi32::<23>(_mm_sub_epi32(_mm_set1_epi32(254), exponent))) };
+        Vec4::select(scale.cmpgt(Vec4::ZERO), Vec4::from(inverse), Vec4::ZERO)
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    by_lane()
 }
 
 /// A power of two near `1 / scale` (`scale` positive and finite): scaling
@@ -312,28 +348,15 @@ pub fn angle_weighted_onto(
     triangles: &[[u32; 3]],
     zeros: Vec<Vec3>,
 ) -> Vec<Vec3> {
+    let last = triangles.len().saturating_sub(1);
     accumulate(triangles.len(), zeros, |first, out, slots| {
-        let (groups, rest) = out.as_chunks_mut::<4>();
-        let mut t = first;
-        // Each corner read once, for its term's position and its slot.
-        for (group, slot) in groups.iter_mut().zip(slots.chunks_exact_mut(4)) {
-            let four: [[Corner; 3]; 4] = std::array::from_fn(|i| vertices.corners(&triangles[t + i]));
-            let terms = corner_terms4_of(positions, &four);
-            // Row by row: `copy_from_slice`, or assigning the array, called
-            // `memcpy` for each 144 bytes (3% of the instructions at level 5).
-            #[allow(clippy::manual_memcpy)]
-            for i in 0..4 {
-                group[i] = terms[i];
-                slot[i] = four[i].map(|c| c.normal);
-            }
-            t += 4;
-        }
-        for (term, slot) in rest.iter_mut().zip(&mut slots[groups.len() * 4..]) {
-            let corners = vertices.corners(&triangles[t]);
-            let (n, angles) = face_normal_and_angles(corners.map(|c| positions[c.position as usize]));
-            *term = angles.map(|a| n * a);
-            *slot = corners.map(|c| c.normal);
-            t += 1;
+        // Each corner read once, for its term's position and its slot. A
+        // last group short of four repeats the mesh's last triangle in
+        // the lanes past its end, whose terms are not summed.
+        for ((terms, slot), t) in out.iter_mut().zip(slots).zip((first..).step_by(4)) {
+            let four: [[Corner; 3]; 4] = std::array::from_fn(|i| vertices.corners(&triangles[(t + i).min(last)]));
+            *terms = corner_terms4_of(positions, &four);
+            *slot = four.map(|c| c.map(|c| c.normal));
         }
     })
 }
@@ -343,70 +366,76 @@ pub fn angle_weighted_onto(
 /// 50M-triangle mesh took 1.7 GB at the run's peak.
 const CHUNK: usize = 1 << 16;
 
-/// Triangles whose corner terms one task computes (a multiple of four:
-/// only a chunk's last task has triangles left over from its groups of
-/// four).
+/// Triangles whose corner terms one task computes (a multiple of four,
+/// the triangles of a group of terms).
 const GROUP: usize = 256;
 
 /// Per normal slot, the normalised sum of the corner terms over the
 /// corners using it: `fill(first, terms, slots)` writes the terms of
-/// triangles `first..first + terms.len()` and their corners' normal slots
-/// (`triangles` in all). Terms are computed in parallel chunk by
-/// chunk and summed in triangle order, so the result does not depend on the
-/// thread count. A chunk is summed (serially) while the next one's terms
-/// are computed: one after the other, the sums left a core idle
-/// (criterion normals 42.9 -> 36.1 ms; peer job 0.097 -> 0.088 s).
-/// `sums` comes zeroed, one per slot.
+/// triangles `first..first + 4 * terms.len()`, four to a group, and their
+/// corners' normal slots (`triangles` in all; lanes past the last are
+/// not summed). Terms are computed in parallel chunk by chunk and summed
+/// in triangle order, so the result does not depend on the thread count.
+/// A chunk is summed (serially) while the next one's terms are computed:
+/// one after the other, the sums left a core idle (criterion normals 42.9
+/// -> 36.1 ms; peer job 0.097 -> 0.088 s). `sums` comes zeroed, one per
+/// slot.
 fn accumulate(
     triangles: usize,
     mut sums: Vec<Vec3>,
-    fill: impl Fn(usize, &mut [[Vec3; 3]], &mut [[u32; 3]]) + Sync,
+    fill: impl Fn(usize, &mut [Terms4], &mut [[[u32; 3]; 4]]) + Sync,
 ) -> Vec<Vec3> {
-    let mut terms: [Vec<[Vec3; 3]>; 2] = Default::default();
+    let mut terms: [Vec<Terms4>; 2] = Default::default();
     // Each corner's normal slot, found beside its term: looked up through
     // the vertices in the serial sums, it was a third of their time
     // (level 6 on Suzanne, 1 thread: normals 0.100 -> 0.117-0.132 s).
-    let mut slots: [Vec<[u32; 3]>; 2] = Default::default();
-    // The chunk whose terms are in `terms[1]`, not summed yet.
-    let mut waiting: Option<usize> = None;
+    let mut slots: [Vec<[[u32; 3]; 4]>; 2] = Default::default();
+    // The triangles of the chunk whose terms are in `terms[1]`, not
+    // summed yet.
+    let mut waiting = 0..0;
     let starts = (0..triangles).step_by(CHUNK).map(Some).chain([None]);
     for start in starts {
         let ([next, ready], [next_slots, ready_slots]) = (&mut terms, &mut slots);
         rayon::join(
             || {
-                if waiting.is_some() {
-                    for (slot, term) in ready_slots.iter().zip(ready.iter()) {
-                        for (&s, t) in slot.iter().zip(term) {
-                            sums[s as usize] += *t;
-                        }
-                    }
+                let (full, part) = (waiting.len() / 4, waiting.len() % 4);
+                for (slot, term) in ready_slots.iter().zip(ready.iter()).take(full) {
+                    add_group(&mut sums, slot, term, 4);
+                }
+                if part > 0 {
+                    add_group(&mut sums, &ready_slots[full], &ready[full], part);
                 }
             },
             || {
                 // Every term and slot is written: the buffers' last
                 // contents are kept rather than cleared (a memset of 2 MiB
                 // a chunk).
-                match start {
-                    Some(start) => {
-                        let n = (start + CHUNK).min(triangles) - start;
-                        next.resize(n, [Vec3::ZERO; 3]);
-                        next_slots.resize(n, [0; 3]);
-                        let tasks = next.par_chunks_mut(GROUP).zip(next_slots.par_chunks_mut(GROUP));
-                        tasks.enumerate().for_each(|(g, (out, slots))| fill(start + g * GROUP, out, slots));
-                    }
-                    None => {
-                        next.clear();
-                        next_slots.clear();
-                    }
+                let n = start.map_or(0, |start| (start + CHUNK).min(triangles) - start);
+                next.resize(n.div_ceil(4), [Lanes3::ZERO; 3]);
+                next_slots.resize(n.div_ceil(4), [[0; 3]; 4]);
+                if let Some(start) = start {
+                    let tasks = next.par_chunks_mut(GROUP / 4).zip(next_slots.par_chunks_mut(GROUP / 4));
+                    tasks.enumerate().for_each(|(g, (out, slots))| fill(start + g * GROUP, out, slots));
                 }
             },
         );
-        waiting = start;
+        waiting = start.map_or(0..0, |start| start..(start + CHUNK).min(triangles));
         terms.swap(0, 1);
         slots.swap(0, 1);
     }
     sums.par_iter_mut().for_each(|n| *n = n.normalize_or(Vec3::Z));
     sums
+}
+
+/// Adds the terms of a group's first `lanes` triangles to their slots'
+/// sums, in triangle order.
+#[inline(always)]
+fn add_group(sums: &mut [Vec3], slots: &[[u32; 3]; 4], terms: &Terms4, lanes: usize) {
+    for (lane, slot) in slots.iter().enumerate().take(lanes) {
+        for (k, &s) in slot.iter().enumerate() {
+            sums[s as usize] += terms[k].lane(lane);
+        }
+    }
 }
 
 /// Output normals from the map's gradient: at each corner, the normal of
@@ -440,10 +469,13 @@ pub fn analytic(base: &Mesh, refined: &Refined, map: &HeightMap, strength: f32) 
             }
         })
     };
-    let fill = |first: usize, out: &mut [[Vec3; 3]], slots: &mut [[u32; 3]]| {
-        for ((o, s), t) in out.iter_mut().zip(slots).zip(first..) {
-            *o = term(t);
-            *s = refined.corners(t).map(|c| c.normal);
+    let count = refined.triangles.len();
+    let fill = |first: usize, out: &mut [Terms4], slots: &mut [[[u32; 3]; 4]]| {
+        for ((o, s), t) in out.iter_mut().zip(slots).zip((first..).step_by(4)) {
+            let lanes = (count - t).min(4);
+            let terms: [[Vec3; 3]; 4] = std::array::from_fn(|i| if i < lanes { term(t + i) } else { [Vec3::ZERO; 3] });
+            *o = std::array::from_fn(|k| Lanes3::corner(&terms, k));
+            *s = std::array::from_fn(|i| if i < lanes { refined.corners(t + i).map(|c| c.normal) } else { [0; 3] });
         }
     };
     accumulate(refined.triangles.len(), vec![Vec3::ZERO; refined.normals.len()], fill)
@@ -496,8 +528,10 @@ mod tests {
             let positions: Vec<Vec3> = group.iter().flatten().copied().collect();
             let corners: [[Corner; 3]; 4] =
                 std::array::from_fn(|t| std::array::from_fn(|k| Corner::new((t * 3 + k) as u32, 0, 0)));
-            let gathered = corner_terms4_of(&positions, &corners);
-            for ((t, lane), other) in group.iter().zip(corner_terms4(&group)).zip(gathered) {
+            // Each triangle's terms out of the lanes.
+            let points = |terms: Terms4| -> [[Vec3; 3]; 4] { std::array::from_fn(|i| terms.map(|k| k.lane(i))) };
+            let gathered = points(corner_terms4_of(&positions, &corners));
+            for ((t, lane), other) in group.iter().zip(points(corner_terms4(&group))).zip(gathered) {
                 let (n, angles) = face_normal_and_angles(*t);
                 assert_eq!(bits(lane), bits(angles.map(|a| n * a)), "{t:?}");
                 assert_eq!(bits(other), bits(lane), "{t:?}");
