@@ -81,8 +81,21 @@ impl Lanes3 {
         self.x.max(self.y.max(self.z))
     }
 
-    pub fn is_finite(&self) -> bool {
-        self.x.is_finite() && self.y.is_finite() && self.z.is_finite()
+    /// Whether every coordinate of every lane of `lanes` is finite: `v -
+    /// v` is 0 for a finite `v` and NaN for the others, and a NaN carries
+    /// through the sum, so one test at the end. A test per vector (its own
+    /// compare, mask and branch) was 2% of the instructions of uniform
+    /// level 6 on the Blender peer job.
+    pub fn all_finite<const N: usize>(lanes: [&Lanes3; N]) -> bool {
+        let mut sum = Vec4::ZERO;
+        for l in lanes {
+            // `v - v` on purpose: IEEE arithmetic makes it NaN, not 0,
+            // for infinities and NaNs.
+            #[allow(clippy::eq_op)]
+            let zeros = (l.x - l.x) + (l.y - l.y) + (l.z - l.z);
+            sum += zeros;
+        }
+        sum.cmpeq(Vec4::ZERO).all()
     }
 
     /// Four points into lanes, coordinate by coordinate: where the points
@@ -140,4 +153,29 @@ pub(crate) fn test_groups() -> Vec<[[Vec3; 3]; 4]> {
         });
     }
     triangles.chunks_exact(4).map(|g| [g[0], g[1], g[2], g[3]]).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn all_finite_fails_on_any_infinity_or_nan_in_any_lane() {
+        let finite = [0.0, -0.0, 1.0, -3.4e38, f32::MAX, f32::MIN_POSITIVE, 1e-45];
+        let lanes = |v: f32, at: usize| {
+            let mut points = [Vec3::new(1.0, -2.0, f32::MAX); 4];
+            points[at % 4][at / 4 % 3] = v;
+            Lanes3::from_points(points)
+        };
+        let plain = Lanes3::from_points([Vec3::ONE; 4]);
+        for at in 0..12 {
+            for v in finite {
+                assert!(Lanes3::all_finite([&plain, &lanes(v, at)]), "{v} at {at}");
+            }
+            for v in [f32::INFINITY, f32::NEG_INFINITY, f32::NAN] {
+                assert!(!Lanes3::all_finite([&lanes(v, at), &plain]), "{v} at {at}");
+                assert!(!Lanes3::all_finite([&plain, &plain, &lanes(v, at)]), "{v} at {at}");
+            }
+        }
+    }
 }

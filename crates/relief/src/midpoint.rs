@@ -67,7 +67,7 @@ pub fn split4(rule: MidpointRule, a: [&Frame; 4], b: [&Frame; 4]) -> [Frame; 4] 
     let positions = |f: &[&Frame; 4]| Lanes3::gather(f.map(|f| &f.position));
     let normals = |f: &[&Frame; 4]| Lanes3::gather(f.map(|f| &f.normal));
     let (pa, pb, na, nb) = (positions(&a), positions(&b), normals(&a), normals(&b));
-    let finite = [&pa, &pb, &na, &nb].iter().all(|l| l.is_finite());
+    let finite = Lanes3::all_finite([&pa, &pb, &na, &nb]);
     if !finite || !matches!(rule, MidpointRule::Hermite | MidpointRule::Linear) {
         return std::array::from_fn(|i| split(rule, true, *a[i], *b[i]));
     }

@@ -99,7 +99,7 @@ pub type Terms4 = [Lanes3; 3];
 /// between the two, take the scalar code.
 pub fn corner_terms4(p: &[[Vec3; 3]; 4]) -> Terms4 {
     let (p0, p1, p2) = (Lanes3::corner(p, 0), Lanes3::corner(p, 1), Lanes3::corner(p, 2));
-    if !(p0.is_finite() && p1.is_finite() && p2.is_finite()) {
+    if !Lanes3::all_finite([&p0, &p1, &p2]) {
         let terms = p.each_ref().map(|t| {
             let (n, angles) = face_normal_and_angles(*t);
             angles.map(|a| n * a)
@@ -125,7 +125,7 @@ pub fn corner_terms4_of(positions: &[Vec3], triangles: &[[Corner; 3]; 4]) -> Ter
         Lanes3::gather([position(a[k]), position(b[k]), position(c[k]), position(d[k])])
     };
     let (p0, p1, p2) = (corner(0), corner(1), corner(2));
-    if !(p0.is_finite() && p1.is_finite() && p2.is_finite()) {
+    if !Lanes3::all_finite([&p0, &p1, &p2]) {
         return corner_terms4(&triangles.map(|t| t.map(|c| *position(c))));
     }
     lane_terms([p0, p1, p2])
