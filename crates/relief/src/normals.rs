@@ -613,6 +613,33 @@ mod tests {
     }
 
     #[test]
+    fn chunked_lane_sums_are_the_plain_sums_in_triangle_order() {
+        // Over two chunks and a last group short of four, with listed
+        // vertices and ones made by rule, several slots per position.
+        let mut rng = crate::synthetic::TestRandom(5);
+        let positions: Vec<Vec3> = (0..3000).map(|_| Vec3::new(rng.unit(), rng.unit(), rng.unit() * 0.1)).collect();
+        let listed: Vec<Corner> = (0..2000).map(|v| Corner::new(v % 1500, 0, v)).collect();
+        let next = Corner::new(1500, 0, 2000);
+        let vertices = Vertices { listed: &listed, next };
+        let random = std::iter::repeat_with(|| [0; 3].map(|_| rng.below(3500)));
+        let triangles: Vec<[u32; 3]> = random.filter(|t| t[0] != t[1]).take(CHUNK + 7).collect();
+        assert!(triangles.len() > CHUNK && !triangles.len().is_multiple_of(4), "{}", triangles.len());
+        let slots = 3500;
+        let mut want = vec![Vec3::ZERO; slots];
+        for tri in &triangles {
+            let corners = vertices.corners(tri);
+            let (n, angles) = face_normal_and_angles(corners.map(|c| positions[c.position as usize]));
+            for (c, a) in corners.iter().zip(angles) {
+                want[c.normal as usize] += n * a;
+            }
+        }
+        let want: Vec<Vec3> = want.into_iter().map(|n| n.normalize_or(Vec3::Z)).collect();
+        let got = angle_weighted(&positions, vertices, &triangles, slots);
+        let bits = |v: &[Vec3]| v.iter().map(|n| n.to_array().map(f32::to_bits)).collect::<Vec<_>>();
+        assert_eq!(bits(&got), bits(&want));
+    }
+
+    #[test]
     fn angle_weights_ignore_triangle_size() {
         // A vertex shared by a tiny and a huge triangle at the same angle,
         // in two perpendicular planes: the normal is their exact bisector.
