@@ -393,8 +393,9 @@ fn accumulate(
     // The triangles of the chunk whose terms are in `terms[1]`, not
     // summed yet.
     let mut waiting = 0..0;
-    let starts = (0..triangles).step_by(CHUNK).map(Some).chain([None]);
-    for start in starts {
+    // Each chunk's triangles, then none, for the last chunk's sums.
+    let chunks = (0..triangles).step_by(CHUNK).map(|s| s..(s + CHUNK).min(triangles)).chain(std::iter::once(0..0));
+    for chunk in chunks {
         let ([next, ready], [next_slots, ready_slots]) = (&mut terms, &mut slots);
         rayon::join(
             || {
@@ -410,16 +411,14 @@ fn accumulate(
                 // Every term and slot is written: the buffers' last
                 // contents are kept rather than cleared (a memset of 2 MiB
                 // a chunk).
-                let n = start.map_or(0, |start| (start + CHUNK).min(triangles) - start);
-                next.resize(n.div_ceil(4), [Lanes3::ZERO; 3]);
-                next_slots.resize(n.div_ceil(4), [[0; 3]; 4]);
-                if let Some(start) = start {
-                    let tasks = next.par_chunks_mut(GROUP / 4).zip(next_slots.par_chunks_mut(GROUP / 4));
-                    tasks.enumerate().for_each(|(g, (out, slots))| fill(start + g * GROUP, out, slots));
-                }
+                let groups = chunk.len().div_ceil(4);
+                next.resize(groups, [Lanes3::ZERO; 3]);
+                next_slots.resize(groups, [[0; 3]; 4]);
+                let tasks = next.par_chunks_mut(GROUP / 4).zip(next_slots.par_chunks_mut(GROUP / 4));
+                tasks.enumerate().for_each(|(g, (out, slots))| fill(chunk.start + g * GROUP, out, slots));
             },
         );
-        waiting = start.map_or(0..0, |start| start..(start + CHUNK).min(triangles));
+        waiting = chunk;
         terms.swap(0, 1);
         slots.swap(0, 1);
     }
